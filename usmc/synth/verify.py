@@ -1,0 +1,267 @@
+"""Numerical verification of a model's derived dynamics (SPEC section 5).
+
+Each check evaluates at seeded samples (``q ~ U(-1.5, 1.5)``, ``q_dot ~ U(-2, 2)``,
+``u ~ U(-1, 1)``, parameters at their defaults) and returns a figure with its tolerance:
+
+``mass_matrix_pd``
+    min over samples of the smallest eigenvalue of M; passes if > 0.
+``skew_symmetry``
+    max |(M_dot - 2C) + (M_dot - 2C)^T| with M_dot by forward AD of M (thesis eq 11, 34);
+    passes if <= 1e-9 * max|M_dot|.
+``euler_lagrange``
+    relative residual of the model's accelerations in Lagrange's equations derived here,
+    independently of the code that builds C: holonomic, d/dt dL/dq_dot - dL/dq = B u - Cd q_dot
+    (thesis eq 1); non-holonomic, the full unreduced Lagrangian with multipliers (thesis eq 3)
+    solved for the accelerations (a KKT system) and compared with the reduced model.
+``energy_drift``
+    relative change of T + V over free, unforced, undamped motion integrated by CVODES with the
+    model's own M, C, G.
+``constraint`` (non-holonomic)
+    max distance between the eliminated coordinates reconstructed by integrating their rates
+    along the reduced motion and those of the full constrained motion.
+``power_neutral`` (non-holonomic)
+    max |q_dot^T g| / (|q_dot| |g|) of the residual Coriolis vector (SPEC section 4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from usmc.synth.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
+
+SEED = 20261212
+SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class Check:
+    """One verification check: a figure, its tolerance, and whether it passed."""
+
+    name: str
+    passed: bool
+    value: float
+    tolerance: float
+    detail: str = ""
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "passed": bool(self.passed), "value": float(self.value),
+                "tolerance": float(self.tolerance), "detail": self.detail}
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """All checks of one model; ``passed`` iff every check passed."""
+
+    model: str
+    checks: list = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    def check(self, name: str) -> Check:
+        return next(c for c in self.checks if c.name == name)
+
+    def to_dict(self) -> dict:
+        return {"model": self.model, "passed": self.passed, "checks": [c.to_dict() for c in self.checks]}
+
+
+def _sample_states(model, count, rng):
+    n, m = model.n, model.m
+    q = rng.uniform(-1.5, 1.5, (count, n))
+    qd = rng.uniform(-2.0, 2.0, (count, n))
+    u = rng.uniform(-1.0, 1.0, (count, m))
+    return q, qd, u
+
+
+def check_mass_matrix(model, p, q) -> Check:
+    fM = model.dynamics.functions["M"]
+    worst = min(float(np.linalg.eigvalsh(np.array(fM(qi, p)))[0]) for qi in q)
+    return Check("mass_matrix_pd", worst > 0.0, worst, 0.0, "min eigenvalue of M (must be > tolerance)")
+
+
+def check_skew(model, p, q, qd) -> Check:
+    d = model.dynamics
+    S = time_derivative(d.M, d.q, d.q_dot) - 2 * d.C
+    fun = ca.Function("skew", [d.q, d.q_dot, d.p], [S + S.T, time_derivative(d.M, d.q, d.q_dot)])
+    worst, scale = 0.0, 0.0
+    for qi, qdi in zip(q, qd):
+        a, md = (np.array(v) for v in fun(qi, qdi, p))
+        worst = max(worst, float(np.max(np.abs(a))))
+        scale = max(scale, float(np.max(np.abs(md))))
+    tol = 1e-9 * max(scale, 1e-12)
+    return Check("skew_symmetry", worst <= tol, worst, tol, "max |(M_dot-2C) + (M_dot-2C)^T|")
+
+
+def _lagrange_terms(model):
+    """Independent Lagrange's equations: returns Function EL(q, q_dot, q_ddot, u, p) -> residual, scale."""
+    s = model.symbols
+    L = model.kinetic - model.potential
+    q, qd, u, p = s.q, s.q_dot, s.u, s.p
+    qdd = ca.SX.sym("q_ddot", model.n)
+    dL_dqd = ca.gradient(L, qd)
+    ddt = ca.mtimes(ca.jacobian(dL_dqd, ca.vertcat(q, qd)), ca.vertcat(qd, qdd))
+    force = ca.mtimes(model.input_map, u) - ca.mtimes(model.damping, qd)
+    res = ddt - ca.gradient(L, q) - force
+    scale = ca.mmax(ca.fabs(ca.vertcat(ddt, ca.gradient(L, q), force)))
+    return ca.Function("EL", [q, qd, qdd, u, p], [res, scale])
+
+
+def _full_constrained(model) -> ca.Function:
+    """Full non-holonomic model (thesis eq 3) solved for accelerations and multipliers.
+
+    Coordinates Q = (q, q_e), velocities V = (q_dot, q_e_dot), constraint a(Q) V = 0 with
+    a = [-A(q), I].  KKT system::
+
+        [[H, -a^T], [a, 0]] [V_dot; lam] = [F - H_VQ V + dL/dQ; -a_dot V],
+
+    with H = d^2L/dV^2, H_VQ = d^2L/dV dQ.  Returns ``acc(q, V, u, p) -> V_dot``.
+    """
+    s = model.symbols
+    n, ne = model.n, len(model.eliminated)
+    q, qd, u, p = s.q, s.q_dot, s.u, s.p
+    Q = ca.vertcat(q, s.qe)
+    Vv = ca.vertcat(qd, s.qe_dot)
+    L = model.kinetic - model.potential
+    A = ca.jacobian(model.eliminated_rates, qd)
+    a = ca.horzcat(-A, ca.SX.eye(ne))
+    H = ca.jacobian(ca.gradient(L, Vv), Vv)
+    HVQ = ca.jacobian(ca.gradient(L, Vv), Q)
+    F = ca.vertcat(ca.mtimes(model.input_map, u) - ca.mtimes(model.damping, qd), ca.SX(ne, 1))
+    adot_V = ca.mtimes(ca.reshape(ca.jtimes(ca.vec(a), Q, Vv), ne, n + ne), Vv)
+    K = ca.vertcat(ca.horzcat(H, -a.T), ca.horzcat(a, ca.SX(ne, ne)))
+    rhs = ca.vertcat(F - ca.mtimes(HVQ, Vv) + ca.gradient(L, Q), -adot_V)
+    sol = ca.solve(K, rhs)
+    return ca.Function("acc_full", [q, Vv, u, p], [sol[: n + ne]], ["q", "V", "u", "p"], ["V_dot"])
+
+
+def check_euler_lagrange(model, p, q, qd, u, dynamics=None) -> Check:
+    fdd = model.dynamics.functions["q_ddot"]
+    worst = 0.0
+    if model.holonomic:
+        el = _lagrange_terms(model)
+        for qi, qdi, ui in zip(q, qd, u):
+            acc = np.array(fdd(qi, qdi, ui, p)).ravel()
+            res, scale = el(qi, qdi, acc, ui, p)
+            worst = max(worst, float(np.max(np.abs(np.array(res)))) / max(float(scale), 1e-12))
+        detail = "relative residual of the model's q_ddot in d/dt dL/dq_dot - dL/dq = B u - Cd q_dot"
+    else:
+        full = _full_constrained(model)
+        rates = model.dynamics.functions["qe_dot"]
+        for qi, qdi, ui in zip(q, qd, u):
+            acc = np.array(fdd(qi, qdi, ui, p)).ravel()
+            V = np.r_[qdi, np.array(rates(qi, qdi, p)).ravel()]
+            ref = np.array(full(qi, V, ui, p)).ravel()[: model.n]
+            worst = max(worst, float(np.max(np.abs(acc - ref))) / max(float(np.max(np.abs(ref))), 1.0))
+        detail = "relative difference of q_ddot from the full Lagrangian with multipliers (KKT solve)"
+    tol = 1e-8
+    return Check("euler_lagrange", worst <= tol, worst, tol, detail)
+
+
+def _free_rhs(model):
+    """x_dot of the unforced, undamped motion using the model's own M, C, G."""
+    d = model.dynamics
+    x = ca.vertcat(d.q, d.q_dot)
+    rhs = -ca.mtimes(d.C, d.q_dot) - d.G
+    if model.n <= SYMBOLIC_SOLVE_MAX_N:
+        qdd = ca.solve(d.M, rhs)
+        return x, d.p, ca.vertcat(d.q_dot, qdd, d.qe_rates)
+    X = ca.MX.sym("x", 2 * model.n)
+    P = ca.MX.sym("p", d.p.shape[0])
+    fM = ca.Function("M", [d.q, d.p], [d.M])
+    fr = ca.Function("r", [d.q, d.q_dot, d.p], [rhs, d.qe_rates])
+    n = model.n
+    r, qe = fr(X[:n], X[n:], P)
+    return X, P, ca.vertcat(X[n:], ca.solve(fM(X[:n], P), r, "qr"), qe)
+
+
+def _integrate(x, p, ode, x0, pv, t_end, extra=0):
+    """Integrate z_dot = ode(z[:len(x)], p) with CVODES at tight tolerances; returns z(t_end)."""
+    sym = ca.MX if isinstance(x, ca.MX) else ca.SX
+    z = sym.sym("z", ode.shape[0])
+    body = ca.Function("f", [x, p], [ode])(z[: x.shape[0]], p)
+    F = ca.integrator("free", "cvodes", {"x": z, "p": p, "ode": body}, 0.0, [t_end],
+                      {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000})
+    return np.array(F(x0=np.r_[x0, np.zeros(extra)], p=pv)["xf"]).ravel()
+
+
+def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
+    x, P, ode = _free_rhs(model)
+    ne = len(model.eliminated)
+    fE = model.dynamics.functions["energy"]
+    worst = 0.0
+    for _ in range(runs):
+        q0 = rng.uniform(-0.5, 0.5, model.n)
+        qd0 = rng.uniform(-1.0, 1.0, model.n)
+        xf = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+        e0 = float(fE(q0, qd0, p))
+        e1 = float(fE(xf[: model.n], xf[model.n : 2 * model.n], p))
+        t0 = e0 - float(fE(q0, np.zeros(model.n), p))
+        worst = max(worst, abs(e1 - e0) / max(abs(e0), abs(t0), 1e-12))
+    tol = 1e-6
+    return Check("energy_drift", worst <= tol, worst, tol, f"relative change of T + V over {t_end} s of free motion")
+
+
+def check_constraint(model, p, rng, t_end=1.0) -> Check:
+    """Reduced motion + reconstruction vs the full constrained motion from the same state."""
+    n, ne = model.n, len(model.eliminated)
+    x, P, ode = _free_rhs(model)
+    full = _full_constrained(model)
+    # The full model is integrated in its own velocities: q_e and q_e_dot are states too.
+    w = ca.SX.sym("w", 2 * (n + ne))
+    Pw = ca.SX.sym("p", len(model.parameters))
+    ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
+    F = ca.integrator("full", "cvodes", {"x": w, "p": Pw, "ode": ode_full}, 0.0, [t_end],
+                      {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000})
+    worst = 0.0
+    for _ in range(2):
+        q0 = rng.uniform(-0.5, 0.5, n)
+        qd0 = rng.uniform(-1.0, 1.0, n)
+        red = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+        rate0 = np.array(model.dynamics.functions["qe_dot"](q0, qd0, p)).ravel()
+        wf = np.array(F(x0=np.r_[q0, np.zeros(ne), qd0, rate0], p=p)["xf"]).ravel()
+        worst = max(worst, float(np.max(np.abs(red[2 * n :] - wf[n : n + ne]))),
+                    float(np.max(np.abs(red[:n] - wf[:n]))))
+    tol = 1e-6
+    return Check("constraint", worst <= tol, worst, tol,
+                 f"max |reconstructed - full constrained| of {', '.join(model.eliminated)} and q over {t_end} s")
+
+
+def check_power_neutral(model) -> Check:
+    d = model.dynamics
+    tol = 1e-9
+    detail = "max |q_dot^T g| / (|q_dot||g|) of the residual Coriolis vector"
+    if not d.power_neutral:
+        detail += ": NOT power-neutral, no skew-symmetric C exists with this residual"
+    return Check("power_neutral", d.power_residual <= tol, d.power_residual, tol, detail)
+
+
+def verify(model, parameters=None, samples: int = SAMPLES, seed: int = SEED) -> VerifyReport:
+    """Run every check on a model (see module docstring).
+
+    Parameters
+    ----------
+    model : Model
+    parameters : mapping, optional
+        Parameter overrides.
+    samples : int
+        Number of seeded random states per pointwise check.
+    seed : int
+        Seed of the sample generator (results are reproducible).
+    """
+    rng = np.random.default_rng(seed)
+    p = model.p_vector(parameters)
+    q, qd, u = _sample_states(model, samples, rng)
+    checks = [
+        check_mass_matrix(model, p, q),
+        check_skew(model, p, q, qd),
+        check_euler_lagrange(model, p, q, qd, u),
+        check_energy_drift(model, p, rng),
+    ]
+    if not model.holonomic:
+        checks.append(check_constraint(model, p, rng))
+        checks.append(check_power_neutral(model))
+    return VerifyReport(model.name, checks)
