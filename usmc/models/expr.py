@@ -57,8 +57,10 @@ def _tokenize(text: str) -> list[tuple[str, str, int]]:
             break
         m = _TOKEN.match(text, pos)
         if not m or m.end() == pos:
+            # Reported when the parser reaches it, so earlier problems (a forbidden call) win.
             bad = pos + (len(text[pos:]) - len(text[pos:].lstrip()))
-            raise ExpressionError(f"unexpected character {text[bad]!r}", bad)
+            tokens.append(("bad", text[bad], bad))
+            break
         kind = m.lastgroup
         start = m.start(kind)
         tokens.append((kind, m.group(kind), start))
@@ -79,6 +81,8 @@ class _Parser:
 
     def take(self):
         tok = self.tokens[self.i]
+        if tok[0] == "bad":
+            raise ExpressionError(f"unexpected character {tok[1]!r}", tok[2])
         self.i += 1
         return tok
 
@@ -92,7 +96,7 @@ class _Parser:
         if self.peek()[0] == "end":
             raise ExpressionError("empty expression", 0)
         value = self.expr()
-        kind, val, pos = self.peek()
+        kind, val, pos = self.take()
         if kind != "end":
             raise ExpressionError(f"unexpected {val!r}", pos)
         return value

@@ -172,6 +172,7 @@ def segbot_hw() -> Model:
     for the duty-cycle model (eq 110-113).  W = 0.16375 m: Table 11 prints 0.1639, but the
     linearisation printed after eq 119 (B entries 696.232, 148.883) is reproduced by 0.16375
     only (0.1639 gives 696.279, 148.836); chapter 5's gains (eq 125-126) use 0.16375 too.
+    C = Christoffel + skew S, as for :func:`segbot`.
     """
     s = Symbols(
         ["psi_r", "psi_l", "theta"],
@@ -227,12 +228,13 @@ def acrobot() -> Model:
     T = 1/2 (I1 + m1 lc1^2) q1_dot^2 + 1/2 m2 (l1^2 q1_dot^2 + lc2^2 (q1_dot + q2_dot)^2
         + 2 l1 lc2 cos(q2) q1_dot (q1_dot + q2_dot)) + 1/2 I2 (q1_dot + q2_dot)^2,
     V = -m1 g lc1 cos(q1) - m2 g (l1 cos(q1) + lc2 cos(q1 + q2)),  B = [0, 1]^T.
+    C is the Christoffel choice, which equals Spong's h-matrix form.
     """
     return _double_pendulum("acrobot", 2)
 
 
 def pendubot() -> Model:
-    """Pendubot: the acrobot's energies with the torque at the shoulder, B = [1, 0]^T."""
+    """Pendubot: the acrobot's energies with the torque at the shoulder, B = [1, 0]^T; Christoffel C."""
     return _double_pendulum("pendubot", 1)
 
 

@@ -196,7 +196,10 @@ def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
     for _ in range(runs):
         q0 = rng.uniform(-0.5, 0.5, model.n)
         qd0 = rng.uniform(-1.0, 1.0, model.n)
-        xf = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+        try:
+            xf = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+        except RuntimeError:
+            return Check("energy_drift", False, float("inf"), 1e-6, "the free motion could not be integrated")
         e0 = float(fE(q0, qd0, p))
         e1 = float(fE(xf[: model.n], xf[model.n : 2 * model.n], p))
         t0 = e0 - float(fE(q0, np.zeros(model.n), p))
@@ -220,9 +223,12 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     for _ in range(2):
         q0 = rng.uniform(-0.5, 0.5, n)
         qd0 = rng.uniform(-1.0, 1.0, n)
-        red = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
         rate0 = np.array(model.dynamics.functions["qe_dot"](q0, qd0, p)).ravel()
-        wf = np.array(F(x0=np.r_[q0, np.zeros(ne), qd0, rate0], p=p)["xf"]).ravel()
+        try:
+            red = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+            wf = np.array(F(x0=np.r_[q0, np.zeros(ne), qd0, rate0], p=p)["xf"]).ravel()
+        except RuntimeError:
+            return Check("constraint", False, float("inf"), 1e-6, "the motion could not be integrated")
         worst = max(worst, float(np.max(np.abs(red[2 * n :] - wf[n : n + ne]))),
                     float(np.max(np.abs(red[:n] - wf[:n]))))
     tol = 1e-6

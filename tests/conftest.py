@@ -1,0 +1,21 @@
+"""Shared fixtures: seeded random states and the built-in models."""
+
+import numpy as np
+import pytest
+
+from usmc.models import get_model
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def evaluate(model, name, *args):
+    """Evaluate one of the model's named Functions and return a numpy array."""
+    return np.array(model.dynamics.functions[name](*args), dtype=float)
+
+
+@pytest.fixture
+def model_factory():
+    return get_model

@@ -1,0 +1,213 @@
+"""Command line: parse, call one library function, print.  No math here.
+
+User errors (unknown model, malformed ``--at``, bad TOML) print one line on stderr and exit
+with code 2; checks that fail exit with 1.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from typing import Optional
+
+import typer
+
+app = typer.Typer(
+    name="usmc",
+    help="Underactuated sliding-mode control: derive, verify, linearise and audit mechanical models.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+MODEL_HELP = "Built-in model name (see `usmc models`) or path to a model TOML file."
+AT_HELP = "Operating point: name=value,... over states (theta, psi_dot) and inputs; others are 0."
+PARAM_HELP = "Parameter overrides: name=value,..."
+JSON_HELP = "Print machine-readable JSON on stdout."
+
+
+def _user_errors(fn):
+    """Turn usmc's typed user errors into one line on stderr and exit code 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from usmc.errors import UsmcError
+
+        try:
+            return fn(*args, **kwargs)
+        except UsmcError as err:
+            typer.echo(f"usmc: error: {err}", err=True)
+            raise typer.Exit(2)
+
+    return wrapper
+
+
+def _load(model: str, param: Optional[str]):
+    from usmc.models import get_model
+    from usmc.models.expr import parse_assignments
+
+    overrides = parse_assignments(param or "", "--param")
+    m = get_model(model)
+    return m.with_parameters(overrides) if overrides else m
+
+
+def _at(text: Optional[str]) -> dict:
+    from usmc.models.expr import parse_assignments
+
+    return parse_assignments(text or "", "--at")
+
+
+def _emit_json(data) -> None:
+    typer.echo(json.dumps(data, indent=2))
+
+
+def _fmt_matrix(rows, width=11) -> str:
+    import numpy as np
+
+    a = np.atleast_2d(np.asarray(rows, dtype=float))
+    return "\n".join("  " + " ".join(f"{v:{width}.5g}" for v in row) for row in a)
+
+
+@app.command("models")
+@_user_errors
+def models_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    """List the built-in models.
+
+    Example: usmc models
+    """
+    from usmc.models import builtin_names, get_model
+
+    rows = []
+    for name in builtin_names():
+        m = get_model(name)
+        coords = ", ".join(m.coordinates) + (f" ({', '.join(m.eliminated)})" if m.eliminated else "")
+        rows.append({"name": name, "coordinates": coords, "inputs": ", ".join(m.inputs), "reference": m.reference})
+    if json_out:
+        _emit_json(rows)
+        return
+    widths = [max(len(r[k]) for r in rows + [dict(name="name", coordinates="coordinates (eliminated)",
+                                                    inputs="inputs", reference="thesis")]) for k in rows[0]]
+    header = ["name", "coordinates (eliminated)", "inputs", "thesis"]
+    typer.echo("  ".join(h.ljust(w) for h, w in zip(header, widths)))
+    for r in rows:
+        typer.echo("  ".join(str(v).ljust(w) for v, w in zip(r.values(), widths)))
+
+
+@app.command("verify")
+@_user_errors
+def verify_cmd(
+    model: str = typer.Argument(..., help=MODEL_HELP),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """Check M, C, G numerically: positive definite M, skew M_dot - 2C, Lagrange's equations,
+    energy conservation, rolling constraints.  Exit code 0 iff every check passes.
+
+    Example: usmc verify segbot --json
+    """
+    from usmc.synth.verify import verify
+
+    report = verify(_load(model, param))
+    if json_out:
+        _emit_json(report.to_dict())
+    else:
+        typer.echo(f"model {report.model}")
+        for c in report.checks:
+            mark = "PASS" if c.passed else "FAIL"
+            rel = ">" if c.name == "mass_matrix_pd" else "<="
+            typer.echo(f"  {mark}  {c.name:<15} {c.value:11.3e}  (must be {rel} {c.tolerance:.1e})  {c.detail}")
+        typer.echo("all checks passed" if report.passed else "some checks FAILED")
+    raise typer.Exit(0 if report.passed else 1)
+
+
+@app.command("dynamics")
+@_user_errors
+def dynamics_cmd(
+    model: str = typer.Argument(..., help=MODEL_HELP),
+    at: Optional[str] = typer.Option(None, "--at", help=AT_HELP + " Inputs default to 0."),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """M, C, G, B, Cd and the accelerations q_ddot at a state.
+
+    Example: usmc dynamics cart-pole --at theta=pi/6,theta_dot=1,F=2
+    """
+    from usmc.synth.evaluate import dynamics_at
+
+    data = dynamics_at(_load(model, param), _at(at))
+    if json_out:
+        _emit_json(data)
+        return
+    typer.echo(f"model {data['model']}   coordinates: {', '.join(data['coordinates'])}")
+    for key in ("M", "C", "G", "B", "Cd"):
+        typer.echo(f"{key} =\n{_fmt_matrix(data[key] if key != 'G' else [[v] for v in data[key]])}")
+    typer.echo("q_ddot =\n" + _fmt_matrix([data["q_ddot"]]))
+
+
+@app.command("linearize")
+@_user_errors
+def linearize_cmd(
+    model: str = typer.Argument(..., help=MODEL_HELP),
+    at: Optional[str] = typer.Option(None, "--at", help=AT_HELP),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """A and B at an operating point (equilibrium or steady motion) and the controllability rank.
+
+    Example: usmc linearize rolling-wheel --at psi_dot=2
+    """
+    from usmc.synth.linearise import linearize
+
+    lin = linearize(_load(model, param), _at(at))
+    if json_out:
+        _emit_json(lin.to_dict())
+        return
+    typer.echo(f"model {lin.model}   state: {', '.join(lin.state)}   inputs: {', '.join(lin.inputs)}")
+    typer.echo("A =\n" + _fmt_matrix(lin.A))
+    typer.echo("B =\n" + _fmt_matrix(lin.B))
+    typer.echo(f"equilibrium residual f(x*, u*) = {_fmt_matrix([lin.equilibrium_residual]).strip()}")
+    typer.echo(f"controllability rank {lin.controllability_rank} of {len(lin.state)} (staircase)")
+    for mode in lin.uncontrollable_modes:
+        typer.echo(f"  uncontrollable mode {mode['eigenvalue']} (x{mode['multiplicity']}): "
+                   f"left eigenvector {mode['left_eigenvector']}")
+
+
+@app.command("audit")
+@_user_errors
+def audit_cmd(
+    model: str = typer.Argument(..., help=MODEL_HELP),
+    at: Optional[str] = typer.Option(None, "--at", help=AT_HELP),
+    depth: int = typer.Option(3, "--depth", min=1, help="Maximum Lie-bracket depth."),
+    full: bool = typer.Option(False, "--full", help="Include the eliminated coordinates (X, Y) in the state."),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """Controllability audit: linear rank and PBH modes, Lie-bracket accessibility rank.
+
+    Example: usmc audit rolling-wheel --at psi_dot=2 --depth 3
+    """
+    from usmc.synth.audit import audit
+
+    result = audit(_load(model, param), _at(at), depth=depth, full=full)
+    data = result.to_dict()
+    if json_out:
+        _emit_json(data)
+        return
+    n = len(data["state"])
+    typer.echo(f"state: {', '.join(data['state'])}")
+    typer.echo(f"linear controllability rank {data['linear_rank']} of {n}")
+    for mode in data["uncontrollable_modes"]:
+        typer.echo(f"  uncontrollable mode {mode['eigenvalue']}: {mode['left_eigenvector']}")
+    typer.echo(f"accessibility rank {data['accessibility_rank']} of {n} (depth <= {data['depth']}), "
+               f"generic rank {data['generic_rank']}")
+    typer.echo(f"spanning brackets: {', '.join(data['brackets'])}")
+    typer.echo(f"verdict: {data['verdict']}")
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
