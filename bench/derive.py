@@ -15,8 +15,9 @@ What is measured, for n = 1..20 and 40 (``--max-n``, ``--quick``):
   (``--sympy-timeout``); after the first timeout larger n are skipped.
 * sympy with the SymEngine backend: the same, with ``USE_SYMENGINE=1`` set in the worker's
   environment before sympy is imported.  Only sympy versions whose physics.mechanics goes
-  through ``sympy.core.backend`` (up to 1.12) honour it; the worker reports which matrix type
-  it got, and the column is left out, with the reason printed, when the backend was not used.
+  through ``sympy.core.backend`` honour it (1.12 does, 1.14 does not); the worker reports which
+  matrix type it got, and the column is left out, with the reason printed, when the backend
+  was not used.
   ``--sympy-python`` runs the sympy workers under another interpreter (e.g. one with
   ``sympy==1.12``, ``symengine`` and ``numpy``).
 
@@ -95,12 +96,11 @@ def sympy_worker(n: int, sample: str | None) -> None:
     lm, q, params = sympy_chain(n)
     start = time.perf_counter()
     lm.form_lagranges_equations()
-    mass, forcing = lm.mass_matrix_full, lm.forcing_full
+    mass, _ = lm.mass_matrix_full, lm.forcing_full  # both are part of the timed work
     seconds = time.perf_counter() - start
     out = dict(
         seconds=seconds,
         backend=type(mass).__module__.split(".")[0],
-        size=[mass.shape[0], forcing.shape[0]],
         sympy=sympy.__version__,
         symengine=symengine_version,
     )
@@ -149,7 +149,7 @@ def sympy_series(python: str, ns: list[int], timeout: float, symengine: bool) ->
                 "symengine is not installed for the sympy interpreter"
                 if res["symengine"] is None
                 else f"sympy {res['sympy']} ignores USE_SYMENGINE (its physics.mechanics does not use "
-                f"sympy.core.backend; sympy<=1.12 does), matrices came back as {res['backend']}"
+                f"sympy.core.backend; sympy 1.12's does, see --sympy-python), matrices came back as {res['backend']}"
             )
             return {}, reason
         else:
@@ -176,7 +176,7 @@ def usmc_times(n: int, rng) -> tuple[float, float]:
     return derive, first_eval
 
 
-def check_mass_matrix(python: str, timeout: float, rng) -> str:
+def check_mass_matrix(python: str, timeout: float, rng, symengine: bool) -> str:
     """Compare sympy's and usmc's mass matrices for n = CHECK_N at one random state."""
     import numpy as np
 
@@ -185,12 +185,14 @@ def check_mass_matrix(python: str, timeout: float, rng) -> str:
     model = cart_pendulum_chain(CHECK_N)
     q = rng.uniform(-math.pi, math.pi, CHECK_N + 1)
     p = model.p_vector()
-    res = run_sympy(python, CHECK_N, timeout, False, sample=dict(q=q.tolist(), p=p.tolist()))
+    res = run_sympy(python, CHECK_N, timeout, symengine, sample=dict(q=q.tolist(), p=p.tolist()))
+    label = f"mass-matrix check n={CHECK_N}, {'sympy+SymEngine' if symengine else 'sympy'}"
     if res is None or "error" in res:
-        return f"mass-matrix check n={CHECK_N}: sympy did not finish ({'timeout' if res is None else res['error']})"
+        return f"{label}: did not finish ({'timeout' if res is None else res['error']})"
+    label += f" (sympy {res['sympy']}, symengine {res['symengine']})" if symengine else f" (sympy {res['sympy']})"
     diff = float(np.max(np.abs(np.array(res["M"]) - np.array(model.dynamics.functions["M"](q, p)))))
     verdict = "agree" if diff <= CHECK_TOL else "DISAGREE"
-    return f"mass-matrix check n={CHECK_N}: sympy and usmc {verdict} (max |difference| {diff:.1e})"
+    return f"{label} vs usmc: {verdict} (max |difference| {diff:.1e})"
 
 
 # --------------------------------------------------------------------------- report
@@ -230,8 +232,6 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(0)
 
     print(f"python {sys.version.split()[0]}, casadi {casadi.__version__}; sympy workers: {args.sympy_python}")
-    print(check_mass_matrix(args.sympy_python, timeout, rng))
-
     usmc = {n: usmc_times(n, rng) for n in ns}
     sympy_plain, problem = sympy_series(args.sympy_python, ns, timeout, symengine=False)
     if problem:
@@ -239,6 +239,9 @@ def main(argv=None) -> None:
     sympy_se, se_problem = sympy_series(args.sympy_python, ns, timeout, symengine=True)
     if se_problem:
         print(f"sympy+SymEngine: not measured: {se_problem}")
+    print(check_mass_matrix(args.sympy_python, timeout, rng, symengine=False))
+    if sympy_se:
+        print(check_mass_matrix(args.sympy_python, timeout, rng, symengine=True))
 
     header = ["n", "usmc derive [s]", "usmc 1st eval [s]", "sympy [s]", "sympy/usmc"]
     if sympy_se:
@@ -247,10 +250,10 @@ def main(argv=None) -> None:
     for n in ns:
         derive, first = usmc[n]
         plain = sympy_plain.get(n, "-")
-        row = [str(n), fmt(derive), fmt(first, 6), fmt(plain, 3), ratio(plain, derive)]
+        row = [str(n), fmt(derive), fmt(first, 6), fmt(plain), ratio(plain, derive)]
         if sympy_se:
             se = sympy_se.get(n, "-")
-            row += [fmt(se, 3), ratio(se, derive)]
+            row += [fmt(se), ratio(se, derive)]
         rows.append(row)
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
     print(f"\nsympy timeout {timeout:g} s; usmc best of {REPEATS}, sympy one run\n")
@@ -258,10 +261,12 @@ def main(argv=None) -> None:
     for row in rows:
         print("  ".join(c.rjust(w) for c, w in zip(row, widths)))
 
-    print("\npublished sympy+SymEngine (mass matrix and forcing, no C):")
-    for n, ref in PUBLISHED_SYMENGINE.items():
-        if n in usmc:
-            print(f"  n={n:>2}: {ref:.2f} s; usmc derive {usmc[n][0]:.4f} s, usmc/published = {usmc[n][0] / ref:.3f}")
+    published = [n for n in PUBLISHED_SYMENGINE if n in usmc]
+    if published:
+        print("\npublished sympy+SymEngine (mass matrix and forcing, no C):")
+    for n in published:
+        ref = PUBLISHED_SYMENGINE[n]
+        print(f"  n={n:>2}: {ref:.2f} s; usmc derive {usmc[n][0]:.4f} s, usmc/published = {usmc[n][0] / ref:.3f}")
     if PROTOTYPE_N in usmc:
         r = usmc[PROTOTYPE_N][0] / PROTOTYPE_S
         verdict = "met" if r <= PROTOTYPE_TARGET else "NOT met"

@@ -11,11 +11,12 @@ import json
 import sys
 from typing import Optional
 
+import numpy as np
 import typer
 
 app = typer.Typer(
     name="usmc",
-    help="Underactuated sliding-mode control: derive, verify, linearise and audit mechanical models.",
+    help="Underactuated sliding-mode control: derive, verify, linearise, audit, synthesise and simulate.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -203,6 +204,108 @@ def audit_cmd(
                f"generic rank {data['generic_rank']}")
     typer.echo(f"spanning brackets: {', '.join(data['brackets'])}")
     typer.echo(f"verdict: {data['verdict']}")
+
+
+@app.command("designs")
+@_user_errors
+def designs_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    """List the built-in designs (the thesis's experiments).
+
+    Example: usmc designs
+    """
+    from usmc.synth.design import builtin_designs, load_design
+
+    rows = []
+    for name in builtin_designs():
+        d = load_design(name)
+        rows.append({"name": name, "model": d.model.name, "tracked": ", ".join(d.tracked),
+                     "free": ", ".join(d.free), "gains": "matched" if d.match else "explicit",
+                     "reference": d.thesis})
+    if json_out:
+        _emit_json(rows)
+        return
+    keys = ["name", "model", "tracked", "free", "gains", "reference"]
+    widths = [max(len(k), *(len(r[k]) for r in rows)) for k in keys[:-1]]
+    typer.echo("  ".join(k.ljust(w) for k, w in zip(keys, widths)) + "  thesis")
+    for r in rows:
+        typer.echo("  ".join(r[k].ljust(w) for k, w in zip(keys, widths)) + "  " + r["reference"])
+
+
+DESIGN_HELP = "Built-in design name (see `usmc designs`) or path to a design TOML file."
+
+
+@app.command("synthesize")
+@_user_errors
+def synthesize_cmd(
+    design: str = typer.Argument(..., help=DESIGN_HELP),
+    out: str = typer.Option(..., "--out", help="Output folder for gains.json (written atomically)."),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """Build the USMC law, take or match its gains (LQR + IPOPT), write DIR/gains.json.
+
+    Exit code 3 when a match is inexact and the design does not set accept_best_fit = true.
+
+    Example: usmc synthesize segbot-matched --out build/segbot
+    """
+    from usmc.synth.design import load_design
+    from usmc.synth.synthesize import synthesize
+    from usmc.writing import write_folder
+
+    d = load_design(design)
+    result = synthesize(d)
+    data = result.gains_json()
+    write_folder(out, {"gains.json": json.dumps(data, indent=2) + "\n"})
+    for warning in result.warnings:
+        typer.echo(f"usmc: warning: {warning}", err=True)
+    if json_out:
+        _emit_json(data)
+    else:
+        typer.echo(f"design {d.name}: model {data['model']}, tracked {', '.join(data['tracked'])}, "
+                   f"free {', '.join(data['free'])} ({', '.join(f'{k} at {v} level' for k, v in data['underactuation']['levels'].items())})")
+        typer.echo(f"  solved: {'; '.join(data['underactuation']['rows'])}")
+        typer.echo(f"  Lambda = {np.round(data['Lambda'], 6).tolist()}")
+        typer.echo("  Kd =\n" + _fmt_matrix(data["Kd"]))
+        typer.echo(f"  eig sym(Kd) = {np.round(data['sym_Kd_eigenvalues'], 6).tolist()}")
+        typer.echo("  K_linearized =\n" + _fmt_matrix(data["K_linearized"]))
+        if data["K_lqr"] is not None:
+            typer.echo("  K_lqr =\n" + _fmt_matrix(data["K_lqr"]))
+            typer.echo(f"  residual {data['residual']:.3e} on {', '.join(data['columns'])}: "
+                       f"{'exact' if data['exact'] else 'NOT exact (best fit)'}")
+        typer.echo(f"wrote {out}/gains.json")
+    if data["exact"] is False and not d.match.accept_best_fit:
+        typer.echo("usmc: error: the gain match is not exact; set accept_best_fit = true in [match] to accept it",
+                   err=True)
+        raise typer.Exit(3)
+
+
+@app.command("simulate")
+@_user_errors
+def simulate_cmd(
+    design: str = typer.Argument(..., help=DESIGN_HELP),
+    controller: str = typer.Option("usmc", "--controller",
+                                   help="usmc | linear | pfl-collocated | pfl-noncollocated | adaptive"),
+    t_end: Optional[float] = typer.Option(None, "--t-end", help="Simulated time in s (default: the design's)."),
+    initial: Optional[str] = typer.Option(None, "--initial", help="Initial state overrides: name=value,..."),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """Simulate the closed loop and print the verdict and metrics.
+
+    Example: usmc simulate segbot-holonomic --controller linear --json
+    """
+    from usmc.models.expr import parse_assignments
+    from usmc.synth.design import load_design
+    from usmc.synth.simulate import simulate
+
+    res = simulate(load_design(design), controller, t_end=t_end,
+                   initial=parse_assignments(initial or "", "--initial"))
+    data = res.to_dict()
+    if json_out:
+        _emit_json(data)
+        return
+    tail = f" at t = {data['t_diverged']:.3f} s ({data['reason']})" if data["verdict"] != "ok" else ""
+    typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}")
+    for key, value in data["metrics"].items():
+        typer.echo(f"  {key}: {value}")
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -55,6 +55,7 @@ class AdaptiveSpec:
     gamma: tuple
     lower: tuple | None = None
     upper: tuple | None = None
+    sign: float = -1.0  # -1: the Lyapunov sign of eq 42; +1: "reversed"
 
 
 @dataclass(frozen=True)
@@ -238,7 +239,10 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
             fail("adaptive.gamma", "must be positive")
         lower = tuple(_floats(a["lower"], "adaptive.lower", fail, len(params))) if "lower" in a else None
         upper = tuple(_floats(a["upper"], "adaptive.upper", fail, len(params))) if "upper" in a else None
-        adaptive = AdaptiveSpec(params, tuple(gamma), lower, upper)
+        sign = a.get("sign", "lyapunov")
+        if sign not in ("lyapunov", "reversed"):
+            fail("adaptive.sign", f"must be 'lyapunov' or 'reversed', got {sign!r}")
+        adaptive = AdaptiveSpec(params, tuple(gamma), lower, upper, -1.0 if sign == "lyapunov" else 1.0)
 
     reference = data.get("reference", {})
     if not isinstance(reference, dict):

@@ -103,7 +103,7 @@ def build_design_law(design):
     return build_law(
         ctrl, design.tracked, design.free, design.free_reference, design.free_value, design.free_acceleration,
         adaptive=a.parameters if a else (), gamma=a.gamma if a else (),
-        lower=a.lower if a else None, upper=a.upper if a else None,
+        lower=a.lower if a else None, upper=a.upper if a else None, adaptive_sign=a.sign if a else -1.0,
     )
 
 
@@ -136,7 +136,11 @@ def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
                             "V_dot = -s^T Kd s is not guaranteed negative")
     k = pack_gains(Lambda, Kd)
     K_lin = np.array(linearized_gain_function(law, x0, z0, p, columns)(k))
-    closed = {"usmc": np.linalg.eigvals(lin.A - lin.B @ K_lin)}
+    if np.all(np.isfinite(K_lin)):
+        closed = {"usmc": np.linalg.eigvals(lin.A - lin.B @ K_lin)}
+    else:
+        closed = {"usmc": []}
+        warnings.append("the law is singular at the operating point: its linearisation is not finite")
     if K_target is not None:
         closed["lqr"] = np.linalg.eigvals(lin.A - lin.B @ K_target)
         cols = [ctrl.state.index(c) for c in columns]

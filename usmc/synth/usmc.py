@@ -22,8 +22,11 @@ theta_d = 0) or ``integrated`` (q_F_d, q_F_d_dot integrated from the solved acce
 Adaptive term (thesis eq 38-43): with a the estimated parameters and ã = â - a,
 V = 1/2 s^T M s + 1/2 ã^T Γ ã and tau = M̂ q_r_ddot + Ĉ q_r_dot + Ĝ - Kd s give
 V_dot = s^T Y ã - s^T Kd s + ã^T Γ â_dot with Y = d(M q_r_ddot + C q_r_dot + G)/da (q_r_dot,
-q_r_ddot held fixed), so â_dot = -Γ^-1 Y^T s makes V_dot = -s^T Kd s.  This is eq 42's sign;
-:data:`ADAPTIVE_SIGN` records the sign used and ``tests/test_adaptive.py`` what simulation shows.
+q_r_ddot held fixed), so â_dot = -Γ^-1 Y^T s makes V_dot = -s^T Kd s.  This is eq 42's sign
+(:data:`LYAPUNOV_SIGN`).  The argument needs q_r_ddot = d/dt q_r_dot; a ``constant`` free
+reference breaks it (theta_d_dot = 0 while the solved theta_d_ddot is not 0), and simulation
+of the cart-pole (``tests/test_adaptive.py``) finds eq 42's sign unstable there and the
+reversed sign bounded, so the sign is a design choice (``[adaptive] sign``).
 """
 
 from __future__ import annotations
@@ -36,8 +39,8 @@ import numpy as np
 from usmc.synth.design import DesignError
 from usmc.synth.trajectory import ORDER
 
-#: Sign s_a of the adaptation law â_dot = s_a Γ^-1 Y^T s derived from the Lyapunov function.
-ADAPTIVE_SIGN = -1.0
+#: Sign s_a of the adaptation law â_dot = s_a Γ^-1 Y^T s derived from the Lyapunov function (eq 42).
+LYAPUNOV_SIGN = -1.0
 
 
 @dataclass(frozen=True)
@@ -170,7 +173,8 @@ def _nonzero_at_samples(expr: ca.SX, inputs: list, sizes: list, p_index: int, p0
 
 
 def build_law(model, tracked, free, free_reference="constant", free_value=None, free_acceleration="zero",
-              adaptive: tuple = (), gamma: tuple = (), lower=None, upper=None, p0=None) -> Law:
+              adaptive: tuple = (), gamma: tuple = (), lower=None, upper=None, adaptive_sign: float = LYAPUNOV_SIGN,
+              p0=None) -> Law:
     """Build the USMC law for a model (see module docstring).
 
     Parameters
@@ -183,6 +187,8 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
     free_acceleration : "zero" | "exact"
         Desired acceleration of velocity-level free coordinates.
     adaptive, gamma, lower, upper : adaptive parameter names, gains Γ (diagonal) and bounds.
+    adaptive_sign : float
+        s_a in â_dot = s_a Γ^-1 Y^T s; -1 is the Lyapunov (eq 42) sign.
     p0 : array, optional
         Parameter values used to decide structure (solve level, null space); defaults.
 
@@ -224,7 +230,11 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
     # --- structure: which free coordinates appear at acceleration / velocity level
     qdes, vdes, ades = desired(Fp, Fv, Fa)
     _, _, _, tau_sym = law_terms(d.M, d.C, d.G, d.Cd, qdes, vdes, ades)
-    nt = ca.mtimes(N.T, tau_sym)
+    # Probe with a diagonal Kd: a free coordinate reached only through off-diagonal gains
+    # (a decoupled system) would make the solve a property of the tuning, not of the plant.
+    off = [n + i * n + j for i in range(n) for j in range(n) if i != j]
+    nt = ca.substitute(ca.mtimes(N.T, tau_sym), ca.vertcat(*[k[i] for i in off]), ca.SX.zeros(len(off))) \
+        if off else ca.mtimes(N.T, tau_sym)
     probe_in = [q, qd, r, k, Fp, Fv, Fa, p]
     sizes = [n, n, ORDER * m, n + n * n, n - m, n - m, n - m, p.shape[0]]
     levels = {}
@@ -339,7 +349,7 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
         regressor = ca.Function("Y", [q, qd, qrd_s, qrdd_s, p], [Y], ["q", "q_dot", "qr_dot", "qr_ddot", "p"], ["Y"])
         Yv = sub_p(ca.substitute(Y, ca.vertcat(qrd_s, qrdd_s), ca.vertcat(qr_dot_f, qr_ddot_f)))
         gam = np.asarray(gamma, float)
-        adot = ADAPTIVE_SIGN * ca.mtimes(Yv.T, sv) / gam
+        adot = adaptive_sign * ca.mtimes(Yv.T, sv) / gam
         for j in range(len(adaptive)):
             rate = adot[j]
             if lower is not None:
