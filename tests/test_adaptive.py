@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from usmc.models import get_model
-from usmc.synth.design import DesignError, load_design
+from usmc.synth.design import DesignError, design_from_dict, load_design
 from usmc.synth.simulate import simulate
 from usmc.synth.usmc import build_law
 
@@ -102,7 +102,13 @@ def test_holonomic_segbot_usmc_survives_70_degrees_linear_does_not():
 def test_exact_free_acceleration_keeps_v_decreasing():
     """Rolling wheel, theta at velocity level (eq 86): theta_d_ddot = 0 (the thesis) lets V rise
     (Figure 26); the exact AD derivative keeps V_dot = -s^T Kd s <= 0 until the run ends."""
-    design = load_design("rolling-wheel")
+    design = design_from_dict({
+        "model": "rolling-wheel",
+        "control": {"tracked": ["psi", "phi"], "free": ["theta"], "free_reference": "integrated"},
+        "gains": {"Lambda": [1.0, 10.0, 1.0], "Kd": [[10, -1, -1], [-1, 10, -1], [-1, -1, 10]]},  # Table 6
+        "reference": {"psi": "2*t", "phi": "0.5*t"},  # a steady circle, 2 m radius at 1 m/s
+        "simulation": {"t_end": 5.0, "initial": {"psi_dot": 2.0, "phi_dot": 0.5}},
+    }, "circle.toml")
     init = {"psi_dot": 1.0, "phi_dot": 0.0}
     zero = simulate(replace(design, free_acceleration="zero"), "usmc", initial=init, t_end=5)
     exact = simulate(replace(design, free_acceleration="exact"), "usmc", initial=init, t_end=5)

@@ -26,7 +26,7 @@ class DesignError(UsmcError):
 
 
 _TOP = {"model", "description", "thesis", "parameters", "control", "adaptive", "gains", "match",
-        "reference", "navigation", "simulation"}
+        "reference", "navigation", "simulation", "actuator"}
 _CONTROL = {"tracked", "free", "free_reference", "free_value", "free_acceleration", "parameters"}
 _MATCH = {"at", "Q", "R", "bryson", "K", "columns", "accept_best_fit", "starts"}
 FREE_REFERENCES = ("constant", "integrated")
@@ -103,6 +103,7 @@ class Design:
     reference: dict
     navigation: dict | None
     simulation: dict = field(default_factory=dict)
+    actuator: dict | None = None
     description: str = ""
     thesis: str = ""
 
@@ -250,6 +251,15 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
     for key in reference:
         if key not in tracked:
             fail(f"reference.{key}", f"is not a tracked coordinate ({', '.join(tracked)})")
+    navigation = data.get("navigation")
+    if navigation is not None:
+        from usmc.synth.navigation import NavigationSpec  # validates the table
+
+        if not isinstance(navigation, dict):
+            fail("navigation", "must be a table")
+        NavigationSpec.from_table(navigation, f"{label}: navigation")
+        if len(model.eliminated) != 2:
+            fail("navigation", f"model {model.name!r} has no planar position (X, Y) to navigate")
     simulation = data.get("simulation", {})
     if "initial" in simulation:
         for key in simulation["initial"]:
@@ -259,7 +269,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         name=name, source=label, model=model, control_parameters=control_params, tracked=tracked, free=free,
         free_reference=free_reference, free_value=free_value, free_acceleration=free_acc,
         Lambda=Lambda, Kd=Kd, match=match, adaptive=adaptive, reference=dict(reference),
-        navigation=data.get("navigation"), simulation=dict(simulation),
+        navigation=navigation, simulation=dict(simulation), actuator=data.get("actuator"),
         description=str(data.get("description", "")), thesis=str(data.get("thesis", "")),
     )
 

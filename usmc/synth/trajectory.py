@@ -51,3 +51,58 @@ def reference_function(coordinates: Sequence[str], expressions: Mapping[str, str
         rows.append(derivatives(e))
     r = ca.vertcat(*[rows[i][k] for k in range(ORDER) for i in range(len(coordinates))])
     return ca.Function("ref", [T], [r], ["t"], ["r"])
+
+
+#: Planar paths (SPEC section 8): name -> (X(t), Y(t)) builder with size r [m] and rate omega [rad/s].
+def _figure8_eq87(t, r, w):
+    """Eq 87 without its sign logic: X = r sin(wt), Y = r sin cos sqrt(2 / (1 + 2 sin^2 + sqrt(1 + 8 sin^2))).
+
+    Eq 87's Y = +-1/2 sqrt(-4x^2 - 2r^2 + 2 sqrt(8 r^2 x^2 + r^4)) equals this smooth branch:
+    with s = sin(wt), -4s^2 - 2 + 2A = 8 s^2 (1 - s^2) / (A + 1 + 2 s^2), A = sqrt(1 + 8 s^2).
+    """
+    s, c = ca.sin(w * t), ca.cos(w * t)
+    return r * s, r * s * c * ca.sqrt(2 / (1 + 2 * s**2 + ca.sqrt(1 + 8 * s**2)))
+
+
+def _lemniscate_eq124(t, r, w):
+    """Eq 124: X = r cos(wt) / (1 + sin^2(wt)), Y = r cos(wt) sin(wt) / (1 + sin^2(wt))."""
+    s, c = ca.sin(w * t), ca.cos(w * t)
+    return r * c / (1 + s**2), r * c * s / (1 + s**2)
+
+
+def _circle(t, r, w):
+    """Circle of radius r through the origin's right, counter-clockwise at rate w."""
+    return r * ca.sin(w * t), r * (1 - ca.cos(w * t))
+
+
+PATHS = {"figure8": _figure8_eq87, "lemniscate": _lemniscate_eq124, "circle": _circle}
+
+
+def planar_path_function(kind: str, r: float, omega: float, x_expr: str | None = None,
+                         y_expr: str | None = None) -> ca.Function:
+    """``path(t) -> (X_d, Y_d, v_d, phi_d_dot, v_d_dot, phi_d_ddot, heading)`` by AD.
+
+    v_d = |p_dot| (forward motion), phi_d_dot = (X_dot Y_ddot - Y_dot X_ddot) / v_d^2, and the
+    heading atan2(Y_dot, X_dot) (wrapped; its continuous version is integrated from
+    phi_d_dot as a controller state, so no sign logic is needed).  ``kind = "expr"`` takes
+    user expressions of t for X and Y.
+    """
+    from usmc.models.expr import parse_expression
+
+    if kind == "expr":
+        try:
+            X = parse_expression(x_expr, {"t": T})
+            Y = parse_expression(y_expr, {"t": T})
+        except ExpressionError as err:
+            raise DesignError(f"navigation path: position {err.position}: {err.message}") from None
+    elif kind in PATHS:
+        X, Y = PATHS[kind](T, r, omega)
+    else:
+        raise DesignError(f"unknown path {kind!r} (choose from {', '.join(PATHS)}, expr)")
+    Xd, Yd = derivatives(X, order=4), derivatives(Y, order=4)
+    speed2 = Xd[1] ** 2 + Yd[1] ** 2
+    v = ca.sqrt(speed2)
+    w = (Xd[1] * Yd[2] - Yd[1] * Xd[2]) / speed2
+    out = [X, Y, v, w, ca.jacobian(v, T), ca.jacobian(w, T), ca.atan2(Yd[1], Xd[1])]
+    return ca.Function("path", [T], out, ["t"], ["X_d", "Y_d", "v_d", "phi_d_dot", "v_d_dot", "phi_d_ddot",
+                                                 "heading"])
