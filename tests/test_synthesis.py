@@ -138,7 +138,7 @@ def test_tau_lies_in_range_of_B_along_samples(name, rng):
     worst = 0.0
     for _ in range(50):
         x = np.r_[rng.uniform(-0.8, 0.8, n), rng.uniform(-2, 2, n)]
-        r = rng.uniform(-1, 1, 4 * m)
+        r = rng.uniform(-1, 1, law.nr)
         z = law.initial_state(x, res.p) + rng.uniform(-0.1, 0.1, law.nz)
         tau = np.array(law.function(x, r, z, res.k, res.p)[1]).ravel()
         if not np.all(np.isfinite(tau)):

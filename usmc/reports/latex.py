@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import sympy as sp
 from sympy.printing.latex import LatexPrinter
@@ -166,7 +166,6 @@ class Expression:
     text: str = ""
     status: str = "unchanged"
     size: int = 1
-    notes: tuple = field(default=())
 
     @property
     def is_zero(self) -> bool:
@@ -177,17 +176,33 @@ class Expression:
         return self.omitted == 0 and bool(self.latex)
 
 
-def _signed_terms(terms, names) -> list[str]:
+_SIMPLE = re.compile(r"[A-Za-z0-9_{}^ +\-.,]*")
+
+
+def _checked(tex: str, fallback, trusted: bool) -> str:
+    if trusted or _SIMPLE.fullmatch(tex):
+        return tex
+    return mathtext_safe(tex, sp.sstr(fallback))
+
+
+def _signed_terms(terms, names, trusted: bool) -> list[str]:
     out = []
     for k, term in enumerate(terms):
         neg = term.could_extract_minus_sign()
-        body = to_latex(-term if neg else term, names)
-        tex = mathtext_safe(body, sp.sstr(-term if neg else term))
+        body = -term if neg else term
+        tex = _checked(to_latex(body, names), body, trusted)
         if k == 0:
             out.append(f"-{tex}" if neg else tex)
         else:
             out.append(f"- {tex}" if neg else f"+ {tex}")
     return out
+
+
+def ordered_terms(expr: sp.Expr) -> list[sp.Expr]:
+    """Terms of a sum in the order sympy's LaTeX printer writes them."""
+    if not isinstance(expr, sp.Add):
+        return [expr]
+    return list(_Printer()._as_ordered_terms(expr))
 
 
 def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "unchanged",
@@ -197,7 +212,8 @@ def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "un
     A sum is split into its terms; a product with one sum factor, ``c * (a + b)``, into the
     prefix ``c (``, the terms of the sum and the suffix ``)``.  At most :data:`MAX_TERMS` terms
     are kept; a single term longer than :data:`MAX_ATOM_CHARS` characters of LaTeX is replaced
-    by a placeholder naming its size.
+    by a placeholder naming its size.  The whole string is checked with mathtext's parser; when
+    it fails, each piece is checked and repaired (:func:`mathtext_safe`).
 
     Parameters
     ----------
@@ -215,32 +231,31 @@ def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "un
     if len(text) > 2000:
         text = text[:1997] + "..."
     prefix = suffix = ""
-    body = expr
+    body, rest = expr, None
     if isinstance(expr, sp.Mul):
         sums = [f for f in expr.args if isinstance(f, sp.Add)]
         if len(sums) == 1:
             body = sums[0]
             rest = sp.Mul(*[f for f in expr.args if f is not body])
-            num, den = sp.fraction(rest)
-            if rest == -1:
-                prefix = "-("
-            elif den == 1:
-                prefix = mathtext_safe(to_latex(rest, names), sp.sstr(rest)) + r"\,("
-            else:
-                prefix = mathtext_safe(to_latex(rest, names), sp.sstr(rest)) + r"\,("
-            suffix = ")"
-    terms = list(sp.Add.make_args(body)) if isinstance(body, sp.Add) else [body]
+    terms = ordered_terms(body) if isinstance(body, sp.Add) else [expr]
     if not isinstance(body, sp.Add):
-        prefix = suffix = ""
-        terms = [expr]
+        rest = None
     omitted = max(0, len(terms) - MAX_TERMS)
     kept = terms[:MAX_TERMS]
-    pieces = _signed_terms(kept, names)
-    pieces = [p if len(p) <= MAX_ATOM_CHARS else _placeholder(kept[k]) for k, p in enumerate(pieces)]
-    if omitted == 0 and all(len(p) <= MAX_ATOM_CHARS for p in pieces) and size < 4000:
+    whole = ""
+    if omitted == 0 and size < 4000:
         whole = to_latex(expr, names)
-        whole = mathtext_safe(whole, text) if len(whole) <= 4 * MAX_ATOM_CHARS else ""
-    else:
+        if len(whole) > 4 * MAX_ATOM_CHARS:
+            whole = ""
+        elif not (_SIMPLE.fullmatch(whole) or renders(whole)):
+            whole = mathtext_safe(whole, text)
+    trusted = bool(whole) and bool(_SIMPLE.fullmatch(whole) or renders(whole))
+    if rest is not None:
+        prefix = "-(" if rest == -1 else _checked(to_latex(rest, names), rest, trusted) + r"\,("
+        suffix = ")"
+    pieces = _signed_terms(kept, names, trusted)
+    pieces = [p if len(p) <= MAX_ATOM_CHARS else _placeholder(kept[k]) for k, p in enumerate(pieces)]
+    if any(len(p) > MAX_ATOM_CHARS for p in pieces):
         whole = ""
     return Expression(latex=whole, terms=tuple(pieces), prefix=prefix, suffix=suffix, omitted=omitted,
                       text=text, status=status, size=size)

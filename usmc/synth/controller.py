@@ -163,6 +163,11 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
         r = ca.vertcat(*pos, vel, acc, ca.SX.zeros(m))
     else:
         r = reference_function(design.tracked, design.reference)(t)
+    r_free = ca.SX(0, 1)
+    if law.free_reference == "trajectory":
+        rf = reference_function(design.free, design.reference)(t)
+        r_free = rf[: 2 * (n - m)]
+        r = ca.vertcat(r, r_free)
     z_law = ca.SX.sym("z", law_nz)
     z = ca.vertcat(z_law, *extra_z) if extra_z else z_law
     qdes = [ca.SX(design.free_value.get(c, 0.0)) for c in model.coordinates]
@@ -170,6 +175,10 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
     ades = [ca.SX(0)] * n
     for j, i in enumerate(iT):
         qdes[i], vdes[i], ades[i] = r[j], r[m + j], r[2 * m + j]
+    if r_free.shape[0]:
+        for j, c in enumerate(design.free):
+            i = model.coordinates.index(c)
+            qdes[i], vdes[i] = r_free[j], r_free[(n - m) + j]
     qdes, vdes, ades = ca.vertcat(*qdes), ca.vertcat(*vdes), ca.vertcat(*ades)
     V = den = ca.SX(np.nan)
     if kind in ("usmc", "adaptive"):
@@ -178,7 +187,8 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
             if name.startswith("qd:"):
                 qdes[model.coordinates.index(name[3:])] = z_law[j]
     elif kind == "linear":
-        u = -ca.mtimes(ca.DM(syn.K_linearized), x - ca.vertcat(qdes, vdes))
+        K = design.linear_K if design.linear_K is not None else syn.K_linearized
+        u = -ca.mtimes(ca.DM(K), x - ca.vertcat(qdes, vdes))
         zdot_law = ca.SX(0, 1)
     else:
         pfl = pfl_expression(model, "collocated" if kind == "pfl-collocated" else "noncollocated",

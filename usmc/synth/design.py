@@ -26,10 +26,10 @@ class DesignError(UsmcError):
 
 
 _TOP = {"model", "description", "thesis", "parameters", "control", "adaptive", "gains", "match",
-        "reference", "navigation", "simulation", "actuator"}
+        "reference", "navigation", "simulation", "actuator", "baselines"}
 _CONTROL = {"tracked", "free", "free_reference", "free_value", "free_acceleration", "parameters"}
 _MATCH = {"at", "Q", "R", "bryson", "K", "columns", "accept_best_fit", "starts"}
-FREE_REFERENCES = ("constant", "integrated")
+FREE_REFERENCES = ("constant", "integrated", "trajectory")
 FREE_ACCELERATIONS = ("zero", "exact")
 
 
@@ -104,6 +104,7 @@ class Design:
     navigation: dict | None
     simulation: dict = field(default_factory=dict)
     actuator: dict | None = None
+    linear_K: np.ndarray | None = None
     description: str = ""
     thesis: str = ""
 
@@ -249,8 +250,9 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
     if not isinstance(reference, dict):
         fail("reference", "must be a table of coordinate = expression of t")
     for key in reference:
-        if key not in tracked:
-            fail(f"reference.{key}", f"is not a tracked coordinate ({', '.join(tracked)})")
+        if key not in tracked and not (free_reference == "trajectory" and key in free):
+            fail(f"reference.{key}", f"is not a tracked coordinate ({', '.join(tracked)})"
+                                     + (" (free coordinates need free_reference = 'trajectory')" if key in free else ""))
     navigation = data.get("navigation")
     if navigation is not None:
         from usmc.synth.navigation import NavigationSpec  # validates the table
@@ -260,6 +262,15 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         NavigationSpec.from_table(navigation, f"{label}: navigation")
         if len(model.eliminated) != 2:
             fail("navigation", f"model {model.name!r} has no planar position (X, Y) to navigate")
+    linear_K = None
+    if "baselines" in data:
+        b = data["baselines"]
+        if not isinstance(b, dict) or set(b) - {"K"}:
+            fail("baselines", "must be a table with K (the linear baseline's gains, u = -K (x - x_d))")
+        if "K" in b:
+            linear_K = _floats(b["K"], "baselines.K", fail)
+            if linear_K.shape != (model.m, 2 * model.n):
+                fail("baselines.K", f"must be {model.m} x {2 * model.n}, got shape {list(linear_K.shape)}")
     simulation = data.get("simulation", {})
     if "initial" in simulation:
         for key in simulation["initial"]:
@@ -269,7 +280,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         name=name, source=label, model=model, control_parameters=control_params, tracked=tracked, free=free,
         free_reference=free_reference, free_value=free_value, free_acceleration=free_acc,
         Lambda=Lambda, Kd=Kd, match=match, adaptive=adaptive, reference=dict(reference),
-        navigation=navigation, simulation=dict(simulation), actuator=data.get("actuator"),
+        navigation=navigation, simulation=dict(simulation), actuator=data.get("actuator"), linear_K=linear_K,
         description=str(data.get("description", "")), thesis=str(data.get("thesis", "")),
     )
 

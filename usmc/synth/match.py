@@ -115,6 +115,10 @@ def linearized_gain_function(law, x0, z0, p, columns) -> ca.Function:
                 r.append(base + (dx[n + i] if name not in columns else 0))
             else:
                 r.append(ca.SX(0))
+    if law.free_reference == "trajectory":
+        # The free coordinates' references are held at the operating point.
+        r += [ca.SX(x0[model.coordinates.index(c)]) for c in law.free]
+        r += [ca.SX(x0[n + model.coordinates.index(c)]) for c in law.free]
     u = law.function(X, ca.vertcat(*r), z0, k, p)[0]
     K = -ca.jacobian(u, X)
     K0 = ca.substitute(K, X, ca.DM(x0))

@@ -72,10 +72,37 @@ class SimulationResult:
     t_diverged: float | None
     reason: str = ""
     metrics: dict = field(default_factory=dict)
+    eliminated: list = field(default_factory=list)
+    inputs: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return {"design": self.design, "controller": self.controller, "verdict": self.verdict,
                 "t_diverged": self.t_diverged, "reason": self.reason, "metrics": self.metrics}
+
+    def to_csv(self) -> str:
+        """The time series as CSV text (one row per sample, named columns)."""
+        cols = {"t": self.t}
+        for j, name in enumerate(self.state):
+            cols[name] = self.x[:, j]
+        for j, name in enumerate(self.eliminated):
+            cols[name] = self.qe[:, j]
+        for j, name in enumerate(self.z_names):
+            cols[name] = self.z[:, j]
+        for j, name in enumerate(self.inputs):
+            cols[name] = self.u[:, j]
+        for j in range(self.duty.shape[1]):
+            cols[f"duty_{self.inputs[j]}"] = self.duty[:, j]
+        cols["V"] = self.V
+        n = self.desired.shape[1]
+        for j, name in enumerate(self.state[:n]):
+            cols[f"{name}_d"] = self.desired[:, j]
+        for j in range(self.path.shape[1]):
+            cols[("X_d", "Y_d")[j] if j < 2 else f"path{j}"] = self.path[:, j]
+        names = list(cols)
+        rows = [",".join(names)]
+        data = np.column_stack([cols[k] for k in names])
+        rows += [",".join(f"{v:.10g}" for v in row) for row in data]
+        return "\n".join(rows) + "\n"
 
     def position_error(self) -> np.ndarray:
         """|(X, Y) - (X_d, Y_d)| over time (planar designs)."""
@@ -330,14 +357,45 @@ def simulate(design, controller: str = "usmc", t_end: float | None = None, initi
         z=W[:, 2 * n + ne:], u=np.array(us), duty=np.array(Ds) if act is not None else np.zeros((len(T), 0)),
         V=np.array(Vs), desired=np.array(qs), path=np.array(ps).reshape(len(T), -1), z_names=ctrl.z_names,
         state=model.state, verdict=verdict, t_diverged=t_div, reason=reason,
+        eliminated=list(model.eliminated), inputs=list(model.inputs),
     )
     extra = {}
     if sampled:
-        K = syn.K_linearized if controller != "pfl-collocated" else None
-        if K is not None and np.all(np.isfinite(K)):
+        K = design.linear_K if controller == "linear" and design.linear_K is not None else syn.K_linearized
+        if controller in ("usmc", "adaptive", "linear") and np.all(np.isfinite(K)):
             extra["spectral_radius"] = spectral_radius(syn.A, syn.B, K, dt)
         extra["rate"] = float(rate)
+    if "angle_path" in sim:
+        extra.update(angle_path_metrics(result, model, **sim["angle_path"]))
     return replace(result, metrics={**metrics(result, model, design, window), **extra})
+
+
+def angle_path_metrics(res: SimulationResult, model, coordinate: str, amplitude: float, period: float) -> dict:
+    """Table 14's figures for a sinusoidal angle path, over the whole periods after the first.
+
+    ``phase_lag`` [s]: delay of the response's fundamental (least-squares fit of sin and cos
+    at 2 pi / period) behind the desired one's; ``overshoot`` [rad]: mean over periods of
+    max(q) - amplitude (0 if below); ``mean_angle_error`` [rad]: mean |q - q_d|.
+    """
+    i = model.coordinates.index(coordinate)
+    q, qd, t = res.x[:, i], res.desired[:, i], res.t
+    w = 2 * np.pi / period
+    sel = t >= period - 1e-9
+    if np.count_nonzero(sel) < 4:
+        return {"phase_lag": None, "overshoot": None, "mean_angle_error": None}
+    basis = np.c_[np.sin(w * t[sel]), np.cos(w * t[sel])]
+    phase = lambda y: np.arctan2(*np.linalg.lstsq(basis, y, rcond=None)[0][::-1])
+    lag = (phase(qd[sel]) - phase(q[sel])) / w
+    lag = (lag + period / 2) % period - period / 2
+    overs = []
+    k = 1
+    while (k + 1) * period <= t[-1] + 1e-9:
+        per = (t >= k * period - 1e-9) & (t < (k + 1) * period - 1e-9)
+        if np.any(per):
+            overs.append(max(0.0, float(np.max(q[per])) - amplitude))
+        k += 1
+    return {"phase_lag": float(lag), "overshoot": float(np.mean(overs)) if overs else None,
+            "mean_angle_error": float(np.mean(np.abs(q[sel] - qd[sel])))}
 
 
 def metrics(res: SimulationResult, model, design, window=None) -> dict:

@@ -166,7 +166,7 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
     rng = np.random.default_rng(seed)
     f = law.function
     xs = np.c_[rng.uniform(-1.5, 1.5, (samples, n)), rng.uniform(-3, 3, (samples, n))]
-    r = np.zeros(4 * m)
+    r = np.zeros(law.nr)
     z = np.zeros(law.nz)
     for j, name in enumerate(law.z_names):
         if name.startswith("a:"):

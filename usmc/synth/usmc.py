@@ -17,7 +17,9 @@ a controller state; its desired acceleration is then 0 (the thesis) or the exact
 derivative of the velocity-level solution along the model's dynamics (by AD).
 
 Free-coordinate references: ``constant`` (q_F_d fixed, q_F_d_dot = 0, as the thesis's
-theta_d = 0) or ``integrated`` (q_F_d, q_F_d_dot integrated from the solved acceleration).
+theta_d = 0), ``integrated`` (q_F_d, q_F_d_dot integrated from the solved acceleration), or
+``trajectory`` (q_F_d, q_F_d_dot given as functions of t, e.g. the lean paths of eq 127, and
+only the acceleration solved; they are appended to r).
 
 Adaptive term (thesis eq 38-43): with a the estimated parameters and ã = â - a,
 V = 1/2 s^T M s + 1/2 ã^T Γ ã and tau = M̂ q_r_ddot + Ĉ q_r_dot + Ĝ - Kd s give
@@ -69,7 +71,8 @@ class Law:
     """A built control law.
 
     ``function(x, r, z, k, p) -> (u, tau, z_dot, s, V, den, w)`` where x = (q, q_dot), r the
-    tracked references (4m: q_d, q_d_dot, q_d_ddot, q_d_dddot), z the controller state
+    tracked references (4m: q_d, q_d_dot, q_d_ddot, q_d_dddot; then, for ``trajectory`` free
+    references, the free coordinates' q_d and q_d_dot: ``nr`` entries), z the controller state
     (``z_names``), k the gains (Lambda diagonal then Kd row-major, n + n^2), p the controller's
     parameter vector; u the inputs, tau the generalised forces, s the sliding vector, V = 1/2
     s^T M s, den the solve's denominator, w the solved free desired values.
@@ -85,6 +88,7 @@ class Law:
     function: ca.Function = field(repr=False)
     adaptive: tuple = ()
     regressor: ca.Function | None = field(default=None, repr=False)
+    nr: int = 0
 
     @property
     def nz(self) -> int:
@@ -206,7 +210,10 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
     q, qd, p = s.q, s.q_dot, s.p
     iT = [model.coordinates.index(c) for c in tracked]
     iF = [model.coordinates.index(c) for c in free]
-    r = ca.SX.sym("r", ORDER * m)
+    if free_reference == "trajectory":
+        r = ca.SX.sym("r", ORDER * m + 2 * (n - m))
+    else:
+        r = ca.SX.sym("r", ORDER * m)
     k = ca.SX.sym("k", n + n * n)
     lam, Kd = unpack_gains(k, n)
     Fp, Fv, Fa = ca.SX.sym("Fp", n - m), ca.SX.sym("Fv", n - m), ca.SX.sym("Fa", n - m)
@@ -236,7 +243,7 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
     nt = ca.substitute(ca.mtimes(N.T, tau_sym), ca.vertcat(*[k[i] for i in off]), ca.SX.zeros(len(off))) \
         if off else ca.mtimes(N.T, tau_sym)
     probe_in = [q, qd, r, k, Fp, Fv, Fa, p]
-    sizes = [n, n, ORDER * m, n + n * n, n - m, n - m, n - m, p.shape[0]]
+    sizes = [n, n, r.shape[0], n + n * n, n - m, n - m, n - m, p.shape[0]]
     levels = {}
     for j, c in enumerate(free):
         if _nonzero_at_samples(ca.jacobian(nt, Fa[j]), probe_in, sizes, 7, p0):
@@ -258,6 +265,14 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
     for j, c in enumerate(free):
         const = ca.SX(free_value.get(c, 0.0))
         integrated = free_reference == "integrated"
+        if free_reference == "trajectory":
+            if levels[c] != "acceleration":
+                raise DesignError(f"free_reference = 'trajectory' needs {c!r} at acceleration level")
+            pos.append(r[ORDER * m + j])
+            vel.append(r[ORDER * m + (n - m) + j])
+            acc.append(Fa[j])
+            w.append(Fa[j])
+            continue
         if levels[c] == "acceleration":
             if integrated:
                 zp, zv = ca.SX.sym(f"qd:{c}"), ca.SX.sym(f"qd_dot:{c}")
@@ -363,7 +378,7 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
                      ["x", "r", "z", "k", "p"], ["u", "tau", "z_dot", "s", "V", "den", "w"])
     und = Underactuation(N=N, rows=rows, levels=levels, denominator=den)
     return Law(model, tuple(tracked), tuple(free), free_reference, free_acceleration, z_names, und, fn,
-               tuple(adaptive), regressor)
+               tuple(adaptive), regressor, r.shape[0])
 
 
 def _exact_free_acceleration(model, B, M, C, G, Cd, tau, w, w_sol, y, q, qd, r, z, z_names, m):

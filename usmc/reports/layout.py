@@ -1,0 +1,474 @@
+"""A small flowing page layout on matplotlib figures: headings, paragraphs, tables, math,
+symbolic matrices and plots, stacked top to bottom on A4 portrait pages.
+
+Every block is measured before it is placed (text with the Agg renderer's metrics, mathtext
+with its own parser), so nothing runs off a page: a block that does not fit starts a new
+page, a table too wide for the page is set in a smaller font, a matrix entry too wide for its
+cell is named in the cell and written out below the matrix, broken across lines at its terms,
+and plot axes are shrunk until their labels lie inside the block (:meth:`Document.figure`).
+:func:`overflow` lists anything that still crosses a page edge (used by the tests).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
+from matplotlib.lines import Line2D
+
+A4 = (8.27, 11.69)
+MARGIN_X = 0.75
+MARGIN_TOP = 0.7
+MARGIN_BOTTOM = 0.75
+BODY = 9.0
+SMALL = 7.5
+MIN_FONT = 5.5
+
+_RENDERER = RendererAgg(10, 10, 72)
+_TOKEN = re.compile(r"(?:\$[^$]*\$|[^\s$])+")
+
+
+def _is_math(s: str) -> bool:
+    return s.count("$") >= 2 and s.count("$") % 2 == 0
+
+
+def measure(s: str, size: float, weight: str = "normal", family: str | None = None) -> tuple[float, float, float]:
+    """(width, height, descent) of a string in inches, mathtext if it has ``$...$`` pairs."""
+    if not s:
+        return 0.0, 0.0, 0.0
+    prop = FontProperties(size=size, weight=weight, family=family)
+    w, h, d = _RENDERER.get_text_width_height_descent(s, prop, ismath=_is_math(s))
+    return w / 72.0, h / 72.0, d / 72.0
+
+
+def wrap(text: str, width: float, size: float, weight: str = "normal") -> list[str]:
+    """Greedy line breaking at spaces (never inside ``$...$``) to a width in inches."""
+    lines, current = [], ""
+    for word in _TOKEN.findall(text):
+        trial = f"{current} {word}" if current else word
+        if current and measure(trial, size, weight)[0] > width:
+            lines.append(current)
+            current = word
+        else:
+            current = trial
+    if current:
+        lines.append(current)
+    return lines or [""]
+
+
+@dataclass
+class Column:
+    """Table column: alignment ``"l"``, ``"r"``, ``"c"``; ``wrap`` = max width in inches."""
+
+    header: str
+    align: str = "l"
+    wrap: float | None = None
+
+
+class Document:
+    """Pages of a report, filled top to bottom.
+
+    Parameters
+    ----------
+    footer : str
+        Left part of every page's footer; the page number is added on the right.
+    """
+
+    def __init__(self, footer: str = ""):
+        self.footer = footer
+        self.pages: list[Figure] = []
+        self.y = 0.0
+        self.width = A4[0] - 2 * MARGIN_X
+        self._new_page()
+
+    # ------------------------------------------------------------------ pages
+    def _new_page(self):
+        fig = Figure(figsize=A4, dpi=72)
+        FigureCanvasAgg(fig)
+        self.pages.append(fig)
+        self.y = MARGIN_TOP
+
+    @property
+    def page(self) -> Figure:
+        return self.pages[-1]
+
+    @property
+    def bottom(self) -> float:
+        return A4[1] - MARGIN_BOTTOM
+
+    def room(self) -> float:
+        """Inches left on the current page."""
+        return self.bottom - self.y
+
+    def need(self, height: float):
+        """Start a new page unless ``height`` inches fit on this one."""
+        if self.y + height > self.bottom and self.y > MARGIN_TOP + 1e-9:
+            self._new_page()
+
+    def new_page(self):
+        if self.y > MARGIN_TOP + 1e-9:
+            self._new_page()
+
+    def space(self, inches: float):
+        self.y = min(self.y + inches, self.bottom)
+
+    def _fx(self, x_in: float) -> float:
+        return x_in / A4[0]
+
+    def _fy(self, y_in: float) -> float:
+        return 1.0 - y_in / A4[1]
+
+    def text_at(self, x: float, y: float, s: str, size: float = BODY, **kw):
+        """Place text with its baseline at (x, y) inches from the page's top left."""
+        return self.page.text(self._fx(x), self._fy(y), s, fontsize=size, va="baseline", **kw)
+
+    # ------------------------------------------------------------------ text blocks
+    def heading(self, text: str, level: int = 1):
+        size = {0: 18.0, 1: 13.5, 2: 10.5}[level]
+        _, h, d = measure(text, size, "bold")
+        self.need(h + d + 0.9)  # keep a heading with at least some of what follows
+        self.space({0: 0.0, 1: 0.12, 2: 0.08}[level])
+        self.y += h - d
+        self.text_at(MARGIN_X, self.y, text, size, weight="bold", color="#1a237e" if level < 2 else "black")
+        self.y += d + {0: 0.18, 1: 0.1, 2: 0.06}[level]
+
+    def paragraph(self, text: str, size: float = BODY, indent: float = 0.0, weight: str = "normal",
+                  color: str = "black", gap: float = 0.06):
+        """Wrapped text; ``$...$`` parts are mathtext."""
+        for line in wrap(text, self.width - indent, size, weight):
+            _, h, d = measure(line or "x", size, weight)
+            line_h = max(h, size * 1.25 / 72.0)
+            self.need(line_h)
+            self.y += line_h - d
+            self.text_at(MARGIN_X + indent, self.y, line, size, weight=weight, color=color)
+            self.y += d
+        self.y += gap
+
+    def bullets(self, items, size: float = BODY):
+        for item in items:
+            first = True
+            for line in wrap(item, self.width - 0.25, size):
+                _, h, d = measure(line or "x", size)
+                line_h = max(h, size * 1.25 / 72.0)
+                self.need(line_h)
+                self.y += line_h - d
+                if first:
+                    self.text_at(MARGIN_X + 0.08, self.y, "\u2022", size)
+                    first = False
+                self.text_at(MARGIN_X + 0.25, self.y, line, size)
+                self.y += d
+        self.y += 0.06
+
+    def math(self, lines, size: float = 10.0, indent: float = 0.25, gap: float = 0.08):
+        """Mathtext lines (strings without the dollars), shrunk to fit the width if needed."""
+        for line in lines:
+            s = f"${line}$"
+            fs = size
+            w, h, d = measure(s, fs)
+            if w > self.width - indent:
+                fs = max(MIN_FONT, size * (self.width - indent) / w)
+                w, h, d = measure(s, fs)
+            self.need(h + 0.05)
+            self.y += h - d + 0.03
+            self.text_at(MARGIN_X + indent, self.y, s, fs)
+            self.y += d + 0.03
+        self.y += gap
+
+    # ------------------------------------------------------------------ tables
+    def table(self, columns, rows, size: float = BODY, caption: str = "", row_gap: float = 0.045,
+              highlight=None):
+        """A booktabs-style table; shrinks its font (down to MIN_FONT) to fit the width.
+
+        Parameters
+        ----------
+        columns : sequence of Column or str
+        rows : sequence of sequences of str (``$...$`` for mathtext)
+        highlight : callable (row index, column index, text) -> colour or None
+        """
+        cols = [c if isinstance(c, Column) else Column(c) for c in columns]
+        fs = size
+        while True:
+            widths, cells = self._table_cells(cols, rows, fs)
+            total = sum(widths) + 0.12 * (len(cols) - 1)
+            if total <= self.width or fs <= MIN_FONT:
+                break
+            fs = max(MIN_FONT, fs * min(0.92, self.width / total))
+        pad = 0.12
+        if caption:
+            self.paragraph(caption, SMALL, color="0.25", gap=0.02)
+        line_h = fs * 1.3 / 72.0
+        heights = [max(len(c) for c in row) * line_h + row_gap for row in cells]
+        header_cells, body = cells[0], cells[1:]
+        self.need(heights[0] + sum(heights[1:3]) + 0.1)
+        x0 = MARGIN_X
+        xs = [x0]
+        for w in widths[:-1]:
+            xs.append(xs[-1] + w + pad)
+        table_w = xs[-1] + widths[-1] - x0
+        self._rule(x0, x0 + table_w, self.y, 0.9)
+        self._table_row(cols, header_cells, xs, widths, fs, line_h, "bold", None, -1)
+        self.y += row_gap * 0.5
+        self._rule(x0, x0 + table_w, self.y, 0.5)
+        for k, row in enumerate(body):
+            h = heights[k + 1]
+            if self.y + h > self.bottom:
+                self._rule(x0, x0 + table_w, self.y, 0.9)
+                self._new_page()
+                self._rule(x0, x0 + table_w, self.y, 0.9)
+                self._table_row(cols, header_cells, xs, widths, fs, line_h, "bold", None, -1)
+                self.y += row_gap * 0.5
+                self._rule(x0, x0 + table_w, self.y, 0.5)
+            self._table_row(cols, row, xs, widths, fs, line_h, "normal", highlight, k)
+            self.y += row_gap
+        self._rule(x0, x0 + table_w, self.y, 0.9)
+        self.y += 0.14
+
+    def _table_cells(self, cols, rows, fs):
+        all_rows = [[c.header for c in cols]] + [list(r) for r in rows]
+        cells = []
+        widths = [0.0] * len(cols)
+        for r_i, row in enumerate(all_rows):
+            out = []
+            for j, text in enumerate(row):
+                text = "" if text is None else str(text)
+                weight = "bold" if r_i == 0 else "normal"
+                if cols[j].wrap and not _is_math(text) and measure(text, fs, weight)[0] > cols[j].wrap:
+                    lines = wrap(text, cols[j].wrap, fs, weight)
+                else:
+                    lines = [text]
+                out.append(lines)
+                widths[j] = max(widths[j], *(measure(t, fs, weight)[0] for t in lines))
+            cells.append(out)
+        return widths, cells
+
+    def _table_row(self, cols, cells, xs, widths, fs, line_h, weight, highlight, row_index):
+        top = self.y
+        for j, lines in enumerate(cells):
+            y = top
+            for text in lines:
+                y += line_h
+                align = cols[j].align
+                x = xs[j] + {"l": 0.0, "r": widths[j], "c": widths[j] / 2}[align]
+                ha = {"l": "left", "r": "right", "c": "center"}[align]
+                color = highlight(row_index, j, text) if highlight and row_index >= 0 else None
+                self.text_at(x, y - 0.28 * line_h, text, fs, ha=ha, weight=weight, color=color or "black")
+        self.y = top + max(len(c) for c in cells) * line_h
+
+    def _rule(self, x0, x1, y, width):
+        self.page.add_artist(Line2D([self._fx(x0), self._fx(x1)], [self._fy(y), self._fy(y)],
+                                    linewidth=width, color="black", transform=self.page.transFigure))
+
+    # ------------------------------------------------------------------ symbolic matrices
+    def matrix(self, name_tex: str, entries, size: float = 10.0, symmetric: bool = False):
+        """Typeset a matrix of :class:`usmc.reports.latex.Expression` as a grid of mathtext cells.
+
+        Entries too wide for a cell show their name (``M_{12}``) and are written out below,
+        broken at their terms; an entry equal to one already named (symmetric matrices) shows
+        that name.  Entries with omitted terms end in ``+ ...`` and get a note.
+        """
+        rows, cols = len(entries), len(entries[0])
+        label = f"${name_tex} = $"
+        label_w = measure(label, size)[0] + 0.08
+        avail = self.width - 0.25 - label_w - 0.3
+        max_cell = avail / cols - 0.2
+        fs = size
+        names = {}
+        display = [[None] * cols for _ in range(rows)]
+        long_entries = []
+        first_seen = {}
+        for i in range(rows):
+            for j in range(cols):
+                e = entries[i][j]
+                ref = f"{name_tex}_{{{i + 1}{j + 1}}}" if max(rows, cols) < 10 else f"{name_tex}_{{{i + 1},{j + 1}}}"
+                names[(i, j)] = ref
+                shown = e.latex if e.complete else ""
+                fits = bool(shown) and measure(f"${shown}$", fs)[0] <= max_cell
+                if fits:
+                    display[i][j] = shown
+                elif e.text in first_seen and not e.is_zero:
+                    display[i][j] = names[first_seen[e.text]]
+                else:
+                    display[i][j] = ref
+                    long_entries.append((ref, e))
+                first_seen.setdefault(e.text, (i, j))
+        col_w = [max(measure(f"${display[i][j]}$", fs)[0] for i in range(rows)) for j in range(cols)]
+        row_hd = []
+        for i in range(rows):
+            hs = [measure(f"${display[i][j]}$", fs) for j in range(cols)]
+            asc = max(h - d for _, h, d in hs)
+            desc = max(d for _, _, d in hs)
+            row_hd.append((asc, desc))
+        gap_x, gap_y = 0.22, 0.09
+        total_h = sum(a + d for a, d in row_hd) + gap_y * (rows + 1)
+        self.need(total_h + 0.1)
+        x_label = MARGIN_X + 0.25
+        x_grid = x_label + label_w + 0.08
+        top = self.y + 0.04
+        y = top + gap_y
+        baselines = []
+        for a, d in row_hd:
+            y += a
+            baselines.append(y)
+            y += d + gap_y
+        bottom = y
+        mid = 0.5 * (top + bottom)
+        _, lh, ld = measure(label, size)
+        self.text_at(x_label, mid + (lh - ld) / 2 - ld, label, size)
+        xs = [x_grid + 0.1]
+        for w in col_w[:-1]:
+            xs.append(xs[-1] + w + gap_x)
+        right = xs[-1] + col_w[-1] + 0.1
+        for i in range(rows):
+            for j in range(cols):
+                self.text_at(xs[j] + col_w[j] / 2, baselines[i], f"${display[i][j]}$", fs, ha="center")
+        self._bracket(x_grid, top, bottom, +1)
+        self._bracket(right, top, bottom, -1)
+        self.y = bottom + 0.1
+        if symmetric:
+            self.paragraph(f"${name_tex}$ is symmetric.", SMALL, indent=0.25, color="0.3", gap=0.02)
+        notes = []
+        for ref, e in long_entries:
+            self._long_entry(ref, e, fs)
+            if e.omitted:
+                notes.append(f"${ref}$: {e.omitted} more terms not shown")
+            if e.status in ("too large", "time limit"):
+                notes.append(f"${ref}$: shown unsimplified ({e.status})")
+        for i in range(rows):
+            for j in range(cols):
+                e = entries[i][j]
+                if e.status in ("too large", "time limit") and (names[(i, j)], e) not in long_entries:
+                    notes.append(f"${names[(i, j)]}$: shown unsimplified ({e.status})")
+        if notes:
+            self.paragraph("Note: " + "; ".join(dict.fromkeys(notes)) + ".", SMALL, indent=0.25, color="0.3")
+        self.y += 0.06
+
+    def _bracket(self, x, top, bottom, direction):
+        serif = 0.06 * direction
+        xs = [x + serif, x, x, x + serif]
+        ys = [top, top, bottom, bottom]
+        self.page.add_artist(Line2D([self._fx(v) for v in xs], [self._fy(v) for v in ys], linewidth=0.9,
+                                    color="black", transform=self.page.transFigure))
+
+    def _long_entry(self, ref, e, fs):
+        """``ref = prefix t1 t2 ... suffix`` broken into lines that fit the width."""
+        indent = 0.25
+        lead = f"{ref} = "
+        cont = 0.55
+        width = self.width - indent
+        pieces = list(e.terms) or [e.latex or r"\mathrm{(empty)}"]
+        if e.omitted:
+            pieces.append(r"+ \ldots")
+        lines, current = [], lead + e.prefix
+        for k, p in enumerate(pieces):
+            last = k == len(pieces) - 1
+            trial = f"{current} {p}" + (e.suffix if last else "")
+            avail = width if not lines else width - cont
+            if current.strip() not in (lead.strip(), (lead + e.prefix).strip()) and \
+                    measure(f"${trial}$", fs)[0] > avail:
+                lines.append(current)
+                current = p + (e.suffix if last else "")
+            else:
+                current = trial
+        lines.append(current)
+        for k, line in enumerate(lines):
+            s = f"${line}$"
+            avail = width if k == 0 else width - cont
+            size = fs
+            w, h, d = measure(s, size)
+            if w > avail:
+                size = max(MIN_FONT, fs * avail / w)
+                w, h, d = measure(s, size)
+            self.need(h + 0.06)
+            self.y += h - d + 0.04
+            self.text_at(MARGIN_X + indent + (0 if k == 0 else cont), self.y, s, size)
+            self.y += d + 0.03
+        self.y += 0.04
+
+    # ------------------------------------------------------------------ plots
+    def figure(self, height: float, draw, ncols: int = 1, nrows: int = 1, caption: str = "",
+               hspace: float = 0.12, wspace: float = 0.2):
+        """A block of ``nrows x ncols`` axes, ``draw(axes_list)`` fills them.
+
+        Each axes is then shrunk so that its tight bounding box (tick labels, axis labels,
+        legend) lies inside its cell: nothing is clipped by the page or by a neighbour.
+        """
+        total = height + (0.3 if caption else 0.0)
+        self.need(total)
+        top = self.y
+        cell_w = (self.width - wspace * (ncols - 1)) / ncols
+        cell_h = (height - hspace * (nrows - 1)) / nrows
+        cells, axes = [], []
+        for r in range(nrows):
+            for c in range(ncols):
+                x0 = MARGIN_X + c * (cell_w + wspace)
+                y0 = top + r * (cell_h + hspace)
+                cells.append((x0, y0, cell_w, cell_h))
+                axes.append(self.page.add_axes(self._rect(x0 + 0.6, y0 + 0.1, cell_w - 0.7, cell_h - 0.5)))
+        draw(axes)
+        renderer = self.page.canvas.get_renderer()
+        for ax, cell in zip(axes, cells):
+            if ax.get_visible():
+                fit_axes(ax, cell, renderer)
+        self.y = top + height
+        if caption:
+            self.paragraph(caption, SMALL, color="0.25", gap=0.02)
+        self.y += 0.1
+        return axes
+
+    def _rect(self, x0, y0, w, h):
+        """Figure-fraction rectangle of a box given by its top-left corner in inches."""
+        return [x0 / A4[0], 1.0 - (y0 + h) / A4[1], w / A4[0], h / A4[1]]
+
+    # ------------------------------------------------------------------ finishing
+    def finish(self) -> list[Figure]:
+        """Add footers (``footer    page k / N``) and return the pages."""
+        n = len(self.pages)
+        for k, fig in enumerate(self.pages, 1):
+            y = 1.0 - (A4[1] - 0.45) / A4[1]
+            fig.text(MARGIN_X / A4[0], y, self.footer, fontsize=SMALL, color="0.4", va="baseline")
+            fig.text(1.0 - MARGIN_X / A4[0], y, f"page {k} / {n}", fontsize=SMALL, color="0.4", va="baseline",
+                     ha="right")
+        return self.pages
+
+
+def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 3):
+    """Shrink ``ax`` until its tight bounding box lies inside ``cell`` = (x, y_top, w, h) inches."""
+    fig = ax.figure
+    W, H = fig.get_size_inches()
+    x0, y0, w, h = cell
+    want = np.array([x0 + pad, H - (y0 + h) + pad, x0 + w - pad, H - y0 - pad])  # inches, bottom-up
+    for _ in range(rounds):
+        tb = ax.get_tightbbox(renderer)
+        if tb is None:
+            return
+        tight = np.array([tb.x0, tb.y0, tb.x1, tb.y1]) / fig.dpi
+        pos = ax.get_position()
+        box = np.array([pos.x0 * W, pos.y0 * H, pos.x1 * W, pos.y1 * H])
+        margins = np.array([box[0] - tight[0], box[1] - tight[1], tight[2] - box[2], tight[3] - box[3]])
+        new = np.array([want[0] + margins[0], want[1] + margins[1], want[2] - margins[2], want[3] - margins[3]])
+        if new[2] - new[0] < 0.3 or new[3] - new[1] < 0.3:
+            return
+        if np.allclose(new, box, atol=0.005):
+            return
+        ax.set_position([new[0] / W, new[1] / H, (new[2] - new[0]) / W, (new[3] - new[1]) / H])
+
+
+def overflow(fig, tolerance: float = 1.0) -> list[str]:
+    """Descriptions of the texts and axes of a page that cross its edges (pixels of slack)."""
+    renderer = fig.canvas.get_renderer() if hasattr(fig.canvas, "get_renderer") else FigureCanvasAgg(fig).get_renderer()
+    page = fig.bbox
+    out = []
+    artists = list(fig.texts) + list(fig.axes)
+    for a in artists:
+        bb = a.get_tightbbox(renderer) if hasattr(a, "get_tightbbox") else a.get_window_extent(renderer)
+        if bb is None:
+            continue
+        if bb.x0 < page.x0 - tolerance or bb.y0 < page.y0 - tolerance or bb.x1 > page.x1 + tolerance \
+                or bb.y1 > page.y1 + tolerance:
+            label = a.get_text() if hasattr(a, "get_text") else f"axes {a.get_label() or ''}"
+            out.append(f"{label[:60]!r} at {bb.bounds}")
+    return out

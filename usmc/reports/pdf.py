@@ -1,0 +1,489 @@
+"""The PDF report: pages from :class:`~usmc.reports.data.ReportData`, written atomically.
+
+:func:`render_pages` lays out the report (A4 portrait, :mod:`usmc.reports.layout`):
+
+1. summary: what was synthesised, in three lines, and whether every check passed;
+2. model: coordinates, inputs, rolling constraints, parameters with units, and M, C, G, B
+   (Cd) typeset from the simplified expressions;
+3. verification: every check with value, tolerance and result, and a chart;
+4. linearisation and controllability: A, B, ranks, spanning Lie brackets, verdict;
+5. synthesis: the underactuation solve, Lambda, Kd, eig sym(Kd), K_lqr, K_linearized,
+   residual, closed-loop eigenvalues (table and complex plane);
+6. simulation: tracked and free coordinates against their desired paths, inputs, V(t), the XY
+   path of planar designs, and the comparison of controllers.
+
+:func:`write_pdf` writes the pages with ``PdfPages`` to a temporary file beside the target and
+renames it, so a failure leaves no half-written PDF.  Numbers are formatted by
+:mod:`usmc.reports.formatting` (gains to 4 significant digits) as plain text, so that they can
+be found in the PDF's text.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+from usmc.errors import InputError
+from usmc.reports import figures
+from usmc.reports.formatting import complex_number, number, scientific, seconds
+from usmc.reports.layout import BODY, SMALL, Column, Document
+
+PASS, FAIL = "#2e7d32", "#c62828"
+
+
+# --------------------------------------------------------------------------- helpers
+
+def _tex(data, name: str) -> str:
+    return data.latex_names.get(name, name)
+
+
+def _math_list(data, names) -> str:
+    return ", ".join(f"${_tex(data, n)}$" for n in names)
+
+
+def _unit(data, name: str) -> str:
+    return data.units.get(name, "")
+
+
+def _common_unit(data, names) -> str:
+    units = {_unit(data, n) for n in names}
+    return units.pop() if len(units) == 1 else ""
+
+
+def _matrix_rows(matrix, row_labels, fmt=number):
+    return [[label] + [fmt(v) for v in row] for label, row in zip(row_labels, np.asarray(matrix, float))]
+
+
+def _point_text(data) -> str:
+    point = data.linear.operating_point
+    if not point:
+        return "at rest: every coordinate, rate and input 0"
+    named = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in point.items())
+    return f"at {named} (other states and inputs 0)"
+
+
+def summary_lines(data) -> list[str]:
+    """The three lines of page 1 (what was synthesised) and the verification line.
+
+    Returns
+    -------
+    list of str
+        [what, tracked/free, gains, checks]; plain text with mathtext symbols.
+    """
+    g = data.gains
+    levels = g.get("underactuation", {}).get("levels", {})
+    what = (f"Synthesised: a USMC tracking controller (thesis eq 37) for design '{data.design}' "
+            f"on model '{data.model}' ({data.model_description}).")
+    free = "; ".join(f"${_tex(data, c)}$ solved at {levels.get(c, '?')} level" for c in data.free)
+    track = (f"Tracked: {_math_list(data, data.tracked)}; free: {_math_list(data, data.free)} "
+             f"({data.free_reference} reference; {free})." if data.free else
+             f"Tracked: {_math_list(data, data.tracked)} (fully actuated).")
+    if data.gains_origin == "matched":
+        exact = g.get("exact")
+        how = "exact match" if exact else "best fit, NOT exact"
+        gains = (f"Gains: matched to {data.match_target} by IPOPT on {len(g.get('columns', []))} columns: "
+                 f"{how} (residual {scientific(g.get('residual'))}).")
+    else:
+        eig = g.get("sym_Kd_eigenvalues", [])
+        pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
+        gains = f"Gains: explicit, from the design file (sym(Kd) {pd})."
+    failed = [c.name for c in data.checks if not c.passed]
+    if failed:
+        checks = f"Verification: {len(failed)} of {len(data.checks)} checks FAILED ({', '.join(failed)})."
+    else:
+        checks = f"Verification: all {len(data.checks)} checks passed ({', '.join(c.name for c in data.checks)})."
+    return [what, track, gains, checks]
+
+
+# --------------------------------------------------------------------------- sections
+
+def _title(doc, data):
+    doc.heading(f"USMC report: {data.design}", 0)
+    if data.design_description:
+        doc.paragraph(data.design_description, 10.5, color="0.2")
+    if data.thesis:
+        doc.paragraph(data.thesis, SMALL, color="0.35")
+    doc.space(0.1)
+    lines = summary_lines(data)
+    for line in lines[:3]:
+        doc.paragraph(line, 10.5, gap=0.08)
+    doc.paragraph(lines[3], 10.5, weight="bold", color=PASS if data.all_checks_passed else FAIL, gap=0.2)
+    rows = [["controllability", data.linear.verdict]]
+    if data.simulation is not None:
+        s = data.simulation
+        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
+        rows.append(["simulation (usmc)", f"{verdict}, {number(s.t[-1])} s simulated"])
+    usmc_row = next((r for r in data.comparison if r.controller == "usmc"), None)
+    if usmc_row is not None:
+        for c, v in usmc_row.max_abs.items():
+            rows.append([f"max |{c}| (usmc)", f"{number(v)} {_unit(data, c)}"])
+        for c, v in usmc_row.rms_error.items():
+            rows.append([f"rms error {c} (usmc)", f"{number(v)} {_unit(data, c)}"])
+    for w in data.gains.get("warnings", []):
+        rows.append(["warning", w])
+    doc.table([Column("result"), Column("", wrap=5.0)], rows, caption="Key results")
+    doc.heading("Contents", 2)
+    doc.bullets(["1  Model: coordinates, parameters, M, C, G, B",
+                 "2  Verification of the derived dynamics",
+                 "3  Linearisation and controllability",
+                 "4  Synthesis: underactuation solve, gains, closed-loop eigenvalues",
+                 "5  Simulation and comparison of controllers"])
+    t = data.timings
+    spent = ", ".join(f"{k} {seconds(v)}" for k, v in t.items())
+    doc.paragraph(f"Design source: {data.design_source}. Generated {datetime.date.today().isoformat()} by usmc "
+                  f"{_version()}; time spent: {spent}.", SMALL, color="0.4")
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("usmc")
+    except Exception:  # noqa: BLE001 - not installed: no version to report
+        return "(development)"
+
+
+def _model(doc, data):
+    doc.new_page()
+    doc.heading("1  Model")
+    doc.paragraph(f"Model '{data.model}': {data.model_description}."
+                  + (f" Reference: {data.model_reference}." if data.model_reference else ""))
+    doc.math([f"q = ({', '.join(_tex(data, c) for c in data.coordinates)}),\\quad "
+              f"u = ({', '.join(_tex(data, u) for u in data.inputs)})"])
+    units = ", ".join(f"{c} in {_unit(data, c)}" for c in data.coordinates)
+    iunits = ", ".join(f"{u} in {_unit(data, u)}" for u in data.inputs)
+    doc.paragraph(f"Coordinates: {units}; inputs: {iunits}.", SMALL, color="0.3")
+    if data.definitions:
+        doc.paragraph("Holonomic substitutions (expanded everywhere; written back as their symbol below):")
+        doc.math([f"{eq.lhs} = {eq.rhs.latex or eq.rhs.text}" for eq in data.definitions])
+    if data.eliminated:
+        doc.paragraph(f"Eliminated by rolling constraints (reconstructed by integrating their rates): "
+                      f"{_math_list(data, data.eliminated)}.")
+        doc.math([f"{eq.lhs} = {eq.rhs.latex or eq.rhs.text}" for eq in data.constraints])
+    doc.heading("Parameters", 2)
+    has_ctrl = any(p.controller_value is not None for p in data.parameters)
+    cols = [Column("name"), Column("symbol", "c"), Column("value", "r"), Column("unit")]
+    if has_ctrl:
+        cols.append(Column("controller believes", "r"))
+    rows = []
+    for p in data.parameters:
+        row = [p.name, f"${p.latex}$", number(p.value, 6), p.unit or "-"]
+        if has_ctrl:
+            row.append(number(p.controller_value, 6) if p.controller_value is not None else "same")
+        rows.append(row)
+    doc.table(cols, rows)
+    doc.heading("Equations of motion", 2)
+    cd = r" + C_{d}\,\dot{q}" if "Cd" in data.matrices else ""
+    doc.math([r"M(q)\,\ddot{q} + C(q,\dot{q})\,\dot{q} + G(q)" + cd + r" = B(q)\,u"])
+    choice = {"christoffel": "C from the Christoffel symbols of the first kind, so M_dot - 2C is skew-symmetric.",
+              "christoffel+skew": "C = C_Christoffel + S, S skew-symmetric and linear in q_dot with S q_dot the "
+                                  "residual Coriolis vector of the eliminated constraints; M_dot - 2C is skew.",
+              "non-skew": "the residual Coriolis vector is not power-neutral: no skew-symmetric C exists; "
+                          "C reproduces the equations only."}.get(data.c_choice, data.c_choice)
+    doc.paragraph(f"Choice of C: {choice} Parameters are kept symbolic; entries are simplified with sympy "
+                  "(expand, trigsimp, factor, grouped by rates and trig terms).", SMALL, color="0.3")
+    for key, title in (("M", "M"), ("C", "C"), ("G", "G"), ("B", "B"), ("Cd", "C_{d}")):
+        if key in data.matrices:
+            mat = data.matrices[key]
+            doc.matrix(title, mat.entries, symmetric=mat.symmetric)
+
+
+def _verification(doc, data):
+    doc.new_page()
+    doc.heading("2  Verification")
+    doc.paragraph("Numerical checks of the derived dynamics at seeded random states (usmc.synth.verify); each "
+                  "value is compared with its tolerance.")
+
+    def color(i, j, text):
+        if j == 3:
+            return PASS if text == "pass" else FAIL
+        return None
+
+    rows = [[c.name, scientific(c.value), scientific(c.tolerance), "pass" if c.passed else "FAIL", c.detail]
+            for c in data.checks]
+    doc.table([Column("check"), Column("value", "r"), Column("tolerance", "r"), Column("result", "c"),
+               Column("what is measured", wrap=3.0)], rows, size=8.5, highlight=color)
+    doc.figure(2.6, lambda axes: figures.plot_checks(data.checks, axes[0]),
+               caption="Value of each check (bar) against its tolerance (tick); mass_matrix_pd must exceed "
+                       "its tolerance, the others must not.")
+    doc.paragraph(summary_lines(data)[3], weight="bold", color=PASS if data.all_checks_passed else FAIL)
+
+
+def _linearisation(doc, data):
+    lin = data.linear
+    doc.new_page()
+    doc.heading("3  Linearisation and controllability")
+    kind = "an equilibrium" if lin.acceleration_residual < 1e-9 else \
+        f"not an equilibrium (max |q_ddot| = {scientific(lin.acceleration_residual)})"
+    doc.paragraph(f"x_dot = A (x - x*) + B (u - u*) {_point_text(data)}; the point is {kind}.")
+    labels = [f"${_tex(data, s)}$" for s in lin.state]
+    doc.table([Column("A")] + [Column(l, "r") for l in labels], _matrix_rows(lin.A, labels), size=8.5,
+              caption="A = df/dx (rows: state rates, columns: states)")
+    doc.table([Column("B")] + [Column(f"${_tex(data, u)}$", "r") for u in lin.inputs],
+              _matrix_rows(lin.B, labels), size=8.5, caption="B = df/du")
+    eig = ", ".join(complex_number(z.real, z.imag) for z in sorted(lin.open_loop_eigenvalues,
+                                                                    key=lambda z: (z.real, z.imag)))
+    doc.paragraph(f"Open-loop eigenvalues of A: {eig}.")
+    doc.heading("Controllability", 2)
+    N = len(lin.audit_state) or len(lin.state)
+    doc.bullets([
+        f"Linear: controllable subspace of dimension {lin.controllability_rank} of {len(lin.state)} "
+        "(orthogonal staircase reduction).",
+        "Uncontrollable modes (PBH): " + ("none" if not lin.uncontrollable_modes else "; ".join(
+            f"eigenvalue {m.get('eigenvalue')} (multiplicity {m.get('multiplicity', 1)}), left eigenvector "
+            + ", ".join(f"{k}: {number(v) if not isinstance(v, list) else v}"
+                        for k, v in m.get("left_eigenvector", {}).items())
+            for m in lin.uncontrollable_modes)) + ".",
+        f"Nonlinear: accessibility rank {lin.accessibility_rank} of {N} at the point with Lie brackets of depth "
+        f"<= {lin.depth}; generic rank nearby {lin.generic_rank}.",
+        "Spanning brackets (Philip Hall words; f the drift, g_i the input fields): "
+        + ", ".join(lin.brackets) + ".",
+    ])
+    doc.paragraph(f"Verdict: {lin.verdict}.", weight="bold")
+
+
+def _synthesis(doc, data):
+    g = data.gains
+    n = len(data.coordinates)
+    doc.new_page()
+    doc.heading("4  Synthesis")
+    doc.math([r"\dot{q}_{r} = \dot{q}_{d} - \Lambda\,(q - q_{d}),\quad s = \dot{q} - \dot{q}_{r},\quad "
+              r"\tau = M\,\ddot{q}_{r} + C\,\dot{q}_{r} + G - K_{d}\,s,\quad u = (B^{T}B)^{-1}B^{T}\tau"])
+    doc.heading("Underactuation solve", 2)
+    und = g.get("underactuation", {})
+    rows = und.get("rows", [])
+    doc.paragraph("tau must lie in the range of B: with N^T B = 0 the rows N^T tau = 0 are solved for the free "
+                  "coordinates' desired motion.")
+    doc.bullets([f"solved row: {r}" for r in rows] or ["none (fully actuated)"])
+    levels = und.get("levels", {})
+    if levels:
+        doc.table([Column("free coordinate", "c"), Column("solved at"), Column("reference")],
+                  [[f"${_tex(data, c)}$", f"{lvl} level" + (" (desired position integrated as a controller state)"
+                                                             if lvl == "velocity" else ""), data.free_reference]
+                   for c, lvl in levels.items()])
+    if "denominator_min_relative" in und:
+        doc.paragraph(f"Denominator of the solve over 400 sampled states: min |den| / median |den| = "
+                      f"{number(und['denominator_min_relative'])}.")
+    singular = und.get("singular_states", [])
+    if singular:
+        names = list(singular[0])
+        doc.table([Column("singular state")] + [Column(f"${_tex(data, k)}$", "r") for k in names],
+                  [[str(k + 1)] + [number(s[c]) for c in names] for k, s in enumerate(singular)], size=8.0,
+                  caption="States where the solve's denominator vanishes (found by bisection between samples "
+                          "of opposite sign)")
+    doc.heading("Gains", 2)
+    coords = [f"${_tex(data, c)}$" for c in data.coordinates]
+    doc.table([Column("")] + [Column(c, "r") for c in coords], [["Lambda (diagonal)"] + [number(v) for v in g["Lambda"]]],
+              caption="Lambda: sliding surface s = q_dot - q_r_dot (1/s)")
+    doc.table([Column("Kd")] + [Column(f"$s_{{{k + 1}}}$", "r") for k in range(n)],
+              _matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)]),
+              caption="Kd: tau = ... - Kd s (Kd need not be symmetric)")
+    eig = g.get("sym_Kd_eigenvalues", [])
+    pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
+    doc.paragraph(f"Eigenvalues of sym(Kd) = (Kd + Kd^T)/2: {', '.join(number(v) for v in eig)} ({pd}).")
+    states = [f"${_tex(data, s)}$" for s in g.get("state", [])]
+    inputs = [f"${_tex(data, u)}$" for u in data.inputs]
+    cols_matched = set(g.get("columns", []))
+
+    def bold_matched(i, j, text):
+        return None
+
+    if g.get("K_lqr") is not None:
+        doc.table([Column("K target")] + [Column(s, "r") for s in states], _matrix_rows(g["K_lqr"], inputs),
+                  size=8.5, caption=f"Target gains ({data.match_target}); u = -K (x - x_d)")
+    doc.table([Column("K linearised")] + [Column(s, "r") for s in states], _matrix_rows(g["K_linearized"], inputs),
+              size=8.5, caption="Linearisation of the USMC law at the operating point, u = -K (x - x_d)",
+              highlight=bold_matched)
+    if data.gains_origin == "matched":
+        matched = ", ".join(f"${_tex(data, c)}$" for c in g.get("columns", []))
+        doc.paragraph(f"Matched columns: {matched}. Residual {scientific(g.get('residual'))}; exact: "
+                      f"{'yes' if g.get('exact') else 'no'}.")
+    else:
+        doc.paragraph("Gains are explicit (no matching); K linearised is what they amount to near the point.")
+    doc.heading("Closed-loop eigenvalues", 2)
+    sets = {"open loop": data.linear.open_loop_eigenvalues}
+    for k, v in g.get("closed_loop_eigenvalues", {}).items():
+        sets[k.replace("_", " ")] = v
+    rows = []
+    for k, v in sets.items():
+        z = figures._complex(v)
+        z = sorted(z, key=lambda c: (c.real, c.imag))
+        rows.append([k, ", ".join(complex_number(c.real, c.imag) for c in z) or "-"])
+    doc.table([Column("system"), Column("eigenvalues (1/s)", wrap=5.2)], rows, size=8.5)
+    doc.figure(3.0, lambda axes: figures.plot_eigenvalues(sets, axes[0]),
+               caption="Eigenvalues of A (open loop) and of A - B K for the linearised USMC law"
+                       + (" and the LQR target." if g.get("K_lqr") is not None else "."))
+    warnings = g.get("warnings", [])
+    if warnings:
+        doc.heading("Warnings", 2)
+        doc.bullets(warnings)
+    del cols_matched
+
+
+def _simulation(doc, data):
+    doc.new_page()
+    doc.heading("5  Simulation")
+    s = data.simulation
+    if s is None:
+        doc.paragraph("The USMC law was not simulated.")
+    else:
+        init = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in s.initial.items()) or "all zero"
+        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
+        doc.paragraph(f"USMC law in closed loop with the plant (continuous control, CVODES), {number(s.t[-1])} s; "
+                      f"initial state: {init}. Verdict: {verdict}.")
+        panels = []
+        for c in list(data.tracked) + list(data.free):
+            i = data.coordinates.index(c)
+            kind = "tracked" if c in data.tracked else "free"
+            panels.append((f"{kind} {c}", lambda ax, i=i, c=c: figures.plot_tracking(
+                s.t, s.q[:, i], s.desired[:, i], _tex(data, c), _unit(data, c), ax, t_diverged=s.t_diverged)))
+        panels.append(("inputs", lambda ax: figures.plot_inputs(
+            s.t, s.u, [_tex(data, u) for u in data.inputs], [_unit(data, u) for u in data.inputs], ax)))
+        if np.any(np.isfinite(s.V)):
+            panels.append(("V", lambda ax: figures.plot_lyapunov(s.t, s.V, ax)))
+        if data.planar and s.qe.shape[1] >= 2:
+            ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
+            panels.append(("path", lambda ax: figures.plot_path(s.qe[:, ix], s.qe[:, iy], s.path, ax,
+                                                                desired_label=_short_path_label(s.path_label))))
+        for start in range(0, len(panels), 4):
+            chunk = panels[start:start + 4]
+            nrows = (len(chunk) + 1) // 2
+
+            def draw(axes, chunk=chunk):
+                for ax, (_, fn) in zip(axes, chunk):
+                    fn(ax)
+                for ax in axes[len(chunk):]:
+                    ax.set_visible(False)
+
+            doc.figure(2.35 * nrows, draw, ncols=2, nrows=nrows, hspace=0.15, wspace=0.25)
+        if data.planar and s.path.size and "reference" in s.path_label:
+            doc.paragraph("The dashed XY path is the " + s.path_label + ".", SMALL, color="0.3")
+    _comparison(doc, data)
+
+
+def _short_path_label(label: str) -> str:
+    return "reference path" if "reference" in label else label
+
+
+def _comparison(doc, data):
+    doc.heading("Comparison of controllers", 2)
+    ran = [r for r in data.comparison if not r.skipped]
+    skipped = [r for r in data.comparison if r.skipped]
+    if ran:
+        free_u = _common_unit(data, data.free)
+        track_u = _common_unit(data, data.tracked)
+        in_u = _common_unit(data, data.inputs)
+        cols = [Column("controller"), Column("verdict"), Column("t diverged (s)", "r")]
+        cols += [Column(f"max |{c}| ({_unit(data, c)})", "r") for c in data.free]
+        cols += [Column(f"rms e {c} ({_unit(data, c)})", "r") for c in data.tracked]
+        cols += [Column(f"peak |{u}| ({_unit(data, u)})", "r") for u in data.inputs]
+        cols.append(Column("V final (J)", "r"))
+        planar = any(r.mean_position_error is not None for r in ran)
+        if planar:
+            cols.append(Column("mean |p - p_d| (m)", "r"))
+        rows = []
+        for r in ran:
+            row = [r.controller, r.verdict, number(r.t_diverged)]
+            row += [number(r.max_abs.get(c)) for c in data.free]
+            row += [number(r.rms_error.get(c)) for c in data.tracked]
+            row += [number(r.peak_input.get(u)) for u in data.inputs]
+            row.append(number(r.V_final))
+            if planar:
+                row.append(number(r.mean_position_error))
+            rows.append(row)
+
+        def color(i, j, text):
+            return FAIL if j == 1 and text != "ok" else None
+
+        doc.table(cols, rows, size=8.0, highlight=color,
+                  caption="Same design, reference and initial state for every controller; a run ends as "
+                          "'diverged' at an integration failure or when a limit (|theta| > pi/2) is crossed.")
+        del free_u, track_u, in_u
+    if skipped:
+        doc.paragraph("Not applicable to this model:", SMALL)
+        doc.bullets([f"{r.controller}: {r.skipped}" for r in skipped], SMALL)
+
+
+# --------------------------------------------------------------------------- entry points
+
+def render_pages(data) -> list:
+    """Lay out the report of ``data`` and return its pages (matplotlib Figures, A4 portrait)."""
+    with matplotlib.rc_context({"font.size": BODY, "axes.titlesize": 9, "axes.labelsize": 8.5,
+                                "xtick.labelsize": 7.5, "ytick.labelsize": 7.5, "legend.fontsize": 7,
+                                "mathtext.fontset": "dejavusans"}):
+        doc = Document(footer=f"usmc report: {data.design} (model {data.model})")
+        _title(doc, data)
+        _model(doc, data)
+        _verification(doc, data)
+        _linearisation(doc, data)
+        _synthesis(doc, data)
+        _simulation(doc, data)
+        return doc.finish()
+
+
+def write_pdf(data, path) -> Path:
+    """Write the report of ``data`` to ``path`` (PDF), atomically.
+
+    The pages are written to a temporary file in the target's folder, which is renamed to
+    ``path`` only when complete; on any error it is removed and the error re-raised, so no
+    half-written PDF is left (an existing file at ``path`` stays as it was).
+
+    Parameters
+    ----------
+    data : ReportData
+    path : str or Path
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        When the folder of ``path`` does not exist or is not writable.
+    """
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{path}: folder {folder} does not exist")
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write in {folder} ({err.strerror})") from None
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        with matplotlib.rc_context({"pdf.fonttype": 42}):
+            pages = render_pages(data)
+            metadata = {"Title": f"usmc report: {data.design}", "Subject": f"model {data.model}",
+                        "Creator": "usmc", "Author": "usmc"}
+            with PdfPages(tmp, metadata=metadata) as pdf:
+                for fig in pages:
+                    pdf.savefig(fig)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def report(design, out, **collect_options) -> Path:
+    """``usmc report DESIGN --out FILE.pdf``: collect the data of a design and write its PDF.
+
+    Parameters
+    ----------
+    design : str or Design
+    out : str or Path
+    **collect_options
+        Passed to :func:`usmc.reports.data.collect`.
+    """
+    from usmc.reports.data import collect
+
+    return write_pdf(collect(design, **collect_options), out)
