@@ -53,11 +53,15 @@ def compiler(fn):
 
 # --------------------------------------------------------------------------- helpers
 
-def assert_same(actual, expected, what: str) -> None:
-    """Equal to RTOL relative, with the same nan positions and the same infinities."""
+def assert_same(actual, expected, what: str, signed_zeros: bool = False) -> None:
+    """Equal to RTOL relative, with the same nan positions and the same infinities (and with
+    ``signed_zeros`` the same sign wherever the expected value is a zero)."""
     a = np.asarray(actual, dtype=float).ravel()
     b = np.asarray(expected, dtype=float).ravel()
     assert a.shape == b.shape, f"{what}: shape {a.shape} != {b.shape}"
+    if signed_zeros:
+        zero = b == 0.0
+        assert np.array_equal(np.signbit(a[zero]), np.signbit(b[zero])), f"{what}: signs of zeros differ"
     nan_a, nan_b = np.isnan(a), np.isnan(b)
     assert np.array_equal(nan_a, nan_b), f"{what}: nan at {np.where(nan_a)[0]} vs {np.where(nan_b)[0]}"
     a, b = a[~nan_b], b[~nan_b]
@@ -180,12 +184,12 @@ def all_inputs(ex: Exported) -> list[tuple]:
     return random_inputs(ex, N_RANDOM, seed=2024) + finite + non_finite
 
 
-def compare_at(step, reference, points, what: str) -> None:
+def compare_at(step, reference, points, what: str, signed_zeros: bool = False) -> None:
     for k, args in enumerate(points):
         got, want = step(*args), reference(*args)
         assert got[2] == want[2], f"{what}, point {k}: status {got[2]} != {want[2]} at {args}"
-        assert_same(got[0], want[0], f"{what}, point {k}: u")
-        assert_same(got[1], want[1], f"{what}, point {k}: z_next")
+        assert_same(got[0], want[0], f"{what}, point {k}: u", signed_zeros)
+        assert_same(got[1], want[1], f"{what}, point {k}: z_next", signed_zeros)
 
 
 def closed_loop(step, ex: Exported, steps: int = N_LOOP) -> list[tuple]:
@@ -527,16 +531,19 @@ def toy_function() -> tuple[ca.Function, dict]:
     """A step-shaped Function using every operation the Python exporter translates.
 
     x = (a, b), qe empty, z = (c), p = (e); u has one entry per operation (and a structural
-    zero, so that the exporters must densify it).
+    zero, so that the exporters must densify it).  fmin and fmax compare a with b + 1/4: the
+    sign of the zero they return for +0 against -0 is unspecified in C99, and CasADi's virtual
+    machine and gcc's code differ there.
     """
     t, x, qe, z, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("qe", 0), ca.SX.sym("z", 1), ca.SX.sym("p", 1)
     a, b = x[0], x[1]
-    ops = [a + b, a - b, a * b, a / b, -a, a + a, ca.sq(a), 1 / a, ca.fabs(a), ca.sign(a), ca.sqrt(a), ca.exp(a),
-           ca.expm1(a), ca.log(a), ca.log1p(a), a ** b, a ** 3, a ** -0.5, ca.sin(a), ca.cos(a), ca.tan(a),
+    ops = [a + b, a - b, a * b, a / b, -a, a + a, a * a, 1 / a, ca.fabs(a), ca.sign(a), ca.sqrt(a), ca.exp(a),
+           ca.expm1(a), ca.log(a), ca.log1p(a), a ** b, a ** -0.5, a ** 3.5, ca.sin(a), ca.cos(a), ca.tan(a),
            ca.asin(a), ca.acos(a), ca.atan(a), ca.atan2(a, b), ca.sinh(a), ca.cosh(a), ca.tanh(a), ca.asinh(a),
            ca.acosh(a), ca.atanh(a), ca.erf(a), ca.hypot(a, b), ca.floor(a), ca.ceil(a), ca.fmod(a, b),
-           ca.remainder(a, b), ca.copysign(a, b), ca.fmin(a, b), ca.fmax(a, b), a < b, a <= b, a == b, a != b,
-           ca.logic_not(a), ca.logic_and(a, b), ca.logic_or(a, b), ca.if_else(a < b, a, b), ca.SX(1, 1)]
+           ca.remainder(a, b), ca.copysign(a, b), ca.fmin(a, b + 0.25), ca.fmax(a, b + 0.25), a < b, a <= b, a == b, a != b,
+           ca.logic_not(a), ca.logic_and(a, b), ca.logic_or(a, b), ca.if_else(a < b, a, b), ca.if_else(a, b, 0),
+           ca.SX(1, 1)]
     u = ca.vertcat(*ops)
     f = ca.Function("toy", [t, x, qe, z, p], [u, z + t * p, ca.if_else(a < b, 1, 0)],
                     ["t", "x", "qe", "z", "p"], ["u", "z_next", "status"])
@@ -563,7 +570,7 @@ def test_python_every_operation_matches_casadi(tmp_path):
     f, info = toy_function()
     PythonExporter(f, info).write(tmp_path / "toy")
     module = import_file(tmp_path / "toy" / "controller.py", "usmc_exported_toy")
-    compare_at(module.usmc_step, casadi_step(f), toy_points(), "toy python")
+    compare_at(module.usmc_step, casadi_step(f), toy_points(), "toy python", signed_zeros=True)
 
 
 @compiler
@@ -573,7 +580,7 @@ def test_c_every_operation_matches_casadi(tmp_path):
     build = _run([CC, *STRICT, "-fPIC", "-shared", "controller.c", "-lm", "-o", "libcontroller.so"], folder)
     assert build.returncode == 0 and not build.stderr.strip(), build.stderr
     step = CStep(folder / "libcontroller.so", len(info["inputs"]), 1)
-    compare_at(step, casadi_step(f), toy_points(), "toy C")
+    compare_at(step, casadi_step(f), toy_points(), "toy C", signed_zeros=True)
 
 
 # --------------------------------------------------------------------------- errors

@@ -438,6 +438,24 @@ def _linear(model, at: dict) -> LinearData:
     )
 
 
+#: A baseline's run ends when a coordinate exceeds this many times the USMC run's largest value.
+BASELINE_LIMIT_FACTOR = 10.0
+
+
+def baseline_limits(model, usmc_result) -> dict | None:
+    """|coordinate| limits for the baselines: the simulator's |theta| < pi/2, and for every other
+    coordinate 10 x (1 + max |q| of the USMC run), so that a blown-up baseline ends as
+    "diverged" (and quickly) instead of integrating ever larger states.  None (the simulator's
+    defaults) when the USMC run itself diverged."""
+    if usmc_result.verdict != "ok":
+        return None
+    q = np.abs(np.asarray(usmc_result.x)[:, : model.n])
+    limits = {c: BASELINE_LIMIT_FACTOR * (1.0 + float(np.max(q[:, i]))) for i, c in enumerate(model.coordinates)}
+    if "theta" in limits:
+        limits["theta"] = np.pi / 2
+    return limits
+
+
 def _match_target(match) -> str:
     if match is None:
         return ""
@@ -505,16 +523,20 @@ def collect(design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None
     gains = _plain(syn.gains_json())
     lap("synthesize")
 
-    series, rows = None, []
-    for name in controllers or comparison_controllers(design):
+    series, rows = None, {}
+    names = list(controllers or comparison_controllers(design))
+    limits = None
+    for name in sorted(names, key=lambda c: c != "usmc"):
         try:
-            res = simulate(design, name, t_end=t_end, synthesis=syn)
+            res = simulate(design, name, t_end=t_end, synthesis=syn, limits=limits if name != "usmc" else None)
         except DesignError as err:
-            rows.append(ComparisonRow(controller=name, verdict="not applicable", skipped=str(err)))
+            rows[name] = ComparisonRow(controller=name, verdict="not applicable", skipped=str(err))
             continue
-        rows.append(_row(design, res))
+        rows[name] = _row(design, res)
         if name == "usmc":
             series = _series(model, res, design.simulation.get("initial", {}))
+            limits = baseline_limits(model, res)
+    rows = [rows[n] for n in names]
     lap("simulate")
 
     matrices, definitions, constraints, _ = readable_matrices(model, simplify_seconds)

@@ -61,16 +61,18 @@ def plot_checks(checks, ax=None):
     tick_x = [t for t in tols if t > 0]
     ax.plot(tick_x, tick_y, linestyle="none", marker="|", markersize=16, markeredgewidth=2.2, color="black",
             label="tolerance")
-    for yy, c, v, t in zip(y, checks, values, tols):
-        note = ("> " + scientific(t)) if c.name == "mass_matrix_pd" else ("<= " + scientific(t))
-        ax.annotate(f"{scientific(c.value)}  ({note})", (v, yy), xytext=(4, 0), textcoords="offset points",
-                    va="center", fontsize=7)
-    ax.set_yticks(y, names)
     finite = [v for v in list(values) + tick_x if v > 0]
     lo = max(min(finite) / 100.0, LOG_FLOOR * 0.1)
-    ax.set_xlim(lo, max(finite) * 1e5)
+    hi = max(finite)
+    for yy, c, v, t in zip(y, checks, values, tols):
+        note = ("> " + scientific(t)) if c.name == "mass_matrix_pd" else ("<= " + scientific(t))
+        ax.annotate(f"{scientific(c.value)} ({note})", (max(v, t) * 4.0, yy), va="center", fontsize=7)
+    ax.set_yticks(y, names)
+    ax.set_ylim(-0.6, len(checks) - 0.4)
+    ax.set_xlim(lo, hi * 1e7)
     ax.set_xlabel("|value| and tolerance (log scale; units of each check, see table)")
-    ax.legend(loc="lower right", fontsize=7, frameon=False)
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=7, frameon=False,
+              borderaxespad=0.2)
     ax.grid(axis="x", which="major", alpha=0.3)
     return ax.figure
 
@@ -94,10 +96,12 @@ def plot_eigenvalues(sets: dict, ax=None):
         z = _complex(values)
         if z.size == 0:
             continue
-        filled = markers[k % len(markers)] in "x+"
-        ax.scatter(z.real, z.imag, marker=markers[k % len(markers)], s=36 if filled else 42,
-                   facecolors=SERIES_COLORS[k % 6] if filled else "none", edgecolors=SERIES_COLORS[k % 6],
-                   linewidths=1.3, label=label, zorder=3)
+        marker, color = markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)]
+        if marker in "x+":
+            ax.scatter(z.real, z.imag, marker=marker, s=40, c=color, linewidths=1.4, label=label, zorder=3)
+        else:
+            ax.scatter(z.real, z.imag, marker=marker, s=44, facecolors="none", edgecolors=color, linewidths=1.3,
+                       label=label, zorder=3)
     ax.axvline(0.0, color="0.5", linewidth=0.8)
     ax.axhline(0.0, color="0.5", linewidth=0.8)
     ax.set_xlabel(r"Re $\lambda$ (1/s)")
@@ -106,6 +110,7 @@ def plot_eigenvalues(sets: dict, ax=None):
     re = all_z.real
     if np.ptp(re) > 0 and np.max(np.abs(re)) / max(np.min(np.abs(re[np.abs(re) > 1e-9]), initial=1.0), 1e-9) > 50:
         ax.set_xscale("symlog", linthresh=1.0)
+    ax.margins(x=0.06, y=0.12)
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return ax.figure

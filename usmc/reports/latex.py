@@ -265,3 +265,36 @@ def _placeholder(term) -> str:
     from usmc.reports.expressions import tree_size
 
     return r"\langle\mathrm{term\ of\ %d\ nodes}\rangle" % tree_size(term)
+
+
+def display_fractions(tex: str) -> str:
+    r"""Set outer fractions in display size: ``\frac`` -> ``\dfrac`` unless inside a super- or
+    subscript or another fraction (mathtext draws ``\frac`` at script size, hard to read)."""
+    out = []
+    stack: list[str] = []  # kinds of the open groups: "script", "frac", "plain"
+    pending: list[str] = []  # kinds of the next groups to open (the two arguments of a \frac)
+    i = 0
+    while i < len(tex):
+        if tex.startswith(r"\frac", i) and not tex.startswith(r"\fract", i):
+            nested = any(k in ("script", "frac") for k in stack)
+            out.append(r"\frac" if nested else r"\dfrac")
+            pending = ["frac", "frac"] + pending
+            i += len(r"\frac")
+            continue
+        ch = tex[i]
+        if ch == "\\" and i + 1 < len(tex):
+            out.append(tex[i: i + 2])
+            i += 2
+            continue
+        if ch in "^_" and i + 1 < len(tex) and tex[i + 1] == "{":
+            out.append(ch + "{")
+            stack.append("script")
+            i += 2
+            continue
+        if ch == "{":
+            stack.append(pending.pop(0) if pending else "plain")
+        elif ch == "}" and stack:
+            stack.pop()
+        out.append(ch)
+        i += 1
+    return "".join(out)

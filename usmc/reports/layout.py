@@ -20,6 +20,8 @@ from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 
+from usmc.reports.latex import display_fractions
+
 A4 = (8.27, 11.69)
 MARGIN_X = 0.75
 MARGIN_TOP = 0.7
@@ -166,7 +168,7 @@ class Document:
     def math(self, lines, size: float = 10.0, indent: float = 0.25, gap: float = 0.08):
         """Mathtext lines (strings without the dollars), shrunk to fit the width if needed."""
         for line in lines:
-            s = f"${line}$"
+            s = f"${display_fractions(line)}$"
             fs = size
             w, h, d = measure(s, fs)
             if w > self.width - indent:
@@ -180,83 +182,105 @@ class Document:
 
     # ------------------------------------------------------------------ tables
     def table(self, columns, rows, size: float = BODY, caption: str = "", row_gap: float = 0.045,
-              highlight=None):
+              highlight=None, pad: float = 0.16):
         """A booktabs-style table; shrinks its font (down to MIN_FONT) to fit the width.
+
+        A table that fits on a fresh page is kept together; a longer one continues on the next
+        page with its header repeated.
 
         Parameters
         ----------
         columns : sequence of Column or str
         rows : sequence of sequences of str (``$...$`` for mathtext)
         highlight : callable (row index, column index, text) -> colour or None
+        pad : float
+            Space between columns in inches.
         """
         cols = [c if isinstance(c, Column) else Column(c) for c in columns]
         fs = size
         while True:
-            widths, cells = self._table_cells(cols, rows, fs)
-            total = sum(widths) + 0.12 * (len(cols) - 1)
+            widths, cells, metrics = self._table_cells(cols, rows, fs)
+            total = sum(widths) + pad * (len(cols) - 1)
             if total <= self.width or fs <= MIN_FONT:
                 break
             fs = max(MIN_FONT, fs * min(0.92, self.width / total))
-        pad = 0.12
+        line_h = fs * 1.3 / 72.0
+        heights = []
+        for row, (asc, desc) in zip(cells, metrics):
+            first = max(line_h, asc + desc + 0.06)
+            heights.append(first + (max(len(c) for c in row) - 1) * line_h)
+        cap_h = 0.0
+        if caption:
+            cap_lines = wrap(caption, self.width, SMALL)
+            cap_h = len(cap_lines) * SMALL * 1.25 / 72.0 + 0.04
+        whole = cap_h + sum(heights) + row_gap * len(heights) + 0.2
+        if whole <= 0.6 * (self.bottom - MARGIN_TOP):
+            self.need(whole)
+        else:
+            self.need(cap_h + sum(heights[:3]) + 0.2)
         if caption:
             self.paragraph(caption, SMALL, color="0.25", gap=0.02)
-        line_h = fs * 1.3 / 72.0
-        heights = [max(len(c) for c in row) * line_h + row_gap for row in cells]
-        header_cells, body = cells[0], cells[1:]
-        self.need(heights[0] + sum(heights[1:3]) + 0.1)
         x0 = MARGIN_X
         xs = [x0]
         for w in widths[:-1]:
             xs.append(xs[-1] + w + pad)
         table_w = xs[-1] + widths[-1] - x0
-        self._rule(x0, x0 + table_w, self.y, 0.9)
-        self._table_row(cols, header_cells, xs, widths, fs, line_h, "bold", None, -1)
-        self.y += row_gap * 0.5
-        self._rule(x0, x0 + table_w, self.y, 0.5)
-        for k, row in enumerate(body):
-            h = heights[k + 1]
-            if self.y + h > self.bottom:
+
+        def header():
+            self._rule(x0, x0 + table_w, self.y, 0.9)
+            self._table_row(cols, cells[0], metrics[0], xs, widths, fs, line_h, "bold", None, -1)
+            self.y += row_gap * 0.5
+            self._rule(x0, x0 + table_w, self.y, 0.5)
+
+        header()
+        for k, row in enumerate(cells[1:]):
+            if self.y + heights[k + 1] > self.bottom:
                 self._rule(x0, x0 + table_w, self.y, 0.9)
                 self._new_page()
-                self._rule(x0, x0 + table_w, self.y, 0.9)
-                self._table_row(cols, header_cells, xs, widths, fs, line_h, "bold", None, -1)
-                self.y += row_gap * 0.5
-                self._rule(x0, x0 + table_w, self.y, 0.5)
-            self._table_row(cols, row, xs, widths, fs, line_h, "normal", highlight, k)
+                header()
+            self._table_row(cols, row, metrics[k + 1], xs, widths, fs, line_h, "normal", highlight, k)
             self.y += row_gap
         self._rule(x0, x0 + table_w, self.y, 0.9)
         self.y += 0.14
 
     def _table_cells(self, cols, rows, fs):
+        """Wrapped cell lines, column widths and per-row (ascent, descent) of the first lines."""
         all_rows = [[c.header for c in cols]] + [list(r) for r in rows]
-        cells = []
+        cells, metrics = [], []
         widths = [0.0] * len(cols)
         for r_i, row in enumerate(all_rows):
             out = []
+            asc = desc = 0.0
+            weight = "bold" if r_i == 0 else "normal"
             for j, text in enumerate(row):
                 text = "" if text is None else str(text)
-                weight = "bold" if r_i == 0 else "normal"
                 if cols[j].wrap and not _is_math(text) and measure(text, fs, weight)[0] > cols[j].wrap:
                     lines = wrap(text, cols[j].wrap, fs, weight)
                 else:
                     lines = [text]
                 out.append(lines)
-                widths[j] = max(widths[j], *(measure(t, fs, weight)[0] for t in lines))
+                sizes = [measure(t, fs, weight) for t in lines]
+                widths[j] = max(widths[j], *(w for w, _, _ in sizes))
+                _, h, d = sizes[0]
+                asc, desc = max(asc, h - d), max(desc, d)
             cells.append(out)
-        return widths, cells
+            metrics.append((asc, desc))
+        return widths, cells, metrics
 
-    def _table_row(self, cols, cells, xs, widths, fs, line_h, weight, highlight, row_index):
+    def _table_row(self, cols, cells, metric, xs, widths, fs, line_h, weight, highlight, row_index):
         top = self.y
+        asc, desc = metric
+        first = max(line_h, asc + desc + 0.06)
+        base = top + first - max(desc, 0.22 * line_h) - 0.03
         for j, lines in enumerate(cells):
-            y = top
-            for text in lines:
-                y += line_h
+            for k, text in enumerate(lines):
+                y = base + k * line_h
                 align = cols[j].align
                 x = xs[j] + {"l": 0.0, "r": widths[j], "c": widths[j] / 2}[align]
                 ha = {"l": "left", "r": "right", "c": "center"}[align]
                 color = highlight(row_index, j, text) if highlight and row_index >= 0 else None
-                self.text_at(x, y - 0.28 * line_h, text, fs, ha=ha, weight=weight, color=color or "black")
-        self.y = top + max(len(c) for c in cells) * line_h
+                self.text_at(x, y, text, fs, ha=ha, weight=weight, color=color or "black")
+        self.y = top + first + (max(len(c) for c in cells) - 1) * line_h
 
     def _rule(self, x0, x1, y, width):
         self.page.add_artist(Line2D([self._fx(x0), self._fx(x1)], [self._fy(y), self._fy(y)],
@@ -274,27 +298,36 @@ class Document:
         label = f"${name_tex} = $"
         label_w = measure(label, size)[0] + 0.08
         avail = self.width - 0.25 - label_w - 0.3
-        max_cell = avail / cols - 0.2
         fs = size
         names = {}
         display = [[None] * cols for _ in range(rows)]
+        width = [[0.0] * cols for _ in range(rows)]
+        for i in range(rows):
+            for j in range(cols):
+                ref = f"{name_tex}_{{{i + 1}{j + 1}}}" if max(rows, cols) < 10 else f"{name_tex}_{{{i + 1},{j + 1}}}"
+                names[(i, j)] = ref
+                e = entries[i][j]
+                shown = display_fractions(e.latex) if e.complete else ""
+                w = measure(f"${shown}$", fs)[0] if shown else float("inf")
+                display[i][j], width[i][j] = (shown, w) if w <= 0.75 * avail else (None, 0.0)
+        # Name the widest entries until the columns fit side by side.
+        while True:
+            col_w = [max(max(width[i][j] for i in range(rows)), 0.45) for j in range(cols)]
+            if sum(col_w) + 0.22 * (cols - 1) <= avail:
+                break
+            i, j = max(((i, j) for i in range(rows) for j in range(cols)), key=lambda ij: width[ij[0]][ij[1]])
+            display[i][j], width[i][j] = None, 0.0
         long_entries = []
-        first_seen = {}
+        named = {}  # text of an entry written out below -> its name
         for i in range(rows):
             for j in range(cols):
                 e = entries[i][j]
-                ref = f"{name_tex}_{{{i + 1}{j + 1}}}" if max(rows, cols) < 10 else f"{name_tex}_{{{i + 1},{j + 1}}}"
-                names[(i, j)] = ref
-                shown = e.latex if e.complete else ""
-                fits = bool(shown) and measure(f"${shown}$", fs)[0] <= max_cell
-                if fits:
-                    display[i][j] = shown
-                elif e.text in first_seen and not e.is_zero:
-                    display[i][j] = names[first_seen[e.text]]
-                else:
-                    display[i][j] = ref
-                    long_entries.append((ref, e))
-                first_seen.setdefault(e.text, (i, j))
+                if display[i][j] is None:
+                    if e.text in named:
+                        display[i][j] = named[e.text]
+                    else:
+                        display[i][j] = named[e.text] = names[(i, j)]
+                        long_entries.append((names[(i, j)], e))
         col_w = [max(measure(f"${display[i][j]}$", fs)[0] for i in range(rows)) for j in range(cols)]
         row_hd = []
         for i in range(rows):
@@ -359,15 +392,20 @@ class Document:
         lead = f"{ref} = "
         cont = 0.55
         width = self.width - indent
-        pieces = list(e.terms) or [e.latex or r"\mathrm{(empty)}"]
+        pieces = [display_fractions(t) for t in e.terms] or [display_fractions(e.latex) or r"\mathrm{(empty)}"]
         if e.omitted:
             pieces.append(r"+ \ldots")
-        lines, current = [], lead + e.prefix
+        prefix = display_fractions(e.prefix)
+        whole = display_fractions(e.latex) if e.complete else ""
+        if whole and measure(f"${lead}{whole}$", fs)[0] <= width:
+            pieces, prefix = [whole], ""
+            e = _Plain(whole)
+        lines, current = [], lead + prefix
         for k, p in enumerate(pieces):
             last = k == len(pieces) - 1
             trial = f"{current} {p}" + (e.suffix if last else "")
             avail = width if not lines else width - cont
-            if current.strip() not in (lead.strip(), (lead + e.prefix).strip()) and \
+            if current.strip() not in (lead.strip(), (lead + prefix).strip()) and \
                     measure(f"${trial}$", fs)[0] > avail:
                 lines.append(current)
                 current = p + (e.suffix if last else "")
@@ -433,6 +471,16 @@ class Document:
             fig.text(1.0 - MARGIN_X / A4[0], y, f"page {k} / {n}", fontsize=SMALL, color="0.4", va="baseline",
                      ha="right")
         return self.pages
+
+
+@dataclass
+class _Plain:
+    """An entry written whole on one line (no prefix, suffix or omitted terms)."""
+
+    latex: str
+    prefix: str = ""
+    suffix: str = ""
+    omitted: int = 0
 
 
 def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 3):

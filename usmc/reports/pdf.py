@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import datetime
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -46,8 +47,16 @@ def _math_list(data, names) -> str:
     return ", ".join(f"${_tex(data, n)}$" for n in names)
 
 
+_SUPERSCRIPTS = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
+
+
+def pretty_unit(unit: str) -> str:
+    """``kg m^2`` -> ``kg m\u00b2``, ``m/s^2`` -> ``m/s\u00b2`` (Unicode superscripts, plain text)."""
+    return re.sub(r"\^\{?(-?\d+)\}?", lambda m: m.group(1).translate(_SUPERSCRIPTS), unit or "")
+
+
 def _unit(data, name: str) -> str:
-    return data.units.get(name, "")
+    return pretty_unit(data.units.get(name, ""))
 
 
 def _common_unit(data, names) -> str:
@@ -124,9 +133,11 @@ def _title(doc, data):
             rows.append([f"max |{c}| (usmc)", f"{number(v)} {_unit(data, c)}"])
         for c, v in usmc_row.rms_error.items():
             rows.append([f"rms error {c} (usmc)", f"{number(v)} {_unit(data, c)}"])
+        if usmc_row.mean_position_error is not None:
+            rows.append(["mean |p - p_d| (usmc)", f"{number(usmc_row.mean_position_error)} m"])
     for w in data.gains.get("warnings", []):
         rows.append(["warning", w])
-    doc.table([Column("result"), Column("", wrap=5.0)], rows, caption="Key results")
+    doc.table([Column("result"), Column("value", wrap=5.0)], rows, caption="Key results")
     doc.heading("Contents", 2)
     doc.bullets(["1  Model: coordinates, parameters, M, C, G, B",
                  "2  Verification of the derived dynamics",
@@ -172,7 +183,7 @@ def _model(doc, data):
         cols.append(Column("controller believes", "r"))
     rows = []
     for p in data.parameters:
-        row = [p.name, f"${p.latex}$", number(p.value, 6), p.unit or "-"]
+        row = [p.name, f"${p.latex}$", number(p.value, 6), pretty_unit(p.unit) or "-"]
         if has_ctrl:
             row.append(number(p.controller_value, 6) if p.controller_value is not None else "same")
         rows.append(row)
@@ -194,7 +205,6 @@ def _model(doc, data):
 
 
 def _verification(doc, data):
-    doc.new_page()
     doc.heading("2  Verification")
     doc.paragraph("Numerical checks of the derived dynamics at seeded random states (usmc.synth.verify); each "
                   "value is compared with its tolerance.")
@@ -216,7 +226,6 @@ def _verification(doc, data):
 
 def _linearisation(doc, data):
     lin = data.linear
-    doc.new_page()
     doc.heading("3  Linearisation and controllability")
     kind = "an equilibrium" if lin.acceleration_residual < 1e-9 else \
         f"not an equilibrium (max |q_ddot| = {scientific(lin.acceleration_residual)})"
@@ -250,7 +259,6 @@ def _linearisation(doc, data):
 def _synthesis(doc, data):
     g = data.gains
     n = len(data.coordinates)
-    doc.new_page()
     doc.heading("4  Synthesis")
     doc.math([r"\dot{q}_{r} = \dot{q}_{d} - \Lambda\,(q - q_{d}),\quad s = \dot{q} - \dot{q}_{r},\quad "
               r"\tau = M\,\ddot{q}_{r} + C\,\dot{q}_{r} + G - K_{d}\,s,\quad u = (B^{T}B)^{-1}B^{T}\tau"])
@@ -288,17 +296,12 @@ def _synthesis(doc, data):
     doc.paragraph(f"Eigenvalues of sym(Kd) = (Kd + Kd^T)/2: {', '.join(number(v) for v in eig)} ({pd}).")
     states = [f"${_tex(data, s)}$" for s in g.get("state", [])]
     inputs = [f"${_tex(data, u)}$" for u in data.inputs]
-    cols_matched = set(g.get("columns", []))
-
-    def bold_matched(i, j, text):
-        return None
 
     if g.get("K_lqr") is not None:
         doc.table([Column("K target")] + [Column(s, "r") for s in states], _matrix_rows(g["K_lqr"], inputs),
                   size=8.5, caption=f"Target gains ({data.match_target}); u = -K (x - x_d)")
     doc.table([Column("K linearised")] + [Column(s, "r") for s in states], _matrix_rows(g["K_linearized"], inputs),
-              size=8.5, caption="Linearisation of the USMC law at the operating point, u = -K (x - x_d)",
-              highlight=bold_matched)
+              size=8.5, caption="Linearisation of the USMC law at the operating point, u = -K (x - x_d)")
     if data.gains_origin == "matched":
         matched = ", ".join(f"${_tex(data, c)}$" for c in g.get("columns", []))
         doc.paragraph(f"Matched columns: {matched}. Residual {scientific(g.get('residual'))}; exact: "
@@ -322,11 +325,9 @@ def _synthesis(doc, data):
     if warnings:
         doc.heading("Warnings", 2)
         doc.bullets(warnings)
-    del cols_matched
 
 
 def _simulation(doc, data):
-    doc.new_page()
     doc.heading("5  Simulation")
     s = data.simulation
     if s is None:
@@ -370,40 +371,40 @@ def _short_path_label(label: str) -> str:
     return "reference path" if "reference" in label else label
 
 
+def comparison_table(data) -> tuple[list[str], list[list[str]]]:
+    """The comparison of controllers as (header, rows): one column per controller that ran,
+    one row per figure (verdict, time of divergence, max |free coordinate|, rms errors of the
+    tracked ones, peak inputs, V at the end, mean planar position error)."""
+    ran = [r for r in data.comparison if not r.skipped]
+    header = ["figure"] + [r.controller for r in ran]
+    rows = [["verdict"] + [r.verdict for r in ran],
+            ["t diverged (s)"] + [number(r.t_diverged) for r in ran]]
+    rows += [[f"max |{c}| ({_unit(data, c)})"] + [number(r.max_abs.get(c)) for r in ran] for c in data.free]
+    rows += [[f"rms error {c} ({_unit(data, c)})"] + [number(r.rms_error.get(c)) for r in ran] for c in data.tracked]
+    rows += [[f"peak |{u}| ({_unit(data, u)})"] + [number(r.peak_input.get(u)) for r in ran] for u in data.inputs]
+    rows.append(["V final (J)"] + [number(r.V_final) for r in ran])
+    if any(r.mean_position_error is not None for r in ran):
+        rows.append(["mean |p - p_d| (m)"] + [number(r.mean_position_error) for r in ran])
+    reasons = [r.reason for r in ran]
+    if any(reasons):
+        rows.append(["why it ended"] + [r.reason or "-" for r in ran])
+    return header, rows
+
+
 def _comparison(doc, data):
     doc.heading("Comparison of controllers", 2)
-    ran = [r for r in data.comparison if not r.skipped]
     skipped = [r for r in data.comparison if r.skipped]
-    if ran:
-        free_u = _common_unit(data, data.free)
-        track_u = _common_unit(data, data.tracked)
-        in_u = _common_unit(data, data.inputs)
-        cols = [Column("controller"), Column("verdict"), Column("t diverged (s)", "r")]
-        cols += [Column(f"max |{c}| ({_unit(data, c)})", "r") for c in data.free]
-        cols += [Column(f"rms e {c} ({_unit(data, c)})", "r") for c in data.tracked]
-        cols += [Column(f"peak |{u}| ({_unit(data, u)})", "r") for u in data.inputs]
-        cols.append(Column("V final (J)", "r"))
-        planar = any(r.mean_position_error is not None for r in ran)
-        if planar:
-            cols.append(Column("mean |p - p_d| (m)", "r"))
-        rows = []
-        for r in ran:
-            row = [r.controller, r.verdict, number(r.t_diverged)]
-            row += [number(r.max_abs.get(c)) for c in data.free]
-            row += [number(r.rms_error.get(c)) for c in data.tracked]
-            row += [number(r.peak_input.get(u)) for u in data.inputs]
-            row.append(number(r.V_final))
-            if planar:
-                row.append(number(r.mean_position_error))
-            rows.append(row)
-
+    header, rows = comparison_table(data)
+    if len(header) > 1:
         def color(i, j, text):
-            return FAIL if j == 1 and text != "ok" else None
+            return FAIL if i == 0 and j > 0 and text != "ok" else (PASS if i == 0 and j > 0 else None)
 
-        doc.table(cols, rows, size=8.0, highlight=color,
-                  caption="Same design, reference and initial state for every controller; a run ends as "
-                          "'diverged' at an integration failure or when a limit (|theta| > pi/2) is crossed.")
-        del free_u, track_u, in_u
+        ncol = len(header) - 1
+        wrap = max(1.0, (doc.width - 1.9) / max(ncol, 1) - 0.15)
+        doc.table([Column(header[0])] + [Column(h, "r", wrap=wrap) for h in header[1:]], rows, highlight=color,
+                  caption="Same design, reference and initial state for every controller. A run ends as "
+                          "'diverged' at an integration failure, at |theta| > pi/2, or (baselines) when a "
+                          "coordinate exceeds ten times the largest value of the USMC run.")
     if skipped:
         doc.paragraph("Not applicable to this model:", SMALL)
         doc.bullets([f"{r.controller}: {r.skipped}" for r in skipped], SMALL)

@@ -211,6 +211,7 @@ def simulate(design, controller: str = "usmc", t_end: float | None = None, initi
     n, m, ne = model.n, model.m, len(model.eliminated)
     t_end = float(t_end if t_end is not None else sim.get("t_end", 10.0))
     rate = rate if rate is not None else sim.get("rate")
+    window = window if window is not None else (tuple(sim["window"]) if "window" in sim else None)
     noise = dict(noise if noise is not None else sim.get("noise", {}))
     seed = seed if seed is not None else int(sim.get("seed", 0))
     init = dict(sim.get("initial", {}))
