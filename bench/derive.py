@@ -36,7 +36,6 @@ import argparse
 import json
 import math
 import os
-import random
 import subprocess
 import sys
 import time

@@ -40,7 +40,7 @@ HARNESS_STEPS = 1000
 DESIGNS = builtin_designs()
 CC = shutil.which("cc")
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-Wpedantic", "-O2"]
-SANITIZE = ["-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+SANITIZE = ["-std=c99", "-O0", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
             "-fno-sanitize-recover=all"]
 SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1"}
 FILES = {"controller.c", "controller.h", "controller.py", "controller_main.c"}
@@ -68,10 +68,8 @@ def assert_same(actual, expected, what: str, signed_zeros: bool = False) -> None
     inf = np.isinf(b)
     assert np.array_equal(a[inf], b[inf]), f"{what}: infinities {a[inf]} != {b[inf]}"
     a, b = a[~inf], b[~inf]
-    with np.errstate(invalid="ignore"):
-        err = np.abs(a - b) / np.maximum(1.0, np.abs(b))
-    assert not np.any(err > RTOL) and not np.any(np.isinf(a)), \
-        f"{what}: max relative error {np.max(err, initial=0):.3g} ({a} vs {b})"
+    err = np.abs(a - b) / np.maximum(1.0, np.abs(b))
+    assert not np.any(err > RTOL), f"{what}: max relative error {np.max(err):.3g} ({a} vs {b})"
 
 
 def casadi_step(function: ca.Function):
@@ -184,9 +182,18 @@ def all_inputs(ex: Exported) -> list[tuple]:
     return random_inputs(ex, N_RANDOM, seed=2024) + finite + non_finite
 
 
-def compare_at(step, reference, points, what: str, signed_zeros: bool = False) -> None:
-    for k, args in enumerate(points):
-        got, want = step(*args), reference(*args)
+def casadi_outputs(function: ca.Function, points: list[tuple]) -> list[tuple]:
+    """The Function at every point, in one batched call (``Function.map``)."""
+    columns = [np.column_stack([np.atleast_1d(np.asarray(args[i], dtype=float)) for args in points])
+               for i in range(5)]
+    u, z_next, status = (np.array(v, dtype=float) for v in function.map(len(points))(*columns))
+    return [(u[:, k], z_next[:, k], int(status[0, k])) for k in range(len(points))]
+
+
+def compare_at(step, function: ca.Function, points, what: str, signed_zeros: bool = False) -> None:
+    """step and the Function agree at every point (status, u, z_next)."""
+    for k, (args, want) in enumerate(zip(points, casadi_outputs(function, points))):
+        got = step(*args)
         assert got[2] == want[2], f"{what}, point {k}: status {got[2]} != {want[2]} at {args}"
         assert_same(got[0], want[0], f"{what}, point {k}: u", signed_zeros)
         assert_same(got[1], want[1], f"{what}, point {k}: z_next", signed_zeros)
@@ -339,7 +346,7 @@ def test_render_is_pure_and_write_writes_it(exported, tmp_path):
 @pytest.mark.parametrize("design", DESIGNS)
 def test_python_matches_casadi(exported, design):
     ex = exported[design]
-    compare_at(ex.python.usmc_step, casadi_step(ex.function), all_inputs(ex), f"{design} python")
+    compare_at(ex.python.usmc_step, ex.function, all_inputs(ex), f"{design} python")
 
 
 @pytest.mark.parametrize("design", DESIGNS)
@@ -384,9 +391,7 @@ def test_python_runs_without_casadi(exported, design):
     run = subprocess.run([sys.executable, "-I", "-c", STANDALONE, str(ex.folder)], input=payload,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    reference = casadi_step(ex.function)
-    for k, (args, (u, z_next, status)) in enumerate(zip(points, json.loads(run.stdout))):
-        want = reference(*args)
+    for k, (want, (u, z_next, status)) in enumerate(zip(casadi_outputs(ex.function, points), json.loads(run.stdout))):
         assert status == want[2], f"point {k}: status {status} != {want[2]}"
         assert_same(u, want[0], f"point {k}: u")
         assert_same(z_next, want[1], f"point {k}: z_next")
@@ -416,7 +421,7 @@ def test_c_matches_casadi(built, design):
     ex = built[design]
     _built_ok(ex, "so")
     step = CStep(ex.folder / "libcontroller.so", ex.sizes[4], ex.sizes[2])
-    compare_at(step, casadi_step(ex.function), all_inputs(ex), f"{design} C")
+    compare_at(step, ex.function, all_inputs(ex), f"{design} C")
 
 
 @compiler
@@ -453,10 +458,8 @@ def test_c_sanitizers_clean(built, design):
     ex = built[design]
     finite, non_finite = edge_inputs(ex)
     points = random_inputs(ex, 100, seed=3) + finite + non_finite
-    reference = casadi_step(ex.function)
     _, _, nz, _, nu = ex.sizes
-    for k, (args, row) in enumerate(zip(points, _run_sanitized(ex, points))):
-        want = reference(*args)
+    for k, (want, row) in enumerate(zip(casadi_outputs(ex.function, points), _run_sanitized(ex, points))):
         for label, (status, u, z_next) in zip(("z_out separate", "z in place"), _split_row(row, nu, nz)):
             assert status == want[2], f"point {k} ({label}): status {status} != {want[2]}"
             assert_same(u, want[0], f"point {k} ({label}): u")
@@ -471,12 +474,13 @@ def test_c_non_finite_input_gives_status_2_and_finite_outputs(built, design):
     ex = built[design]
     finite, non_finite = edge_inputs(ex)
     _, _, nz, _, nu = ex.sizes
-    rows = _run_sanitized(ex, finite + non_finite)
-    for k, row in enumerate(rows):
+    points = finite + non_finite
+    for k, row in enumerate(_run_sanitized(ex, points)):
         for status, u, z_next in _split_row(row, nu, nz):
-            assert np.all(np.isfinite(u)) and np.all(np.isfinite(z_next)), f"point {k}: outputs not finite"
+            assert np.all(np.isfinite(u)) and np.all(np.isfinite(z_next)), \
+                f"{design}: outputs u = {u}, z_next = {z_next} (status {status}) at input {points[k]}"
             if k >= len(finite):
-                assert status == 2, f"{design}: non-finite input {non_finite[k - len(finite)]} gave status {status}"
+                assert status == 2, f"{design}: non-finite input {points[k]} gave status {status}"
 
 
 @compiler
@@ -570,7 +574,7 @@ def test_python_every_operation_matches_casadi(tmp_path):
     f, info = toy_function()
     PythonExporter(f, info).write(tmp_path / "toy")
     module = import_file(tmp_path / "toy" / "controller.py", "usmc_exported_toy")
-    compare_at(module.usmc_step, casadi_step(f), toy_points(), "toy python", signed_zeros=True)
+    compare_at(module.usmc_step, f, toy_points(), "toy python", signed_zeros=True)
 
 
 @compiler
@@ -580,7 +584,7 @@ def test_c_every_operation_matches_casadi(tmp_path):
     build = _run([CC, *STRICT, "-fPIC", "-shared", "controller.c", "-lm", "-o", "libcontroller.so"], folder)
     assert build.returncode == 0 and not build.stderr.strip(), build.stderr
     step = CStep(folder / "libcontroller.so", len(info["inputs"]), 1)
-    compare_at(step, casadi_step(f), toy_points(), "toy C", signed_zeros=True)
+    compare_at(step, f, toy_points(), "toy C", signed_zeros=True)
 
 
 # --------------------------------------------------------------------------- errors
@@ -609,3 +613,28 @@ def test_bad_functions_and_metadata_are_rejected():
         PythonExporter(f, {k: v for k, v in info.items() if k != "dt"})
     with pytest.raises(ExportError, match="both become C macro suffix 'q_1'"):
         CExporter(f, dict(info, state=["q:1", "q_1"])).render()
+
+
+def test_mx_functions_are_expanded(tmp_path):
+    f, info = toy_function()
+    args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    mx = ca.Function("toy_mx", args, f.call(args), f.name_in(), f.name_out())
+    exporter = PythonExporter(mx, info)
+    assert exporter.function.is_a("SXFunction")
+    exporter.write(tmp_path / "mx")
+    module = import_file(tmp_path / "mx" / "controller.py", "usmc_exported_toy_mx")
+    compare_at(module.usmc_step, f, toy_points()[::7], "toy MX python")
+
+
+def test_unexportable_functions_are_rejected():
+    _, info = toy_function()
+    info = dict(info, inputs=["u0", "u1"])
+    t, x, qe, z, p = (ca.MX.sym(n, k) for n, k in (("t", 1), ("x", 2), ("qe", 0), ("z", 1), ("p", 1)))
+    A = ca.vertcat(ca.horzcat(x[0], x[1]), ca.horzcat(t, x[0]))
+    solve = ca.Function("f", [t, x, qe, z, p], [ca.solve(A, x, "lapacklu"), z, 0])
+    with pytest.raises(ExportError, match="cannot be expanded to an SX Function .*LapackLu"):
+        CExporter(solve, info)
+    t, x, qe, z, p, free = (ca.SX.sym(n, k) for n, k in (("t", 1), ("x", 2), ("qe", 0), ("z", 1), ("p", 1), ("y", 1)))
+    loose = ca.Function("f", [t, x, qe, z, p], [x + free, z, 0], {"allow_free": True})
+    with pytest.raises(ExportError, match=r"free variables \['y'\]"):
+        PythonExporter(loose, info)

@@ -44,6 +44,12 @@ def reports(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def pages(reports):
+    """The laid-out pages of each report."""
+    return {name: render_pages(data) for name, (data, _) in reports.items()}
+
+
 def _pdf_text(path) -> str:
     pypdf = pytest.importorskip("pypdf")
     text = "\n".join(page.extract_text() or "" for page in pypdf.PdfReader(str(path)).pages)
@@ -100,9 +106,8 @@ def test_every_page_renders(reports, name, tmp_path):
 
 
 @pytest.mark.parametrize("name", DESIGNS)
-def test_nothing_crosses_a_page_edge(reports, name):
-    data, _ = reports[name]
-    for k, page in enumerate(render_pages(data), 1):
+def test_nothing_crosses_a_page_edge(pages, name):
+    for k, page in enumerate(pages[name], 1):
         assert overflow(page) == [], f"page {k}"
 
 
@@ -181,7 +186,11 @@ def test_rolling_constraints_and_definitions_are_shown(reports):
 def test_a_failure_while_writing_leaves_no_file(reports, tmp_path, monkeypatch):
     from matplotlib.backends.backend_pdf import PdfPages
 
+    import usmc.reports.pdf as pdf_module
+
     data, _ = reports["rolling-wheel"]
+    quick = [Figure(figsize=(8.27, 11.69)) for _ in range(4)]  # stand-ins: only the writing is tested
+    monkeypatch.setattr(pdf_module, "render_pages", lambda d: quick)
     calls = {"n": 0}
     original = PdfPages.savefig
 
@@ -205,6 +214,11 @@ def test_a_failure_while_writing_leaves_no_file(reports, tmp_path, monkeypatch):
     assert target.read_bytes() == b"previous report"
     assert list(tmp_path.iterdir()) == [target]
 
+    calls["n"] = -100  # no failure: the file is replaced
+    write_pdf(data, target)
+    assert target.read_bytes().startswith(b"%PDF")
+    assert list(tmp_path.iterdir()) == [target]
+
 
 def test_a_missing_folder_is_an_input_error(reports, tmp_path):
     data, _ = reports["rolling-wheel"]
@@ -224,7 +238,7 @@ def _compare(expr_sx, rng, samples=20, rtol=1e-12, sym=None):
     lam = sp.lambdify(symbols, mat, "numpy")
     for _ in range(samples):
         x = rng.uniform(0.2, 1.5, len(free))
-        want = np.array(fun(*x), dtype=float)
+        want = np.array(fun.call([float(v) for v in x])[0], dtype=float)
         got = np.array(lam(*x), dtype=float).reshape(want.shape)
         scale = np.maximum(1.0, np.abs(want))
         assert np.all(np.abs(got - want) <= rtol * scale), (got, want)
@@ -270,7 +284,8 @@ def test_shown_expressions_equal_the_derived_ones(reports, name, rng):
     model = get_model(data.model)
     d = model.dynamics
     defs = {sp.Symbol(k, real=True): sx_to_sympy(v)[0, 0] for k, v in model.symbols.definitions.items()}
-    local = {s: sp.Symbol(s, real=True) for s in list(model.state) + list(model.parameters) + list(defs)}
+    names = list(model.state) + list(model.parameters) + list(model.symbols.definitions)
+    local = {s: sp.Symbol(s, real=True) for s in names}
     for key in ("M", "C", "G", "B"):
         shown = data.matrices[key]
         rows, cols = shown.shape

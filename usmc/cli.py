@@ -238,23 +238,28 @@ DESIGN_HELP = "Built-in design name (see `usmc designs`) or path to a design TOM
 @_user_errors
 def synthesize_cmd(
     design: str = typer.Argument(..., help=DESIGN_HELP),
-    out: str = typer.Option(..., "--out", help="Output folder for gains.json (written atomically)."),
+    out: str = typer.Option(..., "--out", help="Output folder (written atomically): gains.json, controller.c/.h/.py."),
+    dt: float = typer.Option(0.01, "--dt", min=1e-6, help="Sample time of the exported step function [s]."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
-    """Build the USMC law, take or match its gains (LQR + IPOPT), write DIR/gains.json.
+    """Build the USMC law, take or match its gains (LQR + IPOPT), export it as C and Python.
 
-    Exit code 3 when a match is inexact and the design does not set accept_best_fit = true.
+    Writes DIR/gains.json, DIR/controller.c, DIR/controller.h, DIR/controller_main.c (a 100 Hz
+    loop) and DIR/controller.py.  Exit code 3 when a match is inexact and the design does not
+    set accept_best_fit = true.
 
     Example: usmc synthesize segbot-matched --out build/segbot
     """
     from usmc.synth.design import load_design
+    from usmc.synth.export import render_all
     from usmc.synth.synthesize import synthesize
     from usmc.writing import write_folder
 
     d = load_design(design)
     result = synthesize(d)
     data = result.gains_json()
-    write_folder(out, {"gains.json": json.dumps(data, indent=2) + "\n"})
+    files = {"gains.json": json.dumps(data, indent=2) + "\n", **render_all(result, dt=dt)}
+    write_folder(out, files)
     for warning in result.warnings:
         typer.echo(f"usmc: warning: {warning}", err=True)
     if json_out:
@@ -271,7 +276,7 @@ def synthesize_cmd(
             typer.echo("  K_lqr =\n" + _fmt_matrix(data["K_lqr"]))
             typer.echo(f"  residual {data['residual']:.3e} on {', '.join(data['columns'])}: "
                        f"{'exact' if data['exact'] else 'NOT exact (best fit)'}")
-        typer.echo(f"wrote {out}/gains.json")
+        typer.echo(f"wrote {', '.join(f'{out}/{name}' for name in files)}")
     if data["exact"] is False and not d.match.accept_best_fit:
         typer.echo("usmc: error: the gain match is not exact; set accept_best_fit = true in [match] to accept it",
                    err=True)

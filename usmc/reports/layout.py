@@ -205,6 +205,9 @@ class Document:
                 break
             fs = max(MIN_FONT, fs * min(0.92, self.width / total))
         line_h = fs * 1.3 / 72.0
+        if len(metrics) > 1:  # body rows share one height: even spacing
+            body = (max(a for a, _ in metrics[1:]), max(d for _, d in metrics[1:]))
+            metrics = [metrics[0]] + [body] * (len(metrics) - 1)
         heights = []
         for row, (asc, desc) in zip(cells, metrics):
             first = max(line_h, asc + desc + 0.06)

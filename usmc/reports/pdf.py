@@ -448,6 +448,14 @@ def write_pdf(data, path) -> Path:
     InputError
         When the folder of ``path`` does not exist or is not writable.
     """
+    metadata = {"Title": f"usmc report: {data.design}", "Subject": f"model {data.model}",
+                "Creator": "usmc", "Author": "usmc"}
+    return write_pages(lambda: render_pages(data), path, metadata)
+
+
+def write_pages(pages, path, metadata: dict | None = None) -> Path:
+    """Write figures (or a callable making them) as the pages of a PDF, atomically (see
+    :func:`write_pdf`); fonts are embedded as TrueType so that the text can be extracted."""
     from matplotlib.backends.backend_pdf import PdfPages
 
     path = Path(path)
@@ -462,11 +470,9 @@ def write_pdf(data, path) -> Path:
     tmp = Path(tmp_name)
     try:
         with matplotlib.rc_context({"pdf.fonttype": 42}):
-            pages = render_pages(data)
-            metadata = {"Title": f"usmc report: {data.design}", "Subject": f"model {data.model}",
-                        "Creator": "usmc", "Author": "usmc"}
-            with PdfPages(tmp, metadata=metadata) as pdf:
-                for fig in pages:
+            figs = pages() if callable(pages) else pages
+            with PdfPages(tmp, metadata=metadata or {"Creator": "usmc"}) as pdf:
+                for fig in figs:
                     pdf.savefig(fig)
         os.replace(tmp, path)
     except BaseException:

@@ -224,10 +224,13 @@ def step_function(syn, dt: float = 0.01, kind: str = "usmc", navigation: bool | 
 
 
 def _all_finite(v: ca.SX) -> ca.SX:
-    """1 iff every entry is finite (x - x == 0 is false for nan and inf)."""
+    """1 iff every entry is finite: |x| < inf is false for nan and +-inf.
+
+    (x - x == 0 would be simplified to 1 by CasADi when the expression is built.)
+    """
     if v.shape[0] == 0:
         return ca.SX(1)
     out = ca.SX(1)
     for i in range(v.shape[0]):
-        out = ca.logic_and(out, v[i] - v[i] == 0)
+        out = ca.logic_and(out, ca.fabs(v[i]) < np.inf)
     return out

@@ -221,7 +221,8 @@ def _canonical(function: ca.Function, info: ExportInfo) -> ca.Function:
         try:
             function = function.expand()
         except RuntimeError as err:
-            raise ExportError(f"{function.name()}: cannot be expanded to an SX Function ({err})") from None
+            reason = str(err).strip().splitlines()[-1]
+            raise ExportError(f"{function.name()}: cannot be expanded to an SX Function ({reason})") from None
     if function.n_in() != len(_INPUTS) or function.n_out() != len(_OUTPUTS):
         raise ExportError(f"{function.name()}: needs inputs ({', '.join(_INPUTS)}) and outputs "
                           f"({', '.join(_OUTPUTS)}), has {function.n_in()} inputs and {function.n_out()} outputs")
