@@ -21,7 +21,6 @@ test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q
 
 bench: $(VENV)/.installed
-	$(BIN)/python -m pip install -q -e '.[bench]'
 	$(BIN)/python bench/derive.py
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/export.py

@@ -6,6 +6,7 @@ with code 2; checks that fail exit with 1.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import sys
@@ -59,8 +60,40 @@ def _at(text: Optional[str]) -> dict:
     return parse_assignments(text or "", "--at")
 
 
+@contextlib.contextmanager
+def _progress(description: str):
+    """A transient spinner on stderr for work over about a second (only on a terminal)."""
+    if not sys.stderr.isatty():
+        yield
+        return
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                  console=Console(stderr=True), transient=True) as bar:
+        bar.add_task(description, total=None)
+        yield
+
+
 def _emit_json(data) -> None:
     typer.echo(json.dumps(data, indent=2))
+
+
+def _is_coordinate_like(model, expr) -> bool:
+    """A definition linear in the coordinates (phi = R (psi_r - psi_l) / W) is an eliminated angle."""
+    import casadi as ca
+
+    q = model.symbols.q
+    return not ca.depends_on(expr, model.symbols.q_dot) and not ca.depends_on(ca.jacobian(expr, q), q) \
+        and ca.depends_on(expr, q)
+
+
+def _print_table(rows: list, headers: dict) -> None:
+    """Rows of dicts as left-aligned columns; ``headers`` maps keys to column titles."""
+    widths = {k: max(len(h), *(len(str(r[k])) for r in rows)) for k, h in headers.items()}
+    typer.echo("  ".join(h.ljust(widths[k]) for k, h in headers.items()).rstrip())
+    for r in rows:
+        typer.echo("  ".join(str(r[k]).ljust(widths[k]) for k in headers).rstrip())
 
 
 def _fmt_matrix(rows, width=11) -> str:
@@ -82,17 +115,14 @@ def models_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
     rows = []
     for name in builtin_names():
         m = get_model(name)
-        coords = ", ".join(m.coordinates) + (f" ({', '.join(m.eliminated)})" if m.eliminated else "")
+        hidden = list(m.eliminated) + [k for k, v in m.symbols.definitions.items() if _is_coordinate_like(m, v)]
+        coords = ", ".join(m.coordinates) + (f" ({', '.join(hidden)})" if hidden else "")
         rows.append({"name": name, "coordinates": coords, "inputs": ", ".join(m.inputs), "reference": m.reference})
     if json_out:
         _emit_json(rows)
         return
-    widths = [max(len(r[k]) for r in rows + [dict(name="name", coordinates="coordinates (eliminated)",
-                                                    inputs="inputs", reference="thesis")]) for k in rows[0]]
-    header = ["name", "coordinates (eliminated)", "inputs", "thesis"]
-    typer.echo("  ".join(h.ljust(w) for h, w in zip(header, widths)))
-    for r in rows:
-        typer.echo("  ".join(str(v).ljust(w) for v, w in zip(r.values(), widths)))
+    _print_table(rows, {"name": "name", "coordinates": "coordinates (eliminated)", "inputs": "inputs",
+                        "reference": "thesis"})
 
 
 @app.command("verify")
@@ -109,7 +139,9 @@ def verify_cmd(
     """
     from usmc.synth.verify import verify
 
-    report = verify(_load(model, param))
+    m = _load(model, param)
+    with _progress(f"verifying {m.name}"):
+        report = verify(m)
     if json_out:
         _emit_json(report.to_dict())
     else:
@@ -224,11 +256,8 @@ def designs_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
     if json_out:
         _emit_json(rows)
         return
-    keys = ["name", "model", "tracked", "free", "gains", "reference"]
-    widths = [max(len(k), *(len(r[k]) for r in rows)) for k in keys[:-1]]
-    typer.echo("  ".join(k.ljust(w) for k, w in zip(keys, widths)) + "  thesis")
-    for r in rows:
-        typer.echo("  ".join(r[k].ljust(w) for k, w in zip(keys, widths)) + "  " + r["reference"])
+    _print_table(rows, {"name": "name", "model": "model", "tracked": "tracked", "free": "free",
+                        "gains": "gains", "reference": "thesis"})
 
 
 DESIGN_HELP = "Built-in design name (see `usmc designs`) or path to a design TOML file."
@@ -256,7 +285,8 @@ def synthesize_cmd(
     from usmc.writing import write_folder
 
     d = load_design(design)
-    result = synthesize(d)
+    with _progress(f"synthesising {d.name}" + (" (matching gains with IPOPT)" if d.match else "")):
+        result = synthesize(d)
     data = result.gains_json()
     files = {"gains.json": json.dumps(data, indent=2) + "\n", **render_all(result, dt=dt)}
     write_folder(out, files)
@@ -318,9 +348,9 @@ def simulate_cmd(
         if len(win) != 2 or win[1] < win[0]:
             raise InputError(f"--window: {window!r} is not t0,t1 with t0 <= t1")
     d = load_design(design)
-    res = simulate(d, controller, t_end=t_end, initial=parse_assignments(initial or "", "--initial"),
-                   navigation=False if no_navigation else None, rate=rate,
-                   window=win or (tuple(d.simulation["window"]) if "window" in d.simulation else None))
+    with _progress(f"simulating {d.name} with the {controller} controller"):
+        res = simulate(d, controller, t_end=t_end, initial=parse_assignments(initial or "", "--initial"),
+                       navigation=False if no_navigation else None, rate=rate, window=win)
     if csv:
         write_file(csv, res.to_csv())
     if plot:

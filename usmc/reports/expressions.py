@@ -27,7 +27,11 @@ from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import casadi as ca
-import sympy as sp
+
+try:
+    import sympy as sp
+except ImportError as err:  # pragma: no cover - sympy is a dependency of the reports
+    raise ImportError("usmc reports need sympy to typeset M, C, G, B: pip install sympy") from err
 
 from usmc.errors import UsmcError
 

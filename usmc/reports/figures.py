@@ -93,7 +93,7 @@ def plot_eigenvalues(sets: dict, ax=None):
     ax = _axes(ax)
     markers = ("x", "o", "s", "^", "D", "v")
     for k, (label, values) in enumerate(sets.items()):
-        z = _complex(values)
+        z = as_complex(values)
         if z.size == 0:
             continue
         marker, color = markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)]
@@ -106,7 +106,7 @@ def plot_eigenvalues(sets: dict, ax=None):
     ax.axhline(0.0, color="0.5", linewidth=0.8)
     ax.set_xlabel(r"Re $\lambda$ (1/s)")
     ax.set_ylabel(r"Im $\lambda$ (1/s)")
-    all_z = np.concatenate([_complex(v) for v in sets.values()] + [np.zeros(1)])
+    all_z = np.concatenate([as_complex(v) for v in sets.values()] + [np.zeros(1)])
     re = all_z.real
     if np.ptp(re) > 0 and np.max(np.abs(re)) / max(np.min(np.abs(re[np.abs(re) > 1e-9]), initial=1.0), 1e-9) > 50:
         ax.set_xscale("symlog", linthresh=1.0)
@@ -116,7 +116,8 @@ def plot_eigenvalues(sets: dict, ax=None):
     return ax.figure
 
 
-def _complex(values) -> np.ndarray:
+def as_complex(values) -> np.ndarray:
+    """Complex array from complex numbers or [re, im] pairs (the gains.json form)."""
     arr = np.asarray(values)
     if arr.size == 0:
         return np.zeros(0, complex)

@@ -132,7 +132,7 @@ class Document:
     def heading(self, text: str, level: int = 1):
         size = {0: 18.0, 1: 13.5, 2: 10.5}[level]
         _, h, d = measure(text, size, "bold")
-        self.need(h + d + 0.9)  # keep a heading with at least some of what follows
+        self.need(h + d + {0: 0.9, 1: 2.2, 2: 1.3}[level])  # keep a heading with what follows
         self.space({0: 0.0, 1: 0.12, 2: 0.08}[level])
         self.y += h - d
         self.text_at(MARGIN_X, self.y, text, size, weight="bold", color="#1a237e" if level < 2 else "black")

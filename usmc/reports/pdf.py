@@ -59,11 +59,6 @@ def _unit(data, name: str) -> str:
     return pretty_unit(data.units.get(name, ""))
 
 
-def _common_unit(data, names) -> str:
-    units = {_unit(data, n) for n in names}
-    return units.pop() if len(units) == 1 else ""
-
-
 def _matrix_rows(matrix, row_labels, fmt=number):
     return [[label] + [fmt(v) for v in row] for label, row in zip(row_labels, np.asarray(matrix, float))]
 
@@ -314,7 +309,7 @@ def _synthesis(doc, data):
         sets[k.replace("_", " ")] = v
     rows = []
     for k, v in sets.items():
-        z = figures._complex(v)
+        z = figures.as_complex(v)
         z = sorted(z, key=lambda c: (c.real, c.imag))
         rows.append([k, ", ".join(complex_number(c.real, c.imag) for c in z) or "-"])
     doc.table([Column("system"), Column("eigenvalues (1/s)", wrap=5.2)], rows, size=8.5)
