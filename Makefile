@@ -16,6 +16,8 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.installed
 	$(BIN)/usmc verify segbot
 	$(BIN)/usmc linearize segbot
+	$(BIN)/usmc synthesize segbot --out build/segbot --report
+	@echo "report: build/segbot/report.pdf"
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q

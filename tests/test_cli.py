@@ -12,7 +12,7 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "usmc", *args], capture_output=True, text=True, timeout=300)
 
 
-COMMANDS = ["models", "verify", "dynamics", "linearize", "audit"]
+COMMANDS = ["models", "verify", "dynamics", "linearize", "audit", "designs", "synthesize", "simulate", "report"]
 
 
 @pytest.mark.parametrize("command", [None] + COMMANDS)

@@ -269,6 +269,7 @@ def synthesize_cmd(
     design: str = typer.Argument(..., help=DESIGN_HELP),
     out: str = typer.Option(..., "--out", help="Output folder (written atomically): gains.json, controller.c/.h/.py."),
     dt: float = typer.Option(0.01, "--dt", min=1e-6, help="Sample time of the exported step function [s]."),
+    with_report: bool = typer.Option(False, "--report", help="Also write DIR/report.pdf."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Build the USMC law, take or match its gains (LQR + IPOPT), export it as C and Python.
@@ -289,6 +290,16 @@ def synthesize_cmd(
         result = synthesize(d)
     data = result.gains_json()
     files = {"gains.json": json.dumps(data, indent=2) + "\n", **render_all(result, dt=dt)}
+    if with_report:
+        import tempfile
+        from pathlib import Path
+
+        from usmc.reports import report
+
+        with tempfile.TemporaryDirectory() as tmp, _progress(f"writing the report of {d.name}"):
+            pdf = Path(tmp) / "report.pdf"
+            report(d, pdf)
+            files["report.pdf"] = pdf.read_bytes()
     write_folder(out, files)
     for warning in result.warnings:
         typer.echo(f"usmc: warning: {warning}", err=True)
@@ -365,6 +376,25 @@ def simulate_cmd(
     typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}")
     for key, value in data["metrics"].items():
         typer.echo(f"  {key}: {value}")
+
+
+@app.command("report")
+@_user_errors
+def report_cmd(
+    design: str = typer.Argument(..., help=DESIGN_HELP),
+    out: str = typer.Option(..., "--out", help="The PDF file to write (atomically)."),
+):
+    """Write the PDF report of a design: model, verification, controllability, synthesis, simulation.
+
+    Example: usmc report segbot --out segbot.pdf
+    """
+    from usmc.reports import report
+    from usmc.synth.design import load_design
+
+    d = load_design(design)
+    with _progress(f"writing the report of {d.name}"):
+        path = report(d, out)
+    typer.echo(f"wrote {path}")
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -26,6 +26,9 @@ def write_folder(folder, files: Mapping[str, str | bytes]) -> Path:
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--out {folder}: exists and is not a folder")
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
     try:
         for name, content in files.items():
             mode = "wb" if isinstance(content, bytes) else "w"
@@ -50,6 +53,9 @@ def write_file(path, content: str | bytes) -> Path:
     if not parent.is_dir():
         raise InputError(f"{path}: the folder {parent} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         with os.fdopen(fd, "wb" if isinstance(content, bytes) else "w") as fh:
             fh.write(content)

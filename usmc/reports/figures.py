@@ -96,6 +96,7 @@ def plot_eigenvalues(sets: dict, ax=None):
         z = as_complex(values)
         if z.size == 0:
             continue
+        z = np.where(np.abs(z.imag) <= 1e-9 * np.maximum(1.0, np.abs(z)), z.real + 0j, z)  # rounding noise
         marker, color = markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)]
         if marker in "x+":
             ax.scatter(z.real, z.imag, marker=marker, s=40, c=color, linewidths=1.4, label=label, zorder=3)
@@ -111,6 +112,8 @@ def plot_eigenvalues(sets: dict, ax=None):
     if np.ptp(re) > 0 and np.max(np.abs(re)) / max(np.min(np.abs(re[np.abs(re) > 1e-9]), initial=1.0), 1e-9) > 50:
         ax.set_xscale("symlog", linthresh=1.0)
     ax.margins(x=0.06, y=0.12)
+    if np.all(np.abs(all_z.imag) <= 1e-9 * np.maximum(1.0, np.abs(all_z))):
+        ax.set_ylim(-1.0, 1.0)  # all real: a symmetric band instead of a zoom into rounding noise
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return ax.figure
@@ -145,8 +148,8 @@ def plot_tracking(t, actual, desired, name_latex: str, unit: str, ax=None, label
     matplotlib.figure.Figure
     """
     ax = _axes(ax)
-    ax.plot(t, desired, color="0.35", linestyle="--", linewidth=1.2, label="desired")
-    ax.plot(t, actual, color=SERIES_COLORS[0], linewidth=1.2, label=label)
+    ax.plot(t, actual, color=SERIES_COLORS[0], linewidth=1.8, alpha=0.85, label=label)
+    ax.plot(t, desired, color="black", linestyle="--", linewidth=0.9, label="desired")  # on top: stays visible
     if t_diverged is not None:
         ax.axvline(t_diverged, color=FAIL_COLOR, linewidth=0.8, linestyle=":", label="diverged")
     ax.set_xlabel("t (s)")
@@ -187,7 +190,7 @@ def plot_lyapunov(t, V, ax=None):
     if np.any(ok) and np.all(V[ok] > 0):
         ax.set_yscale("log")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$V = \frac{1}{2} s^{T} M s$ (J)")
+    ax.set_ylabel(r"$V = s^{T} M s\,/\,2$ (J)")
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -201,10 +204,10 @@ def plot_path(X, Y, desired=None, ax=None, desired_label="desired path", label="
     desired : (N, 2) array, optional
     """
     ax = _axes(ax)
+    ax.plot(X, Y, color=SERIES_COLORS[0], linewidth=1.8, alpha=0.85, label=label)
     if desired is not None and np.size(desired):
         d = np.asarray(desired)
-        ax.plot(d[:, 0], d[:, 1], color="0.35", linestyle="--", linewidth=1.2, label=desired_label)
-    ax.plot(X, Y, color=SERIES_COLORS[0], linewidth=1.2, label=label)
+        ax.plot(d[:, 0], d[:, 1], color="black", linestyle="--", linewidth=0.9, label=desired_label)
     ax.plot(X[:1], Y[:1], marker="o", color=SERIES_COLORS[0], linestyle="none", markersize=4, label="start")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
@@ -212,3 +215,46 @@ def plot_path(X, Y, desired=None, ax=None, desired_label="desired path", label="
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return ax.figure
+
+
+def simulation_figure(res, coordinate_units=None):
+    """One figure of a run: each coordinate against its desired path, inputs, V(t), XY path.
+
+    Parameters
+    ----------
+    res : usmc.synth.simulate.SimulationResult
+    coordinate_units : mapping name -> unit, optional (radians unless given)
+    """
+    from usmc.reports.latex import symbol_latex
+
+    n = res.desired.shape[1]
+    panels = n + 2 + (1 if res.path.size else 0)
+    cols = 2
+    rows = (panels + 1) // 2
+    fig = Figure(figsize=(10.0, 2.6 * rows), layout="constrained")
+    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(panels)]
+    units = dict(coordinate_units or {})
+    for i in range(n):
+        name = res.state[i]
+        plot_tracking(res.t, res.x[:, i], res.desired[:, i], symbol_latex(name), units.get(name, "rad"), ax=axes[i],
+                      t_diverged=res.t_diverged)
+    plot_inputs(res.t, res.u, [symbol_latex(u) for u in res.inputs], ["N m"] * len(res.inputs), ax=axes[n])
+    plot_lyapunov(res.t, res.V, ax=axes[n + 1])
+    if res.path.size:
+        plot_path(res.qe[:, 0], res.qe[:, 1], res.path, ax=axes[n + 2])
+    fig.suptitle(f"{res.design}: {res.controller} controller, {res.verdict}"
+                 + (f" at t = {res.t_diverged:.2f} s" if res.t_diverged is not None else ""))
+    return fig
+
+
+def simulation_png(res, dpi: int = 110) -> bytes:
+    """:func:`simulation_figure` rendered to PNG bytes (Agg, no pyplot state)."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = simulation_figure(res)
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()

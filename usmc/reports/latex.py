@@ -202,7 +202,10 @@ def ordered_terms(expr: sp.Expr) -> list[sp.Expr]:
     """Terms of a sum in the order sympy's LaTeX printer writes them."""
     if not isinstance(expr, sp.Add):
         return [expr]
-    return list(_Printer()._as_ordered_terms(expr))
+    try:
+        return list(_Printer()._as_ordered_terms(expr))
+    except AttributeError:  # a sympy without the printer's helper: its default order
+        return list(expr.as_ordered_terms())
 
 
 def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "unchanged",
@@ -255,8 +258,6 @@ def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "un
         suffix = ")"
     pieces = _signed_terms(kept, names, trusted)
     pieces = [p if len(p) <= MAX_ATOM_CHARS else _placeholder(kept[k]) for k, p in enumerate(pieces)]
-    if any(len(p) > MAX_ATOM_CHARS for p in pieces):
-        whole = ""
     return Expression(latex=whole, terms=tuple(pieces), prefix=prefix, suffix=suffix, omitted=omitted,
                       text=text, status=status, size=size)
 

@@ -129,10 +129,15 @@ class Document:
         return self.page.text(self._fx(x), self._fy(y), s, fontsize=size, va="baseline", **kw)
 
     # ------------------------------------------------------------------ text blocks
-    def heading(self, text: str, level: int = 1):
+    def heading(self, text: str, level: int = 1, keep: float = 0.0):
+        """A heading, kept on one page with ``keep`` inches of what follows (at least 2.2 in
+        for a section, 1.3 in for a subsection) when that fits on a page."""
         size = {0: 18.0, 1: 13.5, 2: 10.5}[level]
         _, h, d = measure(text, size, "bold")
-        self.need(h + d + {0: 0.9, 1: 2.2, 2: 1.3}[level])  # keep a heading with what follows
+        follow = max(keep, {0: 0.9, 1: 2.2, 2: 1.3}[level])
+        if follow > 0.8 * (self.bottom - MARGIN_TOP):
+            follow = {0: 0.9, 1: 2.2, 2: 1.3}[level]
+        self.need(h + d + 0.3 + follow)
         self.space({0: 0.0, 1: 0.12, 2: 0.08}[level])
         self.y += h - d
         self.text_at(MARGIN_X, self.y, text, size, weight="bold", color="#1a237e" if level < 2 else "black")
@@ -196,26 +201,8 @@ class Document:
         pad : float
             Space between columns in inches.
         """
-        cols = [c if isinstance(c, Column) else Column(c) for c in columns]
-        fs = size
-        while True:
-            widths, cells, metrics = self._table_cells(cols, rows, fs)
-            total = sum(widths) + pad * (len(cols) - 1)
-            if total <= self.width or fs <= MIN_FONT:
-                break
-            fs = max(MIN_FONT, fs * min(0.92, self.width / total))
+        cols, fs, widths, cells, metrics, heights, cap_h = self._table_plan(columns, rows, size, caption, pad)
         line_h = fs * 1.3 / 72.0
-        if len(metrics) > 1:  # body rows share one height: even spacing
-            body = (max(a for a, _ in metrics[1:]), max(d for _, d in metrics[1:]))
-            metrics = [metrics[0]] + [body] * (len(metrics) - 1)
-        heights = []
-        for row, (asc, desc) in zip(cells, metrics):
-            first = max(line_h, asc + desc + 0.06)
-            heights.append(first + (max(len(c) for c in row) - 1) * line_h)
-        cap_h = 0.0
-        if caption:
-            cap_lines = wrap(caption, self.width, SMALL)
-            cap_h = len(cap_lines) * SMALL * 1.25 / 72.0 + 0.04
         whole = cap_h + sum(heights) + row_gap * len(heights) + 0.2
         if whole <= 0.6 * (self.bottom - MARGIN_TOP):
             self.need(whole)
@@ -245,6 +232,34 @@ class Document:
             self.y += row_gap
         self._rule(x0, x0 + table_w, self.y, 0.9)
         self.y += 0.14
+
+    def table_height(self, columns, rows, size: float = BODY, caption: str = "", row_gap: float = 0.045,
+                     pad: float = 0.16) -> float:
+        """Height in inches that :meth:`table` will take (to keep a heading with its table)."""
+        *_, heights, cap_h = self._table_plan(columns, rows, size, caption, pad)
+        return cap_h + sum(heights) + row_gap * len(heights) + 0.2
+
+    def _table_plan(self, columns, rows, size, caption, pad):
+        cols = [c if isinstance(c, Column) else Column(c) for c in columns]
+        fs = size
+        while True:
+            widths, cells, metrics = self._table_cells(cols, rows, fs)
+            total = sum(widths) + pad * (len(cols) - 1)
+            if total <= self.width or fs <= MIN_FONT:
+                break
+            fs = max(MIN_FONT, fs * min(0.92, self.width / total))
+        line_h = fs * 1.3 / 72.0
+        if len(metrics) > 1:  # body rows share one height: even spacing
+            body = (max(a for a, _ in metrics[1:]), max(d for _, d in metrics[1:]))
+            metrics = [metrics[0]] + [body] * (len(metrics) - 1)
+        heights = []
+        for row, (asc, desc) in zip(cells, metrics):
+            first = max(line_h, asc + desc + 0.06)
+            heights.append(first + (max(len(c) for c in row) - 1) * line_h)
+        cap_h = 0.0
+        if caption:
+            cap_h = len(wrap(caption, self.width, SMALL)) * SMALL * 1.25 / 72.0 + 0.08
+        return cols, fs, widths, cells, metrics, heights, cap_h
 
     def _table_cells(self, cols, rows, fs):
         """Wrapped cell lines, column widths and per-row (ascent, descent) of the first lines."""

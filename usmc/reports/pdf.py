@@ -303,7 +303,6 @@ def _synthesis(doc, data):
                       f"{'yes' if g.get('exact') else 'no'}.")
     else:
         doc.paragraph("Gains are explicit (no matching); K linearised is what they amount to near the point.")
-    doc.heading("Closed-loop eigenvalues", 2)
     sets = {"open loop": data.linear.open_loop_eigenvalues}
     for k, v in g.get("closed_loop_eigenvalues", {}).items():
         sets[k.replace("_", " ")] = v
@@ -312,7 +311,9 @@ def _synthesis(doc, data):
         z = figures.as_complex(v)
         z = sorted(z, key=lambda c: (c.real, c.imag))
         rows.append([k, ", ".join(complex_number(c.real, c.imag) for c in z) or "-"])
-    doc.table([Column("system"), Column("eigenvalues (1/s)", wrap=5.2)], rows, size=8.5)
+    cols = [Column("system"), Column("eigenvalues (1/s)", wrap=5.2)]
+    doc.heading("Closed-loop eigenvalues", 2, keep=doc.table_height(cols, rows, 8.5))
+    doc.table(cols, rows, size=8.5)
     doc.figure(3.0, lambda axes: figures.plot_eigenvalues(sets, axes[0]),
                caption="Eigenvalues of A (open loop) and of A - B K for the linearised USMC law"
                        + (" and the LQR target." if g.get("K_lqr") is not None else "."))
@@ -323,8 +324,8 @@ def _synthesis(doc, data):
 
 
 def _simulation(doc, data):
-    doc.heading("5  Simulation")
     s = data.simulation
+    doc.heading("5  Simulation", keep=5.4 if s is not None else 0.0)
     if s is None:
         doc.paragraph("The USMC law was not simulated.")
     else:
@@ -386,20 +387,24 @@ def comparison_table(data) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
+_COMPARISON_CAPTION = ("Same design, reference and initial state for every controller. A run ends as 'diverged' at "
+                       "an integration failure, at |theta| > pi/2, or (baselines) when a coordinate exceeds ten "
+                       "times the largest value of the USMC run.")
+
+
 def _comparison(doc, data):
-    doc.heading("Comparison of controllers", 2)
     skipped = [r for r in data.comparison if r.skipped]
     header, rows = comparison_table(data)
-    if len(header) > 1:
+    ncol = len(header) - 1
+    wrap = max(1.0, (doc.width - 1.9) / max(ncol, 1) - 0.15)
+    cols = [Column(header[0])] + [Column(h, "r", wrap=wrap) for h in header[1:]]
+    doc.heading("Comparison of controllers", 2,
+                keep=doc.table_height(cols, rows, caption=_COMPARISON_CAPTION) if ncol else 0.0)
+    if ncol:
         def color(i, j, text):
             return FAIL if i == 0 and j > 0 and text != "ok" else (PASS if i == 0 and j > 0 else None)
 
-        ncol = len(header) - 1
-        wrap = max(1.0, (doc.width - 1.9) / max(ncol, 1) - 0.15)
-        doc.table([Column(header[0])] + [Column(h, "r", wrap=wrap) for h in header[1:]], rows, highlight=color,
-                  caption="Same design, reference and initial state for every controller. A run ends as "
-                          "'diverged' at an integration failure, at |theta| > pi/2, or (baselines) when a "
-                          "coordinate exceeds ten times the largest value of the USMC run.")
+        doc.table(cols, rows, highlight=color, caption=_COMPARISON_CAPTION)
     if skipped:
         doc.paragraph("Not applicable to this model:", SMALL)
         doc.bullets([f"{r.controller}: {r.skipped}" for r in skipped], SMALL)

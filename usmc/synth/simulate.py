@@ -33,8 +33,10 @@ from usmc.synth.controller import KINDS, build_controller, step_function
 from usmc.synth.design import DesignError
 
 CONTROLLERS = KINDS
-_CVODES = {"abstol": 1e-9, "reltol": 1e-8, "max_num_steps": 100000, "disable_internal_warnings": True,
+_CVODES = {"abstol": 1e-9, "reltol": 1e-8, "max_num_steps": 20000, "disable_internal_warnings": True,
            "show_eval_warnings": False}
+#: Any |state| beyond this ends a run as diverged (a run-away baseline stops at once).
+BLOW_UP = 1e6
 
 
 @dataclass(frozen=True)
@@ -274,6 +276,8 @@ def simulate(design, controller: str = "usmc", t_end: float | None = None, initi
     def check(row):
         if not np.all(np.isfinite(row)):
             return "non-finite state"
+        if np.max(np.abs(row[: 2 * n])) > BLOW_UP:
+            return f"|state| exceeded {BLOW_UP:g}"
         for c, v in lim.items():
             if abs(row[model.coordinates.index(c)]) > v:
                 return f"|{c}| exceeded {v:.4g}"
