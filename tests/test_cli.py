@@ -75,3 +75,49 @@ def test_user_errors_are_one_line_exit_2(args, message):
     assert message in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert "Traceback" not in result.stderr
+
+
+DESIGN_OK = 'model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n' \
+            '[gains]\nLambda = [1.0, 1.0]\nKd = [[1.0, 0.0], [0.0, 1.0]]\n'
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        (None, "unknown design 'no-such-design'"),
+        (DESIGN_OK.replace('tracked = ["x"]', 'tracked = ["y"]'), "control.tracked: model 'cart-pole' has no coordinate 'y'"),
+        (DESIGN_OK.replace('free = ["theta"]\n', ''), "missing key 'control.free'"),
+        (DESIGN_OK.replace("Lambda = [1.0, 1.0]", "Lambda = [1.0, -2.0]"), "gains.Lambda: entry 1 (theta) is -2"),
+        (DESIGN_OK.replace('model = "cart-pole"', 'model = "cart-pol"'), "unknown model 'cart-pol'"),
+        (DESIGN_OK.replace("[gains]", "[gains\n"), "TOML syntax error"),
+    ],
+)
+def test_synthesize_errors_exit_2_and_write_nothing(tmp_path, text, message):
+    if text is None:
+        target = "no-such-design"
+    else:
+        target = str(tmp_path / "design.toml")
+        (tmp_path / "design.toml").write_text(text)
+    out = tmp_path / "out"
+    result = run("synthesize", target, "--out", str(out))
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["design.toml"])
+
+
+def test_report_cli_writes_a_pdf(tmp_path):
+    out = tmp_path / "cp.pdf"
+    result = run("report", "cart-pole-theta", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:4] == b"%PDF"
+    missing = run("report", "cart-pole-theta", "--out", str(tmp_path / "nope" / "x.pdf"))
+    assert missing.returncode == 2 and len(missing.stderr.strip().splitlines()) == 1
+
+
+def test_simulate_plot_writes_a_png(tmp_path):
+    out = tmp_path / "run.png"
+    result = run("simulate", "segbot-holonomic", "--t-end", "1", "--plot", str(out))
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -561,6 +561,14 @@ int main(void)
 # ZeroDivisionError.
 
 
+def _c_call(f, x, fallback):
+    """f(x) as C's libm gives it: ``fallback`` (inf on overflow, nan off the domain) where math raises."""
+    try:
+        return f(x)
+    except (ValueError, OverflowError):
+        return fallback
+
+
 def _div0(a, b):
     """a / b for b == +-0 as in C: nan for 0/0 and nan/0, else an infinity signed by a and b."""
     if a != a or a == 0.0:
@@ -587,68 +595,20 @@ def _log1p(x):
     return -math.inf if x == -1.0 else math.nan
 
 
-def _exp(x):
-    """C exp: inf on overflow."""
-    try:
-        return math.exp(x)
-    except OverflowError:
-        return math.inf
 
 
-def _expm1(x):
-    """C expm1: inf on overflow."""
-    try:
-        return math.expm1(x)
-    except OverflowError:
-        return math.inf
 
 
-def _sin(x):
-    """C sin: nan at +-inf."""
-    try:
-        return math.sin(x)
-    except ValueError:
-        return math.nan
 
 
-def _cos(x):
-    """C cos: nan at +-inf."""
-    try:
-        return math.cos(x)
-    except ValueError:
-        return math.nan
 
 
-def _tan(x):
-    """C tan: nan at +-inf."""
-    try:
-        return math.tan(x)
-    except ValueError:
-        return math.nan
 
 
-def _asin(x):
-    """C asin: nan outside [-1, 1]."""
-    try:
-        return math.asin(x)
-    except ValueError:
-        return math.nan
 
 
-def _acos(x):
-    """C acos: nan outside [-1, 1]."""
-    try:
-        return math.acos(x)
-    except ValueError:
-        return math.nan
 
 
-def _acosh(x):
-    """C acosh: nan below 1."""
-    try:
-        return math.acosh(x)
-    except ValueError:
-        return math.nan
 
 
 def _atanh(x):
@@ -746,24 +706,24 @@ _PY_OPS: dict[int, tuple[str, tuple[Callable, ...]]] = {
     ca.OP_FABS: ("abs({0})", ()),
     ca.OP_SIGN: ("-1.0 if {0} < 0.0 else (1.0 if {0} > 0.0 else {0})", ()),
     ca.OP_SQRT: ("_sqrt({0})", (_sqrt,)),
-    ca.OP_EXP: ("_exp({0})", (_exp,)),
-    ca.OP_EXPM1: ("_expm1({0})", (_expm1,)),
+    ca.OP_EXP: ("_c_call(math.exp, {0}, math.inf)", (_c_call,)),
+    ca.OP_EXPM1: ("_c_call(math.expm1, {0}, math.inf)", (_c_call,)),
     ca.OP_LOG: ("_log({0})", (_log,)),
     ca.OP_LOG1P: ("_log1p({0})", (_log1p,)),
     ca.OP_POW: ("_pow({0}, {1})", (_pow,)),
     ca.OP_CONSTPOW: ("_pow({0}, {1})", (_pow,)),
-    ca.OP_SIN: ("_sin({0})", (_sin,)),
-    ca.OP_COS: ("_cos({0})", (_cos,)),
-    ca.OP_TAN: ("_tan({0})", (_tan,)),
-    ca.OP_ASIN: ("_asin({0})", (_asin,)),
-    ca.OP_ACOS: ("_acos({0})", (_acos,)),
+    ca.OP_SIN: ("_c_call(math.sin, {0}, math.nan)", (_c_call,)),
+    ca.OP_COS: ("_c_call(math.cos, {0}, math.nan)", (_c_call,)),
+    ca.OP_TAN: ("_c_call(math.tan, {0}, math.nan)", (_c_call,)),
+    ca.OP_ASIN: ("_c_call(math.asin, {0}, math.nan)", (_c_call,)),
+    ca.OP_ACOS: ("_c_call(math.acos, {0}, math.nan)", (_c_call,)),
     ca.OP_ATAN: ("math.atan({0})", ()),
     ca.OP_ATAN2: ("math.atan2({0}, {1})", ()),
     ca.OP_SINH: ("_sinh({0})", (_sinh,)),
     ca.OP_COSH: ("_cosh({0})", (_cosh,)),
     ca.OP_TANH: ("math.tanh({0})", ()),
     ca.OP_ASINH: ("math.asinh({0})", ()),
-    ca.OP_ACOSH: ("_acosh({0})", (_acosh,)),
+    ca.OP_ACOSH: ("_c_call(math.acosh, {0}, math.nan)", (_c_call,)),
     ca.OP_ATANH: ("_atanh({0})", (_atanh,)),
     ca.OP_ERF: ("math.erf({0})", ()),
     ca.OP_HYPOT: ("math.hypot({0}, {1})", ()),
