@@ -34,6 +34,7 @@ from usmc.synth.design import DesignError
 
 CONTROLLERS = KINDS
 _CVODES = {"abstol": 1e-9, "reltol": 1e-8, "max_num_steps": 20000, "disable_internal_warnings": True,
+           "nonlinear_solver_iteration": "functional",  # non-stiff plants: 3x cheaper than Newton here
            "show_eval_warnings": False}
 #: Any |state| beyond this ends a run as diverged (a run-away baseline stops at once).
 BLOW_UP = 1e6
