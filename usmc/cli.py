@@ -17,7 +17,8 @@ import typer
 
 app = typer.Typer(
     name="usmc",
-    help="Underactuated sliding-mode control: derive, verify, linearise, audit, synthesise and simulate.",
+    help="Underactuated sliding-mode control: derive, verify, linearise, audit, synthesise, simulate, "
+         "export and report.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -132,8 +133,10 @@ def verify_cmd(
     param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
-    """Check M, C, G numerically: positive definite M, skew M_dot - 2C, Lagrange's equations,
-    energy conservation, rolling constraints.  Exit code 0 iff every check passes.
+    """Check the derived dynamics numerically; exit code 0 iff every check passes.
+
+    Checks: M positive definite, M_dot - 2C skew, Lagrange's equations (independently
+    derived), energy conservation, and for non-holonomic models the rolling constraints.
 
     Example: usmc verify segbot --json
     """
