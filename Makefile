@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,8 +19,16 @@ demo: $(VENV)/.installed
 	$(BIN)/usmc synthesize segbot --out build/segbot --report
 	@echo "report: build/segbot/report.pdf"
 
-test: $(VENV)/.installed
+lint: $(VENV)/.installed
+	$(BIN)/ruff check usmc tests bench examples
+	$(BIN)/ruff format --check usmc tests bench examples
+	$(BIN)/mypy
+
+test: lint
 	$(BIN)/python -m pytest -q
+
+test-fast: $(VENV)/.installed
+	$(BIN)/python -m pytest -q -m "not slow" -x
 
 bench: $(VENV)/.installed
 	$(BIN)/python bench/derive.py

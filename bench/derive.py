@@ -55,6 +55,7 @@ PARAMETERS = dict(M_c=1.0, m=0.1, l=0.5, g=9.81)  # cart_pendulum_chain's defaul
 # The sympy worker runs in its own interpreter (possibly without casadi), so it imports
 # only sympy, and only after the parent has set USE_SYMENGINE in its environment.
 
+
 def sympy_chain(n: int):
     """LagrangesMethod (equations not yet formed), coordinates and parameter symbols."""
     import sympy as sm
@@ -76,9 +77,7 @@ def sympy_chain(n: int):
         bob.potential_energy = m * g * joint.pos_from(O).dot(N.y)
         particles.append(bob)
     F = me.dynamicsymbols("F")
-    lm = me.LagrangesMethod(
-        me.Lagrangian(N, *particles), q, forcelist=[(particles[0].point, F * N.x)], frame=N
-    )
+    lm = me.LagrangesMethod(me.Lagrangian(N, *particles), q, forcelist=[(particles[0].point, F * N.x)], frame=N)
     return lm, q, params
 
 
@@ -158,6 +157,7 @@ def sympy_series(python: str, ns: list[int], timeout: float, symengine: bool) ->
 
 # --------------------------------------------------------------------------- usmc side
 
+
 def usmc_times(n: int, rng) -> tuple[float, float]:
     """Best-of-REPEATS (derive, first q_ddot evaluation) times in seconds."""
     from usmc.models.chain import cart_pendulum_chain
@@ -196,6 +196,7 @@ def check_mass_matrix(python: str, timeout: float, rng, symengine: bool) -> str:
 
 # --------------------------------------------------------------------------- report
 
+
 def fmt(value, digits=4) -> str:
     return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
 
@@ -210,11 +211,13 @@ def ratio(num, den) -> str:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-n", type=int, default=40, help="largest n to run (default 40)")
-    parser.add_argument("--sympy-timeout", type=float, default=None,
-                        help="seconds per sympy case (default 120, 30 with --quick)")
+    parser.add_argument(
+        "--sympy-timeout", type=float, default=None, help="seconds per sympy case (default 120, 30 with --quick)"
+    )
     parser.add_argument("--quick", action="store_true", help="n = 1, 2, 5, 10 only, 30 s sympy timeout")
-    parser.add_argument("--sympy-python", default=sys.executable,
-                        help="interpreter for the sympy workers (default: this one)")
+    parser.add_argument(
+        "--sympy-python", default=sys.executable, help="interpreter for the sympy workers (default: this one)"
+    )
     parser.add_argument("--sympy-worker", type=int, metavar="N", help=argparse.SUPPRESS)
     parser.add_argument("--sample", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -269,8 +272,10 @@ def main(argv=None) -> None:
     if PROTOTYPE_N in usmc:
         r = usmc[PROTOTYPE_N][0] / PROTOTYPE_S
         verdict = "met" if r <= PROTOTYPE_TARGET else "NOT met"
-        print(f"bare CasADi prototype (M, C, G, forward dynamics, n={PROTOTYPE_N}): {PROTOTYPE_S} s; "
-              f"usmc/prototype = {r:.3f} (target <= {PROTOTYPE_TARGET:g}: {verdict})")
+        print(
+            f"bare CasADi prototype (M, C, G, forward dynamics, n={PROTOTYPE_N}): {PROTOTYPE_S} s; "
+            f"usmc/prototype = {r:.3f} (target <= {PROTOTYPE_TARGET:g}: {verdict})"
+        )
 
 
 if __name__ == "__main__":

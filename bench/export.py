@@ -1,7 +1,7 @@
 """Export benchmark: cost of one controller step as generated C, standalone Python and CasADi.
 
 For one design (default ``segbot-hw``, ``--design``) and its step Function
-``usmc_step(t, x, qe, z, p) -> (u, z_next, status)`` at dt = 0.01 s (:mod:`usmc.synth.export`),
+``usmc_step(t, x, qe, z, p) -> (u, z_next, status)`` at dt = 0.01 s (:mod:`usmc.synth.export.common`),
 each against the 10 ms budget of the thesis's 100 Hz loop (chapter 5):
 
 * generated C: ``--calls`` calls (default 1e6) in a loop inside a C program, timed in C with
@@ -38,10 +38,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from usmc.synth.controller import step_function
-from usmc.synth.design import load_design
+from usmc.synth.design.loader import load_design
 from usmc.synth.export import PythonExporter, export_info, render_all
-from usmc.synth.synthesize import synthesize
+from usmc.synth.law.controller import step_function
+from usmc.synth.pipeline import synthesize
 
 DT = 0.01
 BUDGET_NS = 10e6  # 10 ms: one sample of the 100 Hz loop
@@ -132,19 +132,25 @@ def main(argv=None) -> None:
         for name, content in files.items():
             (folder / name).write_text(content)
         (folder / "bench_main.c").write_text(
-            BENCH_MAIN.replace("X0", c_list(info["x0"]), 1).replace("Z0", c_list(info["z0"]), 1))
+            BENCH_MAIN.replace("X0", c_list(info["x0"]), 1).replace("Z0", c_list(info["z0"]), 1)
+        )
         compile_s = {}
         for level in LEVELS:
             compile_cmd = [cc, "-std=c99", level, "-c", "controller.c", "-o", f"controller{level}.o"]
-            compile_s[level] = min(timed(lambda: subprocess.run(compile_cmd, cwd=folder, check=True))
-                                   for _ in range(COMPILE_REPEATS))
-            subprocess.run([cc, "-std=c99", level, "bench_main.c", f"controller{level}.o", "-lm", "-o",
-                            f"bench{level}"], cwd=folder, check=True)
+            compile_s[level] = min(
+                timed(lambda: subprocess.run(compile_cmd, cwd=folder, check=True)) for _ in range(COMPILE_REPEATS)
+            )
+            subprocess.run(
+                [cc, "-std=c99", level, "bench_main.c", f"controller{level}.o", "-lm", "-o", f"bench{level}"],
+                cwd=folder,
+                check=True,
+            )
         step_ns = {level: math.inf for level in LEVELS}
         for _ in range(C_REPEATS):  # rounds over the levels, so that a busy moment hits them alike
             for level in LEVELS:
-                out = subprocess.run([str(folder / f"bench{level}"), str(args.calls)], capture_output=True,
-                                     text=True, check=True).stdout.split()
+                out = subprocess.run(
+                    [str(folder / f"bench{level}"), str(args.calls)], capture_output=True, text=True, check=True
+                ).stdout.split()
                 step_ns[level] = min(step_ns[level], float(out[0]))
         rows = [(f"C {level}", step_ns[level], compile_s[level]) for level in LEVELS]
         spec = importlib.util.spec_from_file_location("controller_bench", folder / "controller.py")
@@ -153,13 +159,19 @@ def main(argv=None) -> None:
         python_ns = per_call_ns(module.usmc_step, point, args.python_calls)
     casadi_ns = per_call_ns(f, point, args.python_calls)
 
-    print(f"design {args.design} (model {info['model']}), python {sys.version.split()[0]}, casadi {ca.__version__}, "
-          f"{subprocess.run([cc, '--version'], capture_output=True, text=True).stdout.splitlines()[0]}")
-    print(f"step Function: n_instructions() = {f.n_instructions()} ({arithmetic} arithmetic, "
-          f"{ops[ca.OP_SIN] + ops[ca.OP_COS]} sin/cos, {ops[ca.OP_DIV]} div); "
-          f"exported after common-subexpression elimination: {exported.n_instructions()} instructions")
-    print(f"generated controller.c {files['controller.c'].count(chr(10))} lines, "
-          f"controller.py {files['controller.py'].count(chr(10))} lines")
+    print(
+        f"design {args.design} (model {info['model']}), python {sys.version.split()[0]}, casadi {ca.__version__}, "
+        f"{subprocess.run([cc, '--version'], capture_output=True, text=True).stdout.splitlines()[0]}"
+    )
+    print(
+        f"step Function: n_instructions() = {f.n_instructions()} ({arithmetic} arithmetic, "
+        f"{ops[ca.OP_SIN] + ops[ca.OP_COS]} sin/cos, {ops[ca.OP_DIV]} div); "
+        f"exported after common-subexpression elimination: {exported.n_instructions()} instructions"
+    )
+    print(
+        f"generated controller.c {files['controller.c'].count(chr(10))} lines, "
+        f"controller.py {files['controller.py'].count(chr(10))} lines"
+    )
     print(f"design -> rendered files (load, synthesise, render C and Python): {python_s:.3f} s\n")
     header = ("implementation", "ns/step", "% of 10 ms", "cc -c (s)", "design -> .o (s)")
     print(f"{header[0]:<22}{header[1]:>12}{header[2]:>12}{header[3]:>11}{header[4]:>18}")
@@ -169,10 +181,14 @@ def main(argv=None) -> None:
         print(f"{label:<22}{ns:>12.1f}{100 * ns / BUDGET_NS:>12.4f}{'-':>11}{'-':>18}")
     c_ns = {label: ns for label, ns, _ in rows}
     label, ns, compile_s = next(r for r in rows if r[1] <= WITHIN * min(c_ns.values()))
-    print(f"\nC -O2 is {python_ns / c_ns['C -O2']:.0f}x faster than controller.py and "
-          f"{casadi_ns / c_ns['C -O2']:.0f}x faster than calling the CasADi Function from Python.")
-    print(f"recommended default: {label.split()[1]} (the lowest level within {100 * (WITHIN - 1):.0f} % of the "
-          f"fastest step, {ns:.0f} ns; compiles in {compile_s:.2f} s)")
+    print(
+        f"\nC -O2 is {python_ns / c_ns['C -O2']:.0f}x faster than controller.py and "
+        f"{casadi_ns / c_ns['C -O2']:.0f}x faster than calling the CasADi Function from Python."
+    )
+    print(
+        f"recommended default: {label.split()[1]} (the lowest level within {100 * (WITHIN - 1):.0f} % of the "
+        f"fastest step, {ns:.0f} ns; compiles in {compile_s:.2f} s)"
+    )
 
 
 if __name__ == "__main__":

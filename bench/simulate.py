@@ -18,8 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from usmc.synth.design import load_design
-from usmc.synth.simulate import simulate
+from usmc.synth.design.loader import load_design
+from usmc.synth.sim.runner import simulate
 
 TABLE12 = [  # k1, k2, k3, k4, k5, thesis USMC [m], thesis linear [m]
     (0.1, 1, 2, 0, 0, 0.160, 0.181),
@@ -53,8 +53,10 @@ def table12(rows):
     design = load_design("segbot-hw-figure8")
     print("Table 12: segbot-hw figure-8 (eq 124, r = 1.8 m, omega = 0.2 rad/s), 100 Hz, DC-motor saturation;")
     print("mean position error over the second lap [m]; thesis column = the real robot")
-    print(f"{'k1':>4} {'k2':>4} {'k3':>9} {'k4':>4} {'k5':>4} | {'USMC sim':>9} {'lin sim':>8} {'sat USMC':>8} |"
-          f" {'USMC robot':>10} {'lin robot':>9}")
+    print(
+        f"{'k1':>4} {'k2':>4} {'k3':>9} {'k4':>4} {'k5':>4} | {'USMC sim':>9} {'lin sim':>8} {'sat USMC':>8} |"
+        f" {'USMC robot':>10} {'lin robot':>9}"
+    )
     for k1, k2, k3, k4, k5, robot_s, robot_l in rows:
         nav = {**design.navigation, "k1": k1, "k2": k2, "k3": k3, "k4": k4, "k5": k5}
         d = replace(design, navigation=nav)
@@ -63,9 +65,11 @@ def table12(rows):
             res = simulate(d, c)
             out[c] = res
         fmt = lambda r: f"{r.metrics['mean_position_error']:.3f}" if r.verdict == "ok" else f"div@{r.t_diverged:.1f}"
-        print(f"{k1:4g} {k2:4g} {k3:9.5g} {k4:4g} {k5:4g} | {fmt(out['usmc']):>9} {fmt(out['linear']):>8} "
-              f"{out['usmc'].metrics.get('saturated_fraction', np.nan):8.2f} | {robot_s:10.3f} {robot_l:9.3f}",
-              flush=True)
+        print(
+            f"{k1:4g} {k2:4g} {k3:9.5g} {k4:4g} {k5:4g} | {fmt(out['usmc']):>9} {fmt(out['linear']):>8} "
+            f"{out['usmc'].metrics.get('saturated_fraction', np.nan):8.2f} | {robot_s:10.3f} {robot_l:9.3f}",
+            flush=True,
+        )
 
 
 def main():

@@ -6,14 +6,14 @@ the comment says so.
 
 from dataclasses import replace
 
-import casadi as ca
 import numpy as np
 import pytest
 
+from usmc.errors import DesignError
 from usmc.models import get_model
-from usmc.synth.design import DesignError, design_from_dict, load_design
-from usmc.synth.simulate import simulate
-from usmc.synth.usmc import build_law
+from usmc.synth.design.loader import design_from_dict, load_design
+from usmc.synth.law.usmc import build_law
+from usmc.synth.sim.runner import simulate
 
 
 def test_regressor_of_the_cart_pole_mass():
@@ -102,13 +102,16 @@ def test_holonomic_segbot_usmc_survives_70_degrees_linear_does_not():
 def test_exact_free_acceleration_keeps_v_decreasing():
     """Rolling wheel, theta at velocity level (eq 86): theta_d_ddot = 0 (the thesis) lets V rise
     (Figure 26); the exact AD derivative keeps V_dot = -s^T Kd s <= 0 until the run ends."""
-    design = design_from_dict({
-        "model": "rolling-wheel",
-        "control": {"tracked": ["psi", "phi"], "free": ["theta"], "free_reference": "integrated"},
-        "gains": {"Lambda": [1.0, 10.0, 1.0], "Kd": [[10, -1, -1], [-1, 10, -1], [-1, -1, 10]]},  # Table 6
-        "reference": {"psi": "2*t", "phi": "0.5*t"},  # a steady circle, 2 m radius at 1 m/s
-        "simulation": {"t_end": 5.0, "initial": {"psi_dot": 2.0, "phi_dot": 0.5}},
-    }, "circle.toml")
+    design = design_from_dict(
+        {
+            "model": "rolling-wheel",
+            "control": {"tracked": ["psi", "phi"], "free": ["theta"], "free_reference": "integrated"},
+            "gains": {"Lambda": [1.0, 10.0, 1.0], "Kd": [[10, -1, -1], [-1, 10, -1], [-1, -1, 10]]},  # Table 6
+            "reference": {"psi": "2*t", "phi": "0.5*t"},  # a steady circle, 2 m radius at 1 m/s
+            "simulation": {"t_end": 5.0, "initial": {"psi_dot": 2.0, "phi_dot": 0.5}},
+        },
+        "circle.toml",
+    )
     init = {"psi_dot": 1.0, "phi_dot": 0.0}
     zero = simulate(replace(design, free_acceleration="zero"), "usmc", initial=init, t_end=5)
     exact = simulate(replace(design, free_acceleration="exact"), "usmc", initial=init, t_end=5)

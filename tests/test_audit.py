@@ -12,8 +12,7 @@ import pytest
 
 from usmc.errors import InputError
 from usmc.models import get_model
-from usmc.models.chain import cart_pendulum_chain
-from usmc.synth.audit import (
+from usmc.models.accessibility import (
     ControlAffine,
     _Brackets,
     audit,
@@ -22,7 +21,8 @@ from usmc.synth.audit import (
     lie_bracket,
     numerical_rank,
 )
-from usmc.synth.linearise import linearize
+from usmc.models.chain import cart_pendulum_chain
+from usmc.models.linearise import linearize
 
 STEADY = {"psi_dot": 2.0}  # thesis eq 79/84: all zero except a constant rolling rate
 THESIS_85 = ["g1", "g2", "[f,g1]", "[f,g2]", "[f,[f,g2]]", "[g1,[f,g2]]"]
@@ -137,7 +137,8 @@ def test_rolling_wheel_fields_against_thesis_eq_84_85(wheel):
     assert value["[f,g1]"] == pytest.approx([-2 / 3, 0, 0, 0, 0, 0], **tol)
     assert value["[f,g2]"] == pytest.approx([0, -4 / 5, 0, 0, 0, 8 / 5 * psid], **tol)
     assert value["[f,[f,g2]]"] == pytest.approx(
-        [0, 0, -8 / 5 * psid, 0, -16 / 25 * (-g + 3 * psid**2 * R) / R, 0], **tol)
+        [0, 0, -8 / 5 * psid, 0, -16 / 25 * (-g + 3 * psid**2 * R) / R, 0], **tol
+    )
     # Eq 85 prints -16/5 for the phi_ddot entry of [g1,[f,g2]]; from eq 84's own fields it is
     # (d[f,g2]/dx) g1 - (dg1/dx) [f,g2] = 8/5 * 2/3 - (-4)(-4/5) = -32/15 (the thesis dropped the
     # first term).  The rank is unaffected: it is the column's only non-zero entry.
@@ -254,7 +255,10 @@ def test_wheel_ranks_survive_unit_changes(wheel, full):
     for scale in ({"m": 5e3}, {"m": 5e3, "R": 500.0, "g": 9810.0}):
         res = audit(wheel, STEADY, depth=3, full=full, parameters=scale)
         assert (res.linear_rank, res.accessibility_rank, res.generic_rank) == (
-            base.linear_rank, base.accessibility_rank, base.generic_rank)
+            base.linear_rank,
+            base.accessibility_rank,
+            base.generic_rank,
+        )
         assert res.brackets == base.brackets
 
 
@@ -273,8 +277,16 @@ def test_cart_pole_ranks_survive_unit_changes():
 # --------------------------------------------------------------------------- API
 def test_to_dict_keys_and_json(wheel):
     data = audit(wheel, STEADY).to_dict()
-    required = {"state", "linear_rank", "uncontrollable_modes", "accessibility_rank", "brackets",
-                "generic_rank", "depth", "verdict"}
+    required = {
+        "state",
+        "linear_rank",
+        "uncontrollable_modes",
+        "accessibility_rank",
+        "brackets",
+        "generic_rank",
+        "depth",
+        "verdict",
+    }
     assert required <= set(data) <= required | {"model", "n_states", "tolerance"}
     assert json.loads(json.dumps(data)) == data
     assert data["uncontrollable_modes"][0]["eigenvalue"] == 0.0

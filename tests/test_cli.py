@@ -1,4 +1,4 @@
-"""Command line: help, JSON keys of SPEC section 9, exit codes, one-line errors."""
+"""Command line: help, documented JSON keys, exit codes, one-line errors."""
 
 import json
 import subprocess
@@ -77,16 +77,21 @@ def test_user_errors_are_one_line_exit_2(args, message):
     assert "Traceback" not in result.stderr
 
 
-DESIGN_OK = 'model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n' \
-            '[gains]\nLambda = [1.0, 1.0]\nKd = [[1.0, 0.0], [0.0, 1.0]]\n'
+DESIGN_OK = (
+    'model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n'
+    "[gains]\nLambda = [1.0, 1.0]\nKd = [[1.0, 0.0], [0.0, 1.0]]\n"
+)
 
 
 @pytest.mark.parametrize(
     "text,message",
     [
         (None, "unknown design 'no-such-design'"),
-        (DESIGN_OK.replace('tracked = ["x"]', 'tracked = ["y"]'), "control.tracked: model 'cart-pole' has no coordinate 'y'"),
-        (DESIGN_OK.replace('free = ["theta"]\n', ''), "missing key 'control.free'"),
+        (
+            DESIGN_OK.replace('tracked = ["x"]', 'tracked = ["y"]'),
+            "control.tracked: model 'cart-pole' has no coordinate 'y'",
+        ),
+        (DESIGN_OK.replace('free = ["theta"]\n', ""), "missing key 'control.free'"),
         (DESIGN_OK.replace("Lambda = [1.0, 1.0]", "Lambda = [1.0, -2.0]"), "gains.Lambda: entry 1 (theta) is -2"),
         (DESIGN_OK.replace('model = "cart-pole"', 'model = "cart-pol"'), "unknown model 'cart-pol'"),
         (DESIGN_OK.replace("[gains]", "[gains\n"), "TOML syntax error"),

@@ -1,7 +1,7 @@
 """The thesis's experiments as built-in designs, each with a quantitative verdict.
 
 Numbers are this package's simulation; comments compare them with the thesis and with the
-independent run quoted in the issue.  Each test runs in seconds.
+independent run quoted in an earlier note.  Each test runs in seconds.
 """
 
 import json
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from usmc.models import get_model
-from usmc.synth.design import load_design
-from usmc.synth.linearise import linearize
-from usmc.synth.simulate import simulate, spectral_radius
+from usmc.models.linearise import linearize
+from usmc.synth.design.loader import load_design
+from usmc.synth.sim.runner import simulate, spectral_radius
 
 LAP = 4 * np.pi  # 2 pi / omega with omega = 0.5 rad/s
 
@@ -166,8 +166,15 @@ def test_simulate_cli_json_csv_and_errors(tmp_path):
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     assert {"design", "controller", "verdict", "t_diverged", "metrics"} <= set(data)
-    assert {"mean_position_error", "max_position_error", "max_abs", "rms_error", "peak_input", "V_final",
-            "V_decreasing_fraction"} <= set(data["metrics"])
+    assert {
+        "mean_position_error",
+        "max_position_error",
+        "max_abs",
+        "rms_error",
+        "peak_input",
+        "V_final",
+        "V_decreasing_fraction",
+    } <= set(data["metrics"])
     header = csv.read_text().splitlines()[0].split(",")
     assert header[:2] == ["t", "psi"] and "X" in header and "X_d" in header
     bad = run("simulate", "rolling-wheel", "--window", "2")

@@ -1,6 +1,6 @@
 """Exported controllers (C and standalone Python) against the CasADi step Function.
 
-Generated code is tested by running it, never by reading it (STYLE practice 6): the C is
+Generated code is tested by running it, never by reading it: the C is
 compiled once per design (a ctypes shared object, the harness, a sanitizer build), the Python
 module imported, and both are evaluated at seeded random and edge inputs and along a closed
 loop, against the CasADi Function they were generated from: equal to 1e-12 relative
@@ -25,12 +25,18 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from usmc.synth.controller import step_function
-from usmc.synth.design import builtin_designs, load_design
+from usmc.synth.design.loader import builtin_designs, load_design
 from usmc.synth.export import (
-    EXPORTERS, PYTHON_OPERATIONS, CExporter, ExportError, PythonExporter, export_info, render_all,
+    EXPORTERS,
+    PYTHON_OPERATIONS,
+    CExporter,
+    ExportError,
+    PythonExporter,
+    export_info,
+    render_all,
 )
-from usmc.synth.synthesize import synthesize
+from usmc.synth.law.controller import step_function
+from usmc.synth.pipeline import synthesize
 
 DT = 0.01
 RTOL = 1e-12
@@ -40,8 +46,14 @@ HARNESS_STEPS = 1000
 DESIGNS = builtin_designs()
 CC = shutil.which("cc")
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-Wpedantic", "-O2"]
-SANITIZE = ["-std=c99", "-O0", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-            "-fno-sanitize-recover=all"]
+SANITIZE = [
+    "-std=c99",
+    "-O0",
+    "-g",
+    "-fno-omit-frame-pointer",
+    "-fsanitize=address,undefined",
+    "-fno-sanitize-recover=all",
+]
 SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1"}
 FILES = {"controller.c", "controller.h", "controller.py", "controller_main.c"}
 
@@ -52,6 +64,7 @@ def compiler(fn):
 
 
 # --------------------------------------------------------------------------- helpers
+
 
 def assert_same(actual, expected, what: str, signed_zeros: bool = False) -> None:
     """Equal to RTOL relative, with the same nan positions and the same infinities (and with
@@ -115,8 +128,13 @@ class Exported:
     @property
     def sizes(self) -> tuple[int, int, int, int, int]:
         i = self.info
-        return (len(i["state"]), len(i["eliminated"]), len(i["controller_state"]), len(i["parameters"]),
-                len(i["inputs"]))
+        return (
+            len(i["state"]),
+            len(i["eliminated"]),
+            len(i["controller_state"]),
+            len(i["parameters"]),
+            len(i["inputs"]),
+        )
 
 
 def import_file(path: Path, name: str):
@@ -184,8 +202,7 @@ def all_inputs(ex: Exported) -> list[tuple]:
 
 def casadi_outputs(function: ca.Function, points: list[tuple]) -> list[tuple]:
     """The Function at every point, in one batched call (``Function.map``)."""
-    columns = [np.column_stack([np.atleast_1d(np.asarray(args[i], dtype=float)) for args in points])
-               for i in range(5)]
+    columns = [np.column_stack([np.atleast_1d(np.asarray(args[i], dtype=float)) for args in points]) for i in range(5)]
     u, z_next, status = (np.array(v, dtype=float) for v in function.map(len(points))(*columns))
     return [(u[:, k], z_next[:, k], int(status[0, k])) for k in range(len(points))]
 
@@ -275,8 +292,10 @@ def _run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess:
 def _build(ex: Exported) -> dict:
     """Compile one design: strict objects, shared object, harness, sanitizer driver."""
     d = ex.folder
-    builds = {"controller.c": _run([CC, *STRICT, "-fPIC", "-c", "controller.c", "-o", "controller.o"], d),
-              "controller_main.c": _run([CC, *STRICT, "-c", "controller_main.c", "-o", "controller_main.o"], d)}
+    builds = {
+        "controller.c": _run([CC, *STRICT, "-fPIC", "-c", "controller.c", "-o", "controller.o"], d),
+        "controller_main.c": _run([CC, *STRICT, "-c", "controller_main.c", "-o", "controller_main.o"], d),
+    }
     if builds["controller.c"].returncode == 0:
         builds["so"] = _run([CC, "-shared", "controller.o", "-lm", "-o", "libcontroller.so"], d)
         if builds["controller_main.c"].returncode == 0:
@@ -287,6 +306,7 @@ def _build(ex: Exported) -> dict:
 
 
 # --------------------------------------------------------------------------- fixtures
+
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory) -> dict[str, Exported]:
@@ -322,6 +342,7 @@ def _built_ok(ex: Exported, *keys: str) -> None:
 
 # --------------------------------------------------------------------------- registry and files
 
+
 def test_registry_renders_the_cli_files(exported):
     assert set(EXPORTERS) == {"c", "python"}
     assert EXPORTERS["c"] is CExporter and EXPORTERS["python"] is PythonExporter
@@ -343,6 +364,7 @@ def test_render_is_pure_and_write_writes_it(exported, tmp_path):
 
 # --------------------------------------------------------------------------- Python
 
+
 @pytest.mark.parametrize("design", DESIGNS)
 def test_python_matches_casadi(exported, design):
     ex = exported[design]
@@ -352,8 +374,9 @@ def test_python_matches_casadi(exported, design):
 @pytest.mark.parametrize("design", DESIGNS)
 def test_python_closed_loop_matches_casadi(exported, design):
     ex = exported[design]
-    compare_loops(closed_loop(ex.python.usmc_step, ex), closed_loop(casadi_step(ex.function), ex),
-                  f"{design} python loop")
+    compare_loops(
+        closed_loop(ex.python.usmc_step, ex), closed_loop(casadi_step(ex.function), ex), f"{design} python loop"
+    )
 
 
 def test_python_module_constants(exported):
@@ -388,8 +411,13 @@ def test_python_runs_without_casadi(exported, design):
     finite, non_finite = edge_inputs(ex)
     points = random_inputs(ex, 50, seed=5) + finite + non_finite
     payload = json.dumps([[float(t), *(np.asarray(v, float).tolist() for v in rest)] for t, *rest in points])
-    run = subprocess.run([sys.executable, "-I", "-c", STANDALONE, str(ex.folder)], input=payload,
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [sys.executable, "-I", "-c", STANDALONE, str(ex.folder)],
+        input=payload,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stderr
     for k, (want, (u, z_next, status)) in enumerate(zip(casadi_outputs(ex.function, points), json.loads(run.stdout))):
         assert status == want[2], f"point {k}: status {status} != {want[2]}"
@@ -404,6 +432,7 @@ def test_python_rejects_wrong_sizes(exported):
 
 
 # --------------------------------------------------------------------------- C
+
 
 @compiler
 @pytest.mark.parametrize("design", DESIGNS)
@@ -436,10 +465,17 @@ def test_c_closed_loop_matches_casadi(built, design):
 def _run_sanitized(ex: Exported, points: list[tuple]) -> list[list[float]]:
     _built_ok(ex, "sanitized")
     text = "\n".join(" ".join(repr(float(v)) for v in np.r_[t, x, qe, z, p]) for t, x, qe, z, p in points)
-    run = subprocess.run([str(ex.folder / "driver_sanitized")], input=text + "\n", capture_output=True, text=True,
-                         env={**os.environ, **SANITIZER_ENV}, timeout=120)
-    assert run.returncode == 0 and "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, \
+    run = subprocess.run(
+        [str(ex.folder / "driver_sanitized")],
+        input=text + "\n",
+        capture_output=True,
+        text=True,
+        env={**os.environ, **SANITIZER_ENV},
+        timeout=120,
+    )
+    assert run.returncode == 0 and "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, (
         f"{ex.design}: sanitizer report:\n{run.stderr}"
+    )
     rows = [[float(v) for v in line.split()] for line in run.stdout.splitlines()]
     assert len(rows) == len(points)
     return rows
@@ -447,7 +483,7 @@ def _run_sanitized(ex: Exported, points: list[tuple]) -> list[list[float]]:
 
 def _split_row(row: list[float], nu: int, nz: int) -> tuple:
     half = 1 + nu + nz
-    return tuple((int(r[0]), r[1:1 + nu], r[1 + nu:]) for r in (row[:half], row[half:]))
+    return tuple((int(r[0]), r[1 : 1 + nu], r[1 + nu :]) for r in (row[:half], row[half:]))
 
 
 @compiler
@@ -477,8 +513,9 @@ def test_c_non_finite_input_gives_status_2_and_finite_outputs(built, design):
     points = finite + non_finite
     for k, row in enumerate(_run_sanitized(ex, points)):
         for status, u, z_next in _split_row(row, nu, nz):
-            assert np.all(np.isfinite(u)) and np.all(np.isfinite(z_next)), \
+            assert np.all(np.isfinite(u)) and np.all(np.isfinite(z_next)), (
                 f"{design}: outputs u = {u}, z_next = {z_next} (status {status}) at input {points[k]}"
+            )
             if k >= len(finite):
                 assert status == 2, f"{design}: non-finite input {points[k]} gave status {status}"
 
@@ -520,9 +557,11 @@ def test_c_work_sizes_cover_the_generated_code(built, tmp_path):
     sizes = [ctypes.c_int() for _ in range(4)]
     assert lib.usmc_cg_step_work(*map(ctypes.byref, sizes)) == 0
     probe = tmp_path / "probe.c"
-    probe.write_text('#include <stdio.h>\n#include "controller.c"\n'
-                     'int main(void) { printf("%d %d %d %d", USMC_SZ_ARG, USMC_SZ_RES, USMC_SZ_IW, USMC_SZ_W); '
-                     'return 0; }\n')
+    probe.write_text(
+        '#include <stdio.h>\n#include "controller.c"\n'
+        'int main(void) { printf("%d %d %d %d", USMC_SZ_ARG, USMC_SZ_RES, USMC_SZ_IW, USMC_SZ_W); '
+        "return 0; }\n"
+    )
     build = _run([CC, "-std=c99", f"-I{ex.folder}", str(probe), "-lm", "-o", str(tmp_path / "probe")], tmp_path)
     assert build.returncode == 0, build.stderr
     macros = [int(v) for v in _run([str(tmp_path / "probe")], tmp_path).stdout.split()]
@@ -530,6 +569,7 @@ def test_c_work_sizes_cover_the_generated_code(built, tmp_path):
 
 
 # --------------------------------------------------------------------------- every operation
+
 
 def toy_function() -> tuple[ca.Function, dict]:
     """A step-shaped Function using every operation the Python exporter translates.
@@ -541,25 +581,102 @@ def toy_function() -> tuple[ca.Function, dict]:
     """
     t, x, qe, z, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("qe", 0), ca.SX.sym("z", 1), ca.SX.sym("p", 1)
     a, b = x[0], x[1]
-    ops = [a + b, a - b, a * b, a / b, -a, a + a, a * a, 1 / a, ca.fabs(a), ca.sign(a), ca.sqrt(a), ca.exp(a),
-           ca.expm1(a), ca.log(a), ca.log1p(a), a ** b, a ** -0.5, a ** 3.5, ca.sin(a), ca.cos(a), ca.tan(a),
-           ca.asin(a), ca.acos(a), ca.atan(a), ca.atan2(a, b), ca.sinh(a), ca.cosh(a), ca.tanh(a), ca.asinh(a),
-           ca.acosh(a), ca.atanh(a), ca.erf(a), ca.hypot(a, b), ca.floor(a), ca.ceil(a), ca.fmod(a, b),
-           ca.remainder(a, b), ca.copysign(a, b), ca.fmin(a, b + 0.25), ca.fmax(a, b + 0.25), a < b, a <= b, a == b, a != b,
-           ca.logic_not(a), ca.logic_and(a, b), ca.logic_or(a, b), ca.if_else(a < b, a, b), ca.if_else(a, b, 0),
-           ca.SX(1, 1)]
+    ops = [
+        a + b,
+        a - b,
+        a * b,
+        a / b,
+        -a,
+        a + a,
+        a * a,
+        1 / a,
+        ca.fabs(a),
+        ca.sign(a),
+        ca.sqrt(a),
+        ca.exp(a),
+        ca.expm1(a),
+        ca.log(a),
+        ca.log1p(a),
+        a**b,
+        a**-0.5,
+        a**3.5,
+        ca.sin(a),
+        ca.cos(a),
+        ca.tan(a),
+        ca.asin(a),
+        ca.acos(a),
+        ca.atan(a),
+        ca.atan2(a, b),
+        ca.sinh(a),
+        ca.cosh(a),
+        ca.tanh(a),
+        ca.asinh(a),
+        ca.acosh(a),
+        ca.atanh(a),
+        ca.erf(a),
+        ca.hypot(a, b),
+        ca.floor(a),
+        ca.ceil(a),
+        ca.fmod(a, b),
+        ca.remainder(a, b),
+        ca.copysign(a, b),
+        ca.fmin(a, b + 0.25),
+        ca.fmax(a, b + 0.25),
+        a < b,
+        a <= b,
+        a == b,
+        a != b,
+        ca.logic_not(a),
+        ca.logic_and(a, b),
+        ca.logic_or(a, b),
+        ca.if_else(a < b, a, b),
+        ca.if_else(a, b, 0),
+        ca.SX(1, 1),
+    ]
     u = ca.vertcat(*ops)
-    f = ca.Function("toy", [t, x, qe, z, p], [u, z + t * p, ca.if_else(a < b, 1, 0)],
-                    ["t", "x", "qe", "z", "p"], ["u", "z_next", "status"])
-    info = dict(model="toy", design="toy", dt=DT, state=["a", "b"], eliminated=[], controller_state=["c"],
-                parameters=["e"], p_default=[1.0], units={"e": "1"}, inputs=[f"op{i}" for i in range(len(ops))],
-                x0=[0.0, 0.0], z0=[0.0])
+    f = ca.Function(
+        "toy",
+        [t, x, qe, z, p],
+        [u, z + t * p, ca.if_else(a < b, 1, 0)],
+        ["t", "x", "qe", "z", "p"],
+        ["u", "z_next", "status"],
+    )
+    info = dict(
+        model="toy",
+        design="toy",
+        dt=DT,
+        state=["a", "b"],
+        eliminated=[],
+        controller_state=["c"],
+        parameters=["e"],
+        p_default=[1.0],
+        units={"e": "1"},
+        inputs=[f"op{i}" for i in range(len(ops))],
+        x0=[0.0, 0.0],
+        z0=[0.0],
+    )
     return f, info
 
 
 def toy_points() -> list[tuple]:
-    special = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.0, -3.0, 1e300, -1e300, 1e-310, 710.0, -745.5,
-               math.inf, -math.inf, math.nan]
+    special = [
+        0.0,
+        -0.0,
+        0.5,
+        -0.5,
+        1.0,
+        -1.0,
+        2.0,
+        -3.0,
+        1e300,
+        -1e300,
+        1e-310,
+        710.0,
+        -745.5,
+        math.inf,
+        -math.inf,
+        math.nan,
+    ]
     rng = np.random.default_rng(11)
     pairs = [(a, b) for a in special for b in special] + [tuple(v) for v in rng.normal(0.0, 3.0, (300, 2))]
     return [(rng.uniform(0, 5), np.array(ab), np.zeros(0), rng.normal(size=1), rng.normal(size=1)) for ab in pairs]
@@ -588,6 +705,7 @@ def test_c_every_operation_matches_casadi(tmp_path):
 
 
 # --------------------------------------------------------------------------- errors
+
 
 def test_unsupported_operations_are_named():
     t, x, qe, z, p = ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("qe", 0), ca.SX.sym("z", 1), ca.SX.sym("p", 1)

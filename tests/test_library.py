@@ -5,12 +5,11 @@ Each comparison evaluates both sides at seeded random states; tolerances are 1e-
 test asserts the derivation and records the discrepancy in a comment.
 """
 
-import casadi as ca
 import numpy as np
 import pytest
 
-from usmc.models import builtin_names, get_model
 from tests.conftest import evaluate
+from usmc.models import builtin_names, get_model
 
 TOL = 1e-12
 
@@ -40,8 +39,15 @@ def test_cart_pole_matches_eq44_and_eq45(rng):
         # Eq 45: collocated PFL force for a desired x acceleration.
         xdd = rng.uniform(-3, 3)
         thdd = (0.5 * mp * l * np.cos(th) * xdd + 0.5 * mp * g * l * np.sin(th)) / J
-        tau45 = 0.25 * (xdd * (4 * Mm * J - mp**2 * l**2 * np.cos(th) ** 2)
-                        - mp**2 * l**2 * np.cos(th) * g * np.sin(th) + 2 * mp * l * np.sin(th) * thd**2 * J) / J
+        tau45 = (
+            0.25
+            * (
+                xdd * (4 * Mm * J - mp**2 * l**2 * np.cos(th) ** 2)
+                - mp**2 * l**2 * np.cos(th) * g * np.sin(th)
+                + 2 * mp * l * np.sin(th) * thd**2 * J
+            )
+            / J
+        )
         Mq = evaluate(m, "M", q, p)
         tau = Mq[0] @ [xdd, thdd] + Cqd[0] + evaluate(m, "G", q, p).ravel()[0]
         assert tau == pytest.approx(tau45, rel=1e-10, abs=1e-10)
@@ -54,8 +60,9 @@ def test_segbot_holonomic_matches_eq54(rng):
     assert (mw, N) == (0.25, 10.0)
     for q, qd in states(rng, 2):
         th = q[1]
-        M = np.array([[3 * mw * R**2 + mp * R**2, mp * np.cos(th) * hc * R],
-                      [mp * np.cos(th) * hc * R, mp * hc**2 + It]])
+        M = np.array(
+            [[3 * mw * R**2 + mp * R**2, mp * np.cos(th) * hc * R], [mp * np.cos(th) * hc * R, mp * hc**2 + It]]
+        )
         C = np.array([[0, -qd[1] * mp * np.sin(th) * hc * R], [0, 0]])
         G = np.array([0, -hc * np.sin(th) * mp * g])
         assert np.allclose(evaluate(m, "M", q, p), M, atol=TOL)
@@ -74,9 +81,13 @@ def test_rolling_wheel_matches_appendix_a_maple(rng):
     for q, qd in states(rng, 3):
         th = q[1]
         psid, thd, phid = qd
-        M = np.array([[1.5 * k, 0, 1.5 * k * np.sin(th)],
-                      [0, 1.25 * k, 0],
-                      [1.5 * k * np.sin(th), 0, 1.5 * k - 1.25 * k * np.cos(th) ** 2]])
+        M = np.array(
+            [
+                [1.5 * k, 0, 1.5 * k * np.sin(th)],
+                [0, 1.25 * k, 0],
+                [1.5 * k * np.sin(th), 0, 1.5 * k - 1.25 * k * np.cos(th) ** 2],
+            ]
+        )
         Mq = evaluate(m, "M", q, p)
         assert np.allclose(Mq, M, atol=TOL)
         # Printed eq 76 has M22 = 5/2 m R^2; the Maple output (Appendix A, line ~2104) and the
@@ -85,26 +96,39 @@ def test_rolling_wheel_matches_appendix_a_maple(rng):
         G = np.array([0, -R * mass * np.sin(th) * g, 0])
         assert np.allclose(evaluate(m, "G", q, p).ravel(), G, atol=TOL)
         # Maple "C vector" of Appendix A (eq1f..eq3f without M q_ddot, G and tau).
-        cv = np.array([2.5 * k * thd * np.cos(th) * phid,
-                       -1.5 * k * np.cos(th) * psid * phid - 1.25 * k * np.sin(th) * phid**2 * np.cos(th),
-                       0.5 * k * thd * np.cos(th) * (5 * phid * np.sin(th) + psid)])
+        cv = np.array(
+            [
+                2.5 * k * thd * np.cos(th) * phid,
+                -1.5 * k * np.cos(th) * psid * phid - 1.25 * k * np.sin(th) * phid**2 * np.cos(th),
+                0.5 * k * thd * np.cos(th) * (5 * phid * np.sin(th) + psid),
+            ]
+        )
         C = evaluate(m, "C", q, qd, p)
         assert np.allclose(C @ qd, cv, atol=1e-11)
 
 
 def test_rolling_wheel_printed_c_is_not_skew(rng):
-    """Eq 76's printed C reproduces C q_dot but M_dot - 2C is not skew; ours is (SPEC 4)."""
+    """Eq 76's printed C reproduces C q_dot but M_dot - 2C is not skew; ours is (docs/conventions.md)."""
     m = get_model("rolling-wheel")
     mass, R, g = m.p_vector()
     k = mass * R**2
     q, qd = next(states(rng, 3))
     th = q[1]
     psid, thd, phid = qd
-    C76 = np.array([[0, 2.5 * k * np.cos(th) * phid, 0],
-                    [0, 0, -1.5 * k * np.cos(th) * psid - 1.25 * k * np.cos(th) * np.sin(th) * phid],
-                    [0, 0.5 * k * np.cos(th) * (psid + 5 * np.sin(th) * phid), 0]])
-    Mdot = np.array([[0, 0, 1.5 * k * np.cos(th) * thd], [0, 0, 0],
-                     [1.5 * k * np.cos(th) * thd, 0, 2.5 * k * np.cos(th) * np.sin(th) * thd]])
+    C76 = np.array(
+        [
+            [0, 2.5 * k * np.cos(th) * phid, 0],
+            [0, 0, -1.5 * k * np.cos(th) * psid - 1.25 * k * np.cos(th) * np.sin(th) * phid],
+            [0, 0.5 * k * np.cos(th) * (psid + 5 * np.sin(th) * phid), 0],
+        ]
+    )
+    Mdot = np.array(
+        [
+            [0, 0, 1.5 * k * np.cos(th) * thd],
+            [0, 0, 0],
+            [1.5 * k * np.cos(th) * thd, 0, 2.5 * k * np.cos(th) * np.sin(th) * thd],
+        ]
+    )
     C = evaluate(m, "C", q, qd, m.p_vector())
     assert np.allclose(C76 @ qd, C @ qd, atol=1e-11)
     S76, S = Mdot - 2 * C76, Mdot - 2 * C
@@ -121,18 +145,42 @@ def segbot_maple(p, q, qd, names):
     dr, dl, dt = qd
     a = (-2 * I1 - 2 * mp * hc**2 + 2 * I3) * c**2
     M11 = R**2 / (2 * W**2) * (a + (W**2 / 2 + 2 * hc**2) * mp + 3 * mw * W**2 + mw * R**2 + 2 * I1)
-    M12 = -R**2 / (2 * W**2) * (a + (-W**2 / 2 + 2 * hc**2) * mp + mw * R**2 + 2 * I1)
+    M12 = -(R**2) / (2 * W**2) * (a + (-(W**2) / 2 + 2 * hc**2) * mp + mw * R**2 + 2 * I1)
     M13 = 0.5 * R * mp * hc * c
     M = np.array([[M11, M12, M13], [M12, M11, M13], [M13, M13, I2 + mp * hc**2]])
-    cv1 = -R * s / (2 * W**2) * (2 * mp * R**2 * hc * dl**2 + 4 * R * c * dt * I1 * dl - 4 * R * c * dt * I1 * dr
-                                 - 4 * R * c * dt * I3 * dl + 4 * R * c * dt * I3 * dr - 2 * R**2 * mp * hc * dr * dl
-                                 + mp * hc * dt**2 * W**2 + 4 * R * c * dt * mp * hc**2 * dl
-                                 - 4 * R * c * dt * mp * hc**2 * dr)
-    cv2 = R * s / (2 * W**2) * (4 * R * c * dt * I1 * dl - 4 * R * c * dt * I1 * dr - 4 * R * c * dt * I3 * dl
-                                + 4 * R * c * dt * I3 * dr + 2 * R**2 * mp * hc * dr * dl - mp * hc * dt**2 * W**2
-                                + 4 * R * c * dt * mp * hc**2 * dl - 4 * R * c * dt * mp * hc**2 * dr
-                                - 2 * mp * R**2 * hc * dr**2)
-    cv3 = -R**2 * s * c * (dl - dr) ** 2 * (I1 - I3 + mp * hc**2) / W**2
+    cv1 = (
+        -R
+        * s
+        / (2 * W**2)
+        * (
+            2 * mp * R**2 * hc * dl**2
+            + 4 * R * c * dt * I1 * dl
+            - 4 * R * c * dt * I1 * dr
+            - 4 * R * c * dt * I3 * dl
+            + 4 * R * c * dt * I3 * dr
+            - 2 * R**2 * mp * hc * dr * dl
+            + mp * hc * dt**2 * W**2
+            + 4 * R * c * dt * mp * hc**2 * dl
+            - 4 * R * c * dt * mp * hc**2 * dr
+        )
+    )
+    cv2 = (
+        R
+        * s
+        / (2 * W**2)
+        * (
+            4 * R * c * dt * I1 * dl
+            - 4 * R * c * dt * I1 * dr
+            - 4 * R * c * dt * I3 * dl
+            + 4 * R * c * dt * I3 * dr
+            + 2 * R**2 * mp * hc * dr * dl
+            - mp * hc * dt**2 * W**2
+            + 4 * R * c * dt * mp * hc**2 * dl
+            - 4 * R * c * dt * mp * hc**2 * dr
+            - 2 * mp * R**2 * hc * dr**2
+        )
+    )
+    cv3 = -(R**2) * s * c * (dl - dr) ** 2 * (I1 - I3 + mp * hc**2) / W**2
     G = np.array([0, 0, -hc * s * mp * v["g"]])
     return M, np.array([cv1, cv2, cv3]), G
 
@@ -178,8 +226,11 @@ def test_segbot_hw_matches_eq109(rng):
     p = m.p_vector()
     for q, qd in states(rng, 3):
         c = np.cos(q[2])
-        M11 = (-4 * R**2 * (-I3 + mp * hc**2 + I1) * c**2 + ((4 * mw + mp) * W**2 + 4 * I1 + 4 * mp * hc**2) * R**2
-               + 4 * J * W**2) / (4 * W**2)
+        M11 = (
+            -4 * R**2 * (-I3 + mp * hc**2 + I1) * c**2
+            + ((4 * mw + mp) * W**2 + 4 * I1 + 4 * mp * hc**2) * R**2
+            + 4 * J * W**2
+        ) / (4 * W**2)
         M12 = R**2 * ((-4 * I3 + 4 * mp * hc**2 + 4 * I1) * c**2 + (W**2 - 4 * hc**2) * mp - 4 * I1) / (4 * W**2)
         M13 = R * mp * hc * c / 2
         M = np.array([[M11, M12, M13], [M12, M11, M13], [M13, M13, I2 + mp * hc**2]])
@@ -209,8 +260,12 @@ def test_acrobot_and_pendubot_closed_form(rng):
         p = m.p_vector()
         for q, qd in states(rng, 2, 5):
             c2 = np.cos(q[1])
-            d11 = v["m1"] * v["lc1"] ** 2 + v["m2"] * (v["l1"] ** 2 + v["lc2"] ** 2 + 2 * v["l1"] * v["lc2"] * c2) \
-                + v["I1"] + v["I2"]
+            d11 = (
+                v["m1"] * v["lc1"] ** 2
+                + v["m2"] * (v["l1"] ** 2 + v["lc2"] ** 2 + 2 * v["l1"] * v["lc2"] * c2)
+                + v["I1"]
+                + v["I2"]
+            )
             d12 = v["m2"] * (v["lc2"] ** 2 + v["l1"] * v["lc2"] * c2) + v["I2"]
             d22 = v["m2"] * v["lc2"] ** 2 + v["I2"]
             assert np.allclose(evaluate(m, "M", q, p), [[d11, d12], [d12, d22]], atol=TOL)

@@ -6,7 +6,7 @@ import pytest
 from usmc.errors import InputError
 from usmc.models import get_model
 from usmc.models.chain import cart_pendulum_chain
-from usmc.synth.linearise import linearize
+from usmc.models.linearise import linearize
 
 
 def test_segbot_at_rest_reproduces_eq96():
@@ -63,8 +63,12 @@ def test_segbot_holonomic_closed_form():
     m = get_model("segbot-holonomic")
     v = m.defaults
     lin = linearize(m)
-    M = np.array([[3 * v["m_w"] * v["R"] ** 2 + v["m_p"] * v["R"] ** 2, v["m_p"] * v["h_c"] * v["R"]],
-                  [v["m_p"] * v["h_c"] * v["R"], v["m_p"] * v["h_c"] ** 2 + v["I_theta"]]])
+    M = np.array(
+        [
+            [3 * v["m_w"] * v["R"] ** 2 + v["m_p"] * v["R"] ** 2, v["m_p"] * v["h_c"] * v["R"]],
+            [v["m_p"] * v["h_c"] * v["R"], v["m_p"] * v["h_c"] ** 2 + v["I_theta"]],
+        ]
+    )
     K = np.array([[0, 0], [0, -v["h_c"] * v["m_p"] * v["g"]]])
     Minv = np.linalg.inv(M)
     assert np.allclose(lin.A[2:, :2], -Minv @ K, rtol=1e-12)

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from usmc.models import get_model
-from usmc.synth.navigation import error_rates, lyapunov, navigation_law, posture_error, rate_map
-from usmc.synth.trajectory import planar_path_function
+from usmc.synth.motion.navigation import error_rates, lyapunov, navigation_law, posture_error, rate_map
+from usmc.synth.motion.trajectory import planar_path_function
 
 
 def lyapunov_rate(law, k, weight=None):
@@ -15,8 +15,11 @@ def lyapunov_rate(law, k, weight=None):
     vd, wd = ca.SX.sym("vd"), ca.SX.sym("wd")
     v, w = navigation_law(e[0], e[1], e[2], vd, wd, k, law)
     rates = ca.vertcat(*error_rates(e[0], e[1], e[2], v, w, vd, wd))
-    V = lyapunov(e[0], e[1], e[2], k[1]) if weight is None else \
-        0.5 * e[0] ** 2 + 0.5 * e[1] ** 2 + (1 - ca.cos(e[2])) / weight
+    V = (
+        lyapunov(e[0], e[1], e[2], k[1])
+        if weight is None
+        else 0.5 * e[0] ** 2 + 0.5 * e[1] ** 2 + (1 - ca.cos(e[2])) / weight
+    )
     Vdot = ca.mtimes(ca.gradient(V, e).T, rates)
     return ca.Function("Vdot", [e, vd, wd], [Vdot])
 
@@ -37,13 +40,11 @@ def test_eq72_gives_the_corrected_eq73(rng):
         e = rng.uniform(-3, 3, 3)
         vd, wd = rng.uniform(0, 5), rng.uniform(-2, 2)
         ed, el, pe = e
-        expected = (-k1 * ed**2 - k3 / k2 * vd * np.sin(pe) ** 2 - k4 * ed**2 * el**2
-                    - k5 / k2 * np.sin(pe) ** 2 * el**2)
+        expected = -k1 * ed**2 - k3 / k2 * vd * np.sin(pe) ** 2 - k4 * ed**2 * el**2 - k5 / k2 * np.sin(pe) ** 2 * el**2
         value = float(f(e, vd, wd))
         assert value == pytest.approx(expected, rel=1e-12, abs=1e-12)
         assert value <= 1e-12
-        printed = (-k1 * ed**2 - k3 / k2 * vd * np.sin(pe) ** 2 - k4 * ed**2 * el**2
-                   - k5 * np.sin(pe) * el**2 / k2)
+        printed = -k1 * ed**2 - k3 / k2 * vd * np.sin(pe) ** 2 - k4 * ed**2 * el**2 - k5 * np.sin(pe) * el**2 / k2
         printed_differs |= abs(printed - value) > 1e-6
     assert printed_differs
     # With eq 68's printed weight 1/k^2 (k = k2) the cross terms do not cancel: V_dot > 0 somewhere.
@@ -67,8 +68,9 @@ def test_eq74_linearisation_and_routh_hurwitz(rng):
     vd, wd = 2.0, 0.3
     e = ca.SX.sym("e", 3)
     v, w = navigation_law(e[0], e[1], e[2], vd, wd, (k1, k2, k3, 0, 0))
-    A = np.array(ca.Function("A", [e], [ca.jacobian(ca.vertcat(*error_rates(e[0], e[1], e[2], v, w, vd, wd)), e)])(
-        np.zeros(3)))
+    A = np.array(
+        ca.Function("A", [e], [ca.jacobian(ca.vertcat(*error_rates(e[0], e[1], e[2], v, w, vd, wd)), e)])(np.zeros(3))
+    )
     assert np.allclose(A, [[-k1, wd, 0], [-wd, 0, vd], [0, -vd * k2, -vd * k3]])
     coeffs = np.poly(A)
     a2, a1, a0 = vd * k3 + k1, vd**2 * k2 + k1 * vd * k3 + wd**2, vd**2 * k1 * k2 + wd**2 * vd * k3

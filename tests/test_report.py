@@ -32,6 +32,7 @@ DESIGNS = ("segbot", "rolling-wheel")
 
 # --------------------------------------------------------------------------- fixtures
 
+
 @pytest.fixture(scope="module")
 def reports(tmp_path_factory):
     """ReportData and the written PDF for each design (built once for the module)."""
@@ -69,6 +70,7 @@ def _numbers(value):
 
 # --------------------------------------------------------------------------- the PDF
 
+
 @pytest.mark.parametrize("name", DESIGNS)
 def test_pdf_text_holds_the_gains_and_every_check(reports, name):
     data, path = reports[name]
@@ -96,8 +98,9 @@ def test_every_page_renders(reports, name, tmp_path):
     assert pages >= 5
     if shutil.which("pdftoppm") is None:
         pytest.skip("pdftoppm (poppler-utils) is not installed")
-    done = subprocess.run(["pdftoppm", "-r", "30", "-png", str(path), str(tmp_path / "page")],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        ["pdftoppm", "-r", "30", "-png", str(path), str(tmp_path / "page")], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 0, done.stderr
     assert "Error" not in done.stderr
     pngs = sorted(tmp_path.glob("page-*.png"))
@@ -183,6 +186,7 @@ def test_rolling_constraints_and_definitions_are_shown(reports):
 
 # --------------------------------------------------------------------------- atomic writing
 
+
 def test_a_failure_while_writing_leaves_no_file(reports, tmp_path, monkeypatch):
     from matplotlib.backends.backend_pdf import PdfPages
 
@@ -228,6 +232,7 @@ def test_a_missing_folder_is_an_input_error(reports, tmp_path):
 
 # --------------------------------------------------------------------------- readable expressions
 
+
 def _compare(expr_sx, rng, samples=20, rtol=1e-12, sym=None):
     """The sympy form (lambdify) equals the CasADi Function at random points."""
     expr_sx = ca.SX(expr_sx)
@@ -253,10 +258,21 @@ def test_converter_reproduces_m_c_g_b(model, rng):
 
 def test_converter_handles_every_elementary_operation(rng):
     x, y = ca.SX.sym("x"), ca.SX.sym("y_dot")
-    exprs = [ca.sin(x) * ca.cos(y) / ca.tan(x + 1), ca.sqrt(x) + ca.exp(-y) - ca.log(x + y), x**2.5, x**y,
-             ca.atan2(y, x), ca.fabs(x - y), 1 / x, -x * 2, ca.asin(x / 3) + ca.acos(y / 3) + ca.atan(x),
-             ca.sinh(x) + ca.cosh(y) + ca.tanh(x), ca.fmin(x, y) + ca.fmax(x, y), ca.hypot(x, y),
-             0.1 * x + 1 / 3.0 * y + 0.75]
+    exprs = [
+        ca.sin(x) * ca.cos(y) / ca.tan(x + 1),
+        ca.sqrt(x) + ca.exp(-y) - ca.log(x + y),
+        x**2.5,
+        x**y,
+        ca.atan2(y, x),
+        ca.fabs(x - y),
+        1 / x,
+        -x * 2,
+        ca.asin(x / 3) + ca.acos(y / 3) + ca.atan(x),
+        ca.sinh(x) + ca.cosh(y) + ca.tanh(x),
+        ca.fmin(x, y) + ca.fmax(x, y),
+        ca.hypot(x, y),
+        0.1 * x + 1 / 3.0 * y + 0.75,
+    ]
     for e in exprs:
         _compare(e, rng)
     assert sx_to_sympy(ca.SX(0.75))[0, 0] == sp.Rational(3, 4)
@@ -362,6 +378,7 @@ def test_number_format():
 
 # --------------------------------------------------------------------------- figures
 
+
 def test_figures_take_an_axes_and_return_its_figure(reports):
     data, _ = reports["rolling-wheel"]
     s = data.simulation
@@ -369,8 +386,9 @@ def test_figures_take_an_axes_and_return_its_figure(reports):
     axes = fig.subplots(2, 3).ravel()
     results = [
         figures.plot_checks(data.checks, axes[0]),
-        figures.plot_eigenvalues({"open loop": data.linear.open_loop_eigenvalues,
-                                  **data.gains["closed_loop_eigenvalues"]}, axes[1]),
+        figures.plot_eigenvalues(
+            {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}, axes[1]
+        ),
         figures.plot_tracking(s.t, s.q[:, 0], s.desired[:, 0], r"\psi", "rad", axes[2]),
         figures.plot_inputs(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], axes[3]),
         figures.plot_lyapunov(s.t, s.V, axes[4]),

@@ -1,6 +1,6 @@
 """The USMC law, systematic underactuation and gain matching against the thesis's numbers.
 
-Sign convention (SPEC section 6): u = -K (x - x_d), so the thesis's printed gains appear negated.
+Sign convention (docs/design-file.md): u = -K (x - x_d), so the thesis's printed gains appear negated.
 """
 
 import json
@@ -13,13 +13,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from usmc.errors import DesignError
 from usmc.models import Model, Symbols, get_model
-from usmc.synth.design import DesignError, builtin_designs, design_from_dict, load_design
-from usmc.synth.match import linearized_gain_function
-from usmc.synth.synthesize import synthesize
-from usmc.synth.dynamics import Dynamics
-from usmc.synth.usmc import build_law, pack_gains
-from usmc.synth.verify import verify
+from usmc.models.dynamics import Dynamics
+from usmc.models.verify import verify
+from usmc.synth.design.loader import builtin_designs, design_from_dict, load_design
+from usmc.synth.gains.match import linearized_gain_function
+from usmc.synth.law.usmc import build_law, pack_gains
+from usmc.synth.pipeline import synthesize
 
 
 def run(*args):
@@ -41,11 +42,14 @@ def table8_exact():
     K12 = F(1272431544212098103689189691, 466300234250760937500000000)
     K31 = F(10)
     K32 = F(6500667934273246653191, 415579857893660625000)
-    lam = lambda k3, k2: -F(527343750000, 2054486239) * k3 + F(318777890625000, 260919752353) \
-        + F(267187500000000, 260919752353) * k2
-    Kd = [[F(616482613778897, 267187500000000), K12, 0],
-          [K21, F(1735390598695082009708279059, 466300234250760937500000000), 0],
-          [K31, K32, F(335202, 15875)]]
+    lam = lambda k3, k2: (
+        -F(527343750000, 2054486239) * k3 + F(318777890625000, 260919752353) + F(267187500000000, 260919752353) * k2
+    )
+    Kd = [
+        [F(616482613778897, 267187500000000), K12, 0],
+        [K21, F(1735390598695082009708279059, 466300234250760937500000000), 0],
+        [K31, K32, F(335202, 15875)],
+    ]
     Lambda = [lam(K31, K21), lam(K32, K12), F(34646867, 5363232)]
     return np.array(Lambda, dtype=float), np.array(Kd, dtype=float)
 
@@ -75,8 +79,21 @@ def test_segbot_matched_to_lqr_eq97():
     lqr_cols = np.sort_complex(res.closed_loop["lqr_matched_columns"])
     assert np.allclose(usmc, lqr_cols, atol=1e-6)
     g = res.gains_json()
-    for key in ("model", "tracked", "free", "Lambda", "Kd", "K_lqr", "K_linearized", "state", "columns",
-                "residual", "exact", "sym_Kd_eigenvalues", "closed_loop_eigenvalues"):
+    for key in (
+        "model",
+        "tracked",
+        "free",
+        "Lambda",
+        "Kd",
+        "K_lqr",
+        "K_linearized",
+        "state",
+        "columns",
+        "residual",
+        "exact",
+        "sym_Kd_eigenvalues",
+        "closed_loop_eigenvalues",
+    ):
         assert key in g
     json.dumps(g)
 
@@ -118,8 +135,10 @@ def test_infeasible_match_is_reported_with_its_residual(tmp_path):
     import tomllib  # noqa: F401  (the CLI reads TOML; write one)
 
     path = tmp_path / "infeasible.toml"
-    path.write_text('model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n'
-                    '[match]\nK = [[1.0, 0.0, 0.0, 0.0]]\ncolumns = ["x", "theta", "x_dot", "theta_dot"]\n')
+    path.write_text(
+        'model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n'
+        '[match]\nK = [[1.0, 0.0, 0.0, 0.0]]\ncolumns = ["x", "theta", "x_dot", "theta_dot"]\n'
+    )
     out = tmp_path / "out"
     result = run("synthesize", str(path), "--out", str(out), "--json")
     assert result.returncode == 3
@@ -133,7 +152,7 @@ def test_tau_lies_in_range_of_B_along_samples(name, rng):
     design = load_design(name)
     res = synthesize(design)
     law, model = res.law, design.controller_model()
-    n, m = model.n, model.m
+    n, _m = model.n, model.m
     fN = ca.Function("N", [model.symbols.q, model.symbols.p], [law.underactuation.N])
     worst = 0.0
     for _ in range(50):
@@ -184,8 +203,10 @@ def test_rolling_wheel_denominator_is_eq86_den(rng):
     thesis = matlab_c_model()
     assert verify(thesis).passed  # the m-file's C is a valid skew choice
     ours = get_model("rolling-wheel")
-    laws = {"thesis": build_law(thesis, ["psi", "phi"], ["theta"], "integrated"),
-            "ours": build_law(ours, ["psi", "phi"], ["theta"], "integrated")}
+    laws = {
+        "thesis": build_law(thesis, ["psi", "phi"], ["theta"], "integrated"),
+        "ours": build_law(ours, ["psi", "phi"], ["theta"], "integrated"),
+    }
     mass, R, g = ours.p_vector()
     for _ in range(20):
         Kd = rng.uniform(-2, 10, (3, 3))
@@ -249,8 +270,11 @@ def test_linearised_gain_is_the_jacobian_of_the_law():
     ],
 )
 def test_design_errors(change, message):
-    data = {"model": "cart-pole", "control": {"tracked": ["x"], "free": ["theta"]},
-            "gains": {"Lambda": [1, 1], "Kd": [[1, 0], [0, 1]]}}
+    data = {
+        "model": "cart-pole",
+        "control": {"tracked": ["x"], "free": ["theta"]},
+        "gains": {"Lambda": [1, 1], "Kd": [[1, 0], [0, 1]]},
+    }
     data.update(change)
     with pytest.raises(DesignError, match=message):
         design_from_dict(data, "d.toml")
@@ -263,8 +287,10 @@ def test_synthesize_cli_writes_gains_and_errors_leave_nothing(tmp_path):
     data = json.loads((out / "gains.json").read_text())
     assert data["K_linearized"][0][1] == pytest.approx(-216.14, abs=0.01)
     bad = tmp_path / "bad.toml"
-    bad.write_text('model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n'
-                   '[gains]\nLambda = [1.0, 0.0]\nKd = [[1.0, 0.0], [0.0, 1.0]]\n')
+    bad.write_text(
+        'model = "cart-pole"\n[control]\ntracked = ["x"]\nfree = ["theta"]\n'
+        "[gains]\nLambda = [1.0, 0.0]\nKd = [[1.0, 0.0], [0.0, 1.0]]\n"
+    )
     out2 = tmp_path / "never"
     result = run("synthesize", str(bad), "--out", str(out2))
     assert result.returncode == 2

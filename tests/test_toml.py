@@ -49,7 +49,7 @@ def test_expression_parser_precedence_and_functions():
     expected = -(xv**2) + 8 * yv - np.arctan2(yv, xv) / np.sqrt(abs(xv)) + np.pi
     assert float(f(xv, yv)) == pytest.approx(expected, rel=1e-14)
     g = ca.Function("g", [x], [parse_expression("2**3**2 + 1e-3*x", names)])
-    assert float(g(1.0)) == pytest.approx(2 ** 9 + 1e-3)  # right-associative power
+    assert float(g(1.0)) == pytest.approx(2**9 + 1e-3)  # right-associative power
 
 
 @pytest.mark.parametrize(
@@ -91,12 +91,15 @@ def test_good_file_loads_and_verifies(tmp_path):
     [
         (("l = 2.0", "l = 2.0.0"), r"model\.toml: TOML syntax error: .*line 6, column"),
         (("-m*g*l*cos(q)", "-m*g*L*cos(q)"), r"model\.toml: energy\.potential: position 5: unknown name 'L'"),
-        (("map = [[\"1\"]]", "map = [[\"1\", \"0\"]]"), r"model\.toml: inputs\.map: must be 1 x 1 .*got 1 rows of 2 columns"),
-        (("potential = \"-m*g*l*cos(q)\"\n", ""), r"model\.toml: missing key 'energy\.potential'"),
-        (("0.5*m*l^2*q_dot**2", "__import__('os')"), r"model\.toml: energy\.kinetic: position 0: call of '__import__' is not allowed"),
-        (("l = 2.0", "l = \"two\""), r"model\.toml: parameters\.l: must be a number, got 'two'"),
+        (('map = [["1"]]', 'map = [["1", "0"]]'), r"model\.toml: inputs\.map: must be 1 x 1 .*got 1 rows of 2 columns"),
+        (('potential = "-m*g*l*cos(q)"\n', ""), r"model\.toml: missing key 'energy\.potential'"),
+        (
+            ("0.5*m*l^2*q_dot**2", "__import__('os')"),
+            r"model\.toml: energy\.kinetic: position 0: call of '__import__' is not allowed",
+        ),
+        (("l = 2.0", 'l = "two"'), r"model\.toml: parameters\.l: must be a number, got 'two'"),
         (("0.5*m*l^2*q_dot**2", "0.5*m*l^2*q_dot**2*q_dot"), r"model\.toml: kinetic energy is not quadratic"),
-        (("name = \"pendulum\"", "name = \"pendulum\"\ncolour = 1"), r"model\.toml: colour: unknown key"),
+        (('name = "pendulum"', 'name = "pendulum"\ncolour = 1'), r"model\.toml: colour: unknown key"),
     ],
 )
 def test_bad_files_give_one_line_errors(tmp_path, change, pattern):

@@ -3,12 +3,11 @@
 from dataclasses import replace
 
 import casadi as ca
-import numpy as np
 import pytest
 
 from usmc.models import builtin_names, get_model
-from usmc.synth.dynamics import Dynamics, _power_neutral
-from usmc.synth.verify import verify
+from usmc.models.dynamics import Dynamics, _power_neutral
+from usmc.models.verify import verify
 
 
 def tampered(model, C):
@@ -40,7 +39,7 @@ def test_verify_is_reproducible():
 def test_transposed_c_fails_lagrange_but_not_skew(name):
     """M_dot - 2C is skew iff M_dot = C + C^T, which is symmetric in C and C^T.
 
-    So the transpose of a valid C always passes ``skew_symmetry`` (the issue's example of a
+    So the transpose of a valid C always passes ``skew_symmetry`` (the example of a
     wrong C cannot fail that check); it is caught by ``euler_lagrange`` instead.
     """
     m = get_model(name)
@@ -87,7 +86,7 @@ def test_power_neutrality_detects_a_working_residual():
         parameters = {}
 
     S.q = q
-    ok, value = _power_neutral(ca.vertcat(qd[0] * qd[1], -qd[0] ** 2), q, qd, p, S)
+    ok, value = _power_neutral(ca.vertcat(qd[0] * qd[1], -(qd[0] ** 2)), q, qd, p, S)
     assert ok and value < 1e-12  # q_dot^T g = qd0^2 qd1 - qd1 qd0^2 = 0
     ok, value = _power_neutral(ca.vertcat(qd[0] ** 2, 0), q, qd, p, S)
     assert not ok and value > 0.1

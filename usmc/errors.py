@@ -32,3 +32,15 @@ class ModelError(UsmcError):
 
 class InputError(UsmcError):
     """A command-line value (``--at``, ``--param``, a model name) is malformed or unknown."""
+
+
+class DesignError(UsmcError):
+    """A design file is malformed or inconsistent with its model."""
+
+
+class ExportError(UsmcError):
+    """A synthesis cannot be exported (a name that is not a C identifier, an unsupported operation)."""
+
+
+class ConversionError(UsmcError):
+    """A CasADi expression cannot be converted for display (an operation with no sympy counterpart)."""

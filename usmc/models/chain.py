@@ -36,7 +36,11 @@ def cart_pendulum_chain(n: int, M_c: float = 1.0, m: float = 0.1, l: float = 0.5
         V = V + mb * gb * y
     B = [[1]] + [[0]] * n
     return Model.declare(
-        f"cart-pendulum-{n}", s, T, V, B,
+        f"cart-pendulum-{n}",
+        s,
+        T,
+        V,
+        B,
         units=dict(M_c="kg", m="kg", l="m", g="m/s^2"),
         description=f"{n}-link pendulum on a cart, point masses, force on the cart",
         reference="reference model (not in the thesis)",

@@ -36,7 +36,11 @@ def cart_pole() -> Model:
     T = 0.5 * Mm * xd**2 - 0.5 * mp * l * ca.cos(th) * xd * thd + 0.5 * J * thd**2
     V = 0.5 * mp * g * l * ca.cos(th)
     return Model.declare(
-        "cart-pole", s, T, V, [[1], [0]],
+        "cart-pole",
+        s,
+        T,
+        V,
+        [[1], [0]],
         units=dict(Mm="kg", m_p="kg", l="m", J="kg m^2", g="m/s^2"),
         description="inverted pendulum on a cart, force on the cart",
         reference="thesis eq 44, Table 1",
@@ -69,7 +73,11 @@ def segbot_holonomic() -> Model:
     )
     V = hc * ca.cos(th) * mp * g
     return Model.declare(
-        "segbot-holonomic", s, T, V, [[1], [-1 / N]],
+        "segbot-holonomic",
+        s,
+        T,
+        V,
+        [[1], [-1 / N]],
         units=dict(m_p="kg", m_w="kg", R="m", h_c="m", I_theta="kg m^2", N="1", g="m/s^2"),
         description="two-wheeled balancing robot moving straight, reaction torque -tau/N on the body",
         reference="thesis eq 54-62, Table 4",
@@ -89,11 +97,11 @@ def rolling_wheel() -> Model:
     B = [[1, 0], [0, 1], [0, 0]].
 
     The reduced M has M22 = 5/4 m R^2 (Appendix A's Maple output); printed eq 76 says 5/2, a
-    typo.  C = Christoffel(M) + S with S skew (SPEC section 4); eq 76's printed C reproduces
+    typo.  C = Christoffel(M) + S with S skew (docs/conventions.md); eq 76's printed C reproduces
     C q_dot but is not skew.
     """
     s = Symbols(["psi", "theta", "phi"], dict(m=5.0, R=0.5, g=_G), ["tau1", "tau2"], eliminated=["X", "Y"])
-    X, Y, psi, th, ph = s["X"], s["Y"], s["psi"], s["theta"], s["phi"]
+    X, Y, _psi, th, ph = s["X"], s["Y"], s["psi"], s["theta"], s["phi"]
     Xd, Yd, psid, thd, phd = s["X_dot"], s["Y_dot"], s["psi_dot"], s["theta_dot"], s["phi_dot"]
     m, R, g = s["m"], s["R"], s["g"]
     r = ca.vertcat(X + R * ca.sin(th) * ca.sin(ph), Y - R * ca.sin(th) * ca.cos(ph), R * ca.cos(th))
@@ -103,7 +111,11 @@ def rolling_wheel() -> Model:
     T = 0.5 * m * ca.sumsqr(v) + 0.5 * (J1 * w[0] ** 2 + J2 * w[1] ** 2 + J3 * w[2] ** 2)
     V = m * g * R * ca.cos(th)
     return Model.declare(
-        "rolling-wheel", s, T, V, [[1, 0], [0, 1], [0, 0]],
+        "rolling-wheel",
+        s,
+        T,
+        V,
+        [[1, 0], [0, 1], [0, 0]],
         eliminated_rates={"X": R * psid * ca.cos(ph), "Y": R * psid * ca.sin(ph)},
         units=dict(m="kg", R="m", g="m/s^2"),
         description="rolling disk, drive torque tau1 and lean torque tau2, heading unactuated",
@@ -151,10 +163,13 @@ def segbot() -> Model:
     V = s["h_c"] * ca.cos(s["theta"]) * s["m_p"] * s["g"]
     v = R * (s["psi_r_dot"] + s["psi_l_dot"]) / 2
     return Model.declare(
-        "segbot", s, T, V, [[1, 0], [0, 1], [-1 / N, -1 / N]],
+        "segbot",
+        s,
+        T,
+        V,
+        [[1, 0], [0, 1], [-1 / N, -1 / N]],
         eliminated_rates={"X": v * ca.cos(phi), "Y": v * ca.sin(phi)},
-        units=dict(m_w="kg", m_p="kg", R="m", h_c="m", I1="kg m^2", I2="kg m^2", I3="kg m^2", W="m", N="1",
-                   g="m/s^2"),
+        units=dict(m_w="kg", m_p="kg", R="m", h_c="m", I1="kg m^2", I2="kg m^2", I3="kg m^2", W="m", N="1", g="m/s^2"),
         description="two-wheeled balancing robot in the plane, reaction torque -(tau_r + tau_l)/N on the body",
         reference="thesis eq 91-98, Tables 7-8, Appendix B",
     )
@@ -176,8 +191,23 @@ def segbot_hw() -> Model:
     """
     s = Symbols(
         ["psi_r", "psi_l", "theta"],
-        dict(J=0.00157, I1=0.00153, I2=0.00111, I3=0.00089, W=0.16375, m_w=0.0332, R=0.0508, m_p=1.2398,
-             h_c=0.0746, g=_G, K_b=0.594, K_t=0.594, R_a=12.36, V_s=12.08, b_w=0.0),
+        dict(
+            J=0.00157,
+            I1=0.00153,
+            I2=0.00111,
+            I3=0.00089,
+            W=0.16375,
+            m_w=0.0332,
+            R=0.0508,
+            m_p=1.2398,
+            h_c=0.0746,
+            g=_G,
+            K_b=0.594,
+            K_t=0.594,
+            R_a=12.36,
+            V_s=12.08,
+            b_w=0.0,
+        ),
         ["tau_r", "tau_l"],
         eliminated=["X", "Y"],
     )
@@ -189,11 +219,30 @@ def segbot_hw() -> Model:
     V = s["h_c"] * ca.cos(s["theta"]) * s["m_p"] * s["g"]
     v = R * (s["psi_r_dot"] + s["psi_l_dot"]) / 2
     return Model.declare(
-        "segbot-hw", s, T, V, [[1, 0], [0, 1], [-1, -1]],
+        "segbot-hw",
+        s,
+        T,
+        V,
+        [[1, 0], [0, 1], [-1, -1]],
         damping=[[bw, 0, 0], [0, bw, 0], [-bw, -bw, 0]],
         eliminated_rates={"X": v * ca.cos(phi), "Y": v * ca.sin(phi)},
-        units=dict(J="kg m^2", I1="kg m^2", I2="kg m^2", I3="kg m^2", W="m", m_w="kg", R="m", m_p="kg",
-                   h_c="m", g="m/s^2", K_b="V s/rad", K_t="N m/A", R_a="ohm", V_s="V", b_w="N m s/rad"),
+        units=dict(
+            J="kg m^2",
+            I1="kg m^2",
+            I2="kg m^2",
+            I3="kg m^2",
+            W="m",
+            m_w="kg",
+            R="m",
+            m_p="kg",
+            h_c="m",
+            g="m/s^2",
+            K_b="V s/rad",
+            K_t="N m/A",
+            R_a="ohm",
+            V_s="V",
+            b_w="N m s/rad",
+        ),
         description="the Segbot hardware: wheel/gearbox/motor inertia J, motor constants, reaction -(tau_r + tau_l)",
         reference="thesis chapter 5, eq 99-125, Table 11",
     )
@@ -215,7 +264,11 @@ def _double_pendulum(name: str, actuated: int) -> Model:
     V = -m1 * g * lc1 * ca.cos(q1) - m2 * g * (l1 * ca.cos(q1) + lc2 * ca.cos(q1 + q2))
     B = [[0], [1]] if actuated == 2 else [[1], [0]]
     return Model.declare(
-        name, s, T, V, B,
+        name,
+        s,
+        T,
+        V,
+        B,
         units=dict(m1="kg", m2="kg", l1="m", lc1="m", lc2="m", I1="kg m^2", I2="kg m^2", g="m/s^2"),
         description=f"two-link pendulum, torque at joint {actuated}; angles from the downward vertical",
         reference="classic check (Spong 1995 parameters), not in the thesis",

@@ -10,7 +10,7 @@ Conventions (used everywhere in usmc):
 A model is declared in one call, :meth:`Model.declare`, from a :class:`Symbols` table and SX
 expressions of the kinetic and potential energy, the input map and the damping; non-holonomic
 models also give the rates of the eliminated coordinates (rolling constraints, thesis eq 77,
-93).  The derivation (:func:`usmc.synth.dynamics.derive`) runs inside ``declare``; the result
+93).  The derivation (:func:`usmc.models.dynamics.derive`) runs inside ``declare``; the result
 holds named ``casadi.Function`` objects and never changes.  Parameter overrides return a new
 Model sharing the same symbolic derivation (:meth:`Model.with_parameters`).
 """
@@ -82,9 +82,7 @@ class Symbols:
         self.p = ca.vertcat(*[ca.SX.sym(k) for k in self.parameters]) if self.parameters else ca.SX(0, 1)
         self.u = ca.vertcat(*[ca.SX.sym(k) for k in self.inputs]) if self.inputs else ca.SX(0, 1)
         self.qe = ca.vertcat(*[ca.SX.sym(c) for c in self.eliminated]) if self.eliminated else ca.SX(0, 1)
-        self.qe_dot = (
-            ca.vertcat(*[ca.SX.sym(c + "_dot") for c in self.eliminated]) if self.eliminated else ca.SX(0, 1)
-        )
+        self.qe_dot = ca.vertcat(*[ca.SX.sym(c + "_dot") for c in self.eliminated]) if self.eliminated else ca.SX(0, 1)
         self._table: dict[str, ca.SX] = {}
         for vec, labels in (
             (self.q, self.coordinates),
@@ -142,7 +140,7 @@ class Model:
         Energies as declared (the kinetic one may use eliminated rates).
     eliminated_rates : casadi.SX
         ``qe_dot = A(q) q_dot`` for the eliminated coordinates (empty for holonomic models).
-    dynamics : usmc.synth.dynamics.Dynamics
+    dynamics : usmc.models.dynamics.Dynamics
         M, C, G, B, Cd as SX and as named Functions, plus the reduced energy.
     units : dict str -> str
         Units of the parameters, for reports.
@@ -206,7 +204,7 @@ class Model:
         -------
         Model
         """
-        from usmc.synth.dynamics import derive  # the derivation stage lives in synth/
+        from usmc.models.dynamics import derive  # the derivation stage lives in synth/
 
         s = symbols
         n, m = len(s.coordinates), len(s.inputs)
@@ -216,9 +214,7 @@ class Model:
         if set(rates) != set(s.eliminated):
             missing = sorted(set(s.eliminated) - set(rates))
             extra = sorted(set(rates) - set(s.eliminated))
-            raise ModelError(
-                f"eliminated coordinates need exactly one rate each (missing: {missing}, extra: {extra})"
-            )
+            raise ModelError(f"eliminated coordinates need exactly one rate each (missing: {missing}, extra: {extra})")
         qe_rates = ca.vertcat(*[ca.SX(rates[c]) for c in s.eliminated]) if s.eliminated else ca.SX(0, 1)
         T, V = ca.SX(kinetic), ca.SX(potential)
         for label, ex in (("kinetic energy", T), ("potential energy", V)):

@@ -1,4 +1,4 @@
-"""TOML model files (SPEC section 3): parsed with the restricted expression parser, never executed.
+"""TOML model files (docs/model-file.md): parsed with the restricted expression parser, never executed.
 
 Every error is one line ``FILE: KEY: [position P: ]what is wrong`` raised as
 :class:`~usmc.errors.ModelError`.
@@ -15,8 +15,19 @@ from usmc.errors import ExpressionError, ModelError
 from usmc.models.expr import parse_expression
 from usmc.models.model import Model, Symbols
 
-_TOP_KEYS = {"name", "coordinates", "parameters", "definitions", "energy", "inputs", "damping", "nonholonomic",
-             "description", "reference", "units"}
+_TOP_KEYS = {
+    "name",
+    "coordinates",
+    "parameters",
+    "definitions",
+    "energy",
+    "inputs",
+    "damping",
+    "nonholonomic",
+    "description",
+    "reference",
+    "units",
+}
 
 
 def load_model_toml(path) -> Model:
@@ -122,7 +133,13 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
         fail(f"nonholonomic.{extra[0]}", "is not the rate of an eliminated coordinate")
     try:
         return Model.declare(
-            name, s, T, V, B, damping=Cd, eliminated_rates=rates,
+            name,
+            s,
+            T,
+            V,
+            B,
+            damping=Cd,
+            eliminated_rates=rates,
             units=dict(data.get("units", {})),
             description=str(data.get("description", "")),
             reference=str(data.get("reference", label)),

@@ -1,4 +1,4 @@
-"""Collect everything a report shows, as plain data (STYLE practice 9).
+"""Collect everything a report shows, as plain data.
 
 :func:`collect` runs the pipeline once for a design: verification, linearisation and the
 controllability audit at the design's operating point, synthesis, and simulation of the USMC
@@ -75,7 +75,7 @@ class Equation:
 
 @dataclass(frozen=True)
 class CheckRow:
-    """One verification check (see :mod:`usmc.synth.verify`)."""
+    """One verification check (see :mod:`usmc.models.verify`)."""
 
     name: str
     passed: bool
@@ -199,7 +199,7 @@ class ReportData:
     checks : tuple of CheckRow
     linear : LinearData
     gains : dict
-        The ``gains.json`` data (SPEC section 6 keys), JSON-plain.
+        The ``gains.json`` data (keys in docs/design-file.md), JSON-plain.
     gains_origin : str
         ``"explicit"`` or ``"matched"``.
     match_target : str
@@ -268,8 +268,11 @@ def input_unit(model, name: str) -> str:
     if name in model.units:
         return model.units[name]
     try:
-        B = np.array(ca.Function("B", [model.symbols.q, model.symbols.p], [model.dynamics.B])(
-            np.zeros(model.n), model.p_vector()))
+        B = np.array(
+            ca.Function("B", [model.symbols.q, model.symbols.p], [model.dynamics.B])(
+                np.zeros(model.n), model.p_vector()
+            )
+        )
         j = model.inputs.index(name)
         rows = {model.coordinates[i] for i in range(model.n) if abs(B[i, j]) > 1e-14}
     except (RuntimeError, ValueError):
@@ -289,6 +292,7 @@ def _units(model) -> dict:
 
 
 # --------------------------------------------------------------------------- expressions
+
 
 class _Readable:
     """Converts and simplifies SX entries of one model within one time budget."""
@@ -336,8 +340,11 @@ class _Readable:
     def matrix(self, name: str, sx) -> MatrixData:
         rows, cols = sx.shape
         entries = tuple(tuple(self.entry(sx[i, j]) for j in range(cols)) for i in range(rows))
-        symmetric = rows == cols and rows > 1 and all(
-            entries[i][j].text == entries[j][i].text for i in range(rows) for j in range(i))
+        symmetric = (
+            rows == cols
+            and rows > 1
+            and all(entries[i][j].text == entries[j][i].text for i in range(rows) for j in range(i))
+        )
         return MatrixData(name, entries, symmetric)
 
 
@@ -360,16 +367,19 @@ def readable_matrices(model, seconds: float = SIMPLIFY_SECONDS, per_entry: float
         matrices["Cd"] = r.matrix("Cd", d.Cd)
     definitions = tuple(
         Equation(symbol_latex(name), r.entry(model.symbols.definitions[name], fold=False), "holonomic substitution")
-        for name, _ in r.definitions)
+        for name, _ in r.definitions
+    )
     constraints = tuple(
         Equation(symbol_latex(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint")
-        for k, c in enumerate(model.eliminated))
+        for k, c in enumerate(model.eliminated)
+    )
     matrices["C"] = r.matrix("C", d.C)
     order = [k for k in ("M", "C", "G", "B", "Cd") if k in matrices]
     return {k: matrices[k] for k in order}, definitions, constraints, r.timing
 
 
 # --------------------------------------------------------------------------- pipeline
+
 
 def _plain(value):
     """JSON round trip: numpy scalars and tuples become floats and lists."""
@@ -399,11 +409,20 @@ def _series(model, result, initial) -> SeriesData:
         path = _reference_path(model, result)
         label = "path of the reference (constraints integrated along q_d)"
     return SeriesData(
-        controller=result.controller, t=np.asarray(result.t, float), q=np.asarray(result.x[:, :n], float),
-        q_dot=np.asarray(result.x[:, n:], float), desired=np.asarray(result.desired, float),
-        u=np.asarray(result.u, float), V=np.asarray(result.V, float), qe=np.asarray(result.qe, float),
-        qe_names=tuple(model.eliminated), path=np.asarray(path, float), path_label=label,
-        verdict=result.verdict, t_diverged=result.t_diverged, reason=getattr(result, "reason", ""),
+        controller=result.controller,
+        t=np.asarray(result.t, float),
+        q=np.asarray(result.x[:, :n], float),
+        q_dot=np.asarray(result.x[:, n:], float),
+        desired=np.asarray(result.desired, float),
+        u=np.asarray(result.u, float),
+        V=np.asarray(result.V, float),
+        qe=np.asarray(result.qe, float),
+        qe_names=tuple(model.eliminated),
+        path=np.asarray(path, float),
+        path_label=label,
+        verdict=result.verdict,
+        t_diverged=result.t_diverged,
+        reason=getattr(result, "reason", ""),
         initial={k: float(v) for k, v in initial.items()},
     )
 
@@ -411,17 +430,21 @@ def _series(model, result, initial) -> SeriesData:
 def _row(design, result) -> ComparisonRow:
     m = result.metrics
     return ComparisonRow(
-        controller=result.controller, verdict=result.verdict, t_diverged=result.t_diverged,
+        controller=result.controller,
+        verdict=result.verdict,
+        t_diverged=result.t_diverged,
         reason=getattr(result, "reason", ""),
         max_abs={c: m.get("max_abs", {}).get(c) for c in design.free},
-        rms_error=dict(m.get("rms_error", {})), peak_input=dict(m.get("peak_input", {})),
-        V_final=m.get("V_final"), mean_position_error=m.get("mean_position_error"),
+        rms_error=dict(m.get("rms_error", {})),
+        peak_input=dict(m.get("peak_input", {})),
+        V_final=m.get("V_final"),
+        mean_position_error=m.get("mean_position_error"),
     )
 
 
 def _linear(model, at: dict) -> LinearData:
-    from usmc.synth.audit import audit
-    from usmc.synth.linearise import linearize
+    from usmc.models.accessibility import audit
+    from usmc.models.linearise import linearize
 
     lin = linearize(model, at)
     aud = audit(model, at, depth=3)
@@ -429,12 +452,21 @@ def _linear(model, at: dict) -> LinearData:
         aud = audit(model, at, depth=4)
     point = {k: float(v) for k, v in at.items()}
     return LinearData(
-        state=tuple(lin.state), inputs=tuple(lin.inputs), operating_point=point,
-        A=np.array(lin.A, float), B=np.array(lin.B, float),
-        open_loop_eigenvalues=np.linalg.eigvals(lin.A), acceleration_residual=float(lin.acceleration_residual),
-        controllability_rank=int(lin.controllability_rank), uncontrollable_modes=tuple(_plain(lin.uncontrollable_modes)),
-        accessibility_rank=int(aud.accessibility_rank), generic_rank=int(aud.generic_rank), depth=int(aud.depth),
-        brackets=tuple(aud.brackets), verdict=str(aud.verdict), audit_state=tuple(aud.state),
+        state=tuple(lin.state),
+        inputs=tuple(lin.inputs),
+        operating_point=point,
+        A=np.array(lin.A, float),
+        B=np.array(lin.B, float),
+        open_loop_eigenvalues=np.linalg.eigvals(lin.A),
+        acceleration_residual=float(lin.acceleration_residual),
+        controllability_rank=int(lin.controllability_rank),
+        uncontrollable_modes=tuple(_plain(lin.uncontrollable_modes)),
+        accessibility_rank=int(aud.accessibility_rank),
+        generic_rank=int(aud.generic_rank),
+        depth=int(aud.depth),
+        brackets=tuple(aud.brackets),
+        verdict=str(aud.verdict),
+        audit_state=tuple(aud.state),
     )
 
 
@@ -472,8 +504,9 @@ def comparison_controllers(design) -> list[str]:
     return out
 
 
-def collect(design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None,
-            t_end: float | None = None) -> ReportData:
+def collect(
+    design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None, t_end: float | None = None
+) -> ReportData:
     """Run the pipeline for a design and gather the report's data.
 
     Parameters
@@ -493,10 +526,11 @@ def collect(design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None
     -------
     ReportData
     """
-    from usmc.synth.design import DesignError, load_design
-    from usmc.synth.simulate import simulate
-    from usmc.synth.synthesize import synthesize
-    from usmc.synth.verify import verify
+    from usmc.errors import DesignError
+    from usmc.models.verify import verify
+    from usmc.synth.design.loader import load_design
+    from usmc.synth.pipeline import synthesize
+    from usmc.synth.sim.runner import simulate
 
     timings = {}
     clock = time.monotonic()
@@ -513,8 +547,9 @@ def collect(design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None
     ctrl_model = design.controller_model()
     lap("load")
 
-    checks = tuple(CheckRow(c.name, bool(c.passed), float(c.value), float(c.tolerance), c.detail)
-                   for c in verify(model).checks)
+    checks = tuple(
+        CheckRow(c.name, bool(c.passed), float(c.value), float(c.tolerance), c.detail) for c in verify(model).checks
+    )
     lap("verify")
     at = dict(design.match.at) if design.match is not None else {}
     linear = _linear(model, at)
@@ -544,20 +579,44 @@ def collect(design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None
 
     ctrl_values = dict(zip(ctrl_model.parameters, ctrl_model.p_vector()))
     parameters = tuple(
-        ParameterRow(k, symbol_latex(k), float(v), model.units.get(k, ""),
-                     float(ctrl_values[k]) if abs(ctrl_values[k] - v) > 1e-15 * max(1.0, abs(v)) else None)
-        for k, v in zip(model.parameters, model.p_vector()))
+        ParameterRow(
+            k,
+            symbol_latex(k),
+            float(v),
+            model.units.get(k, ""),
+            float(ctrl_values[k]) if abs(ctrl_values[k] - v) > 1e-15 * max(1.0, abs(v)) else None,
+        )
+        for k, v in zip(model.parameters, model.p_vector())
+    )
     names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
     names += list(model.inputs) + list(model.parameters) + list(model.symbols.definitions)
     return ReportData(
-        design=design.name, design_source=str(design.source), design_description=design.description,
-        thesis=design.thesis, model=model.name, model_description=model.description,
-        model_reference=model.reference, c_choice=model.c_choice,
-        coordinates=tuple(model.coordinates), inputs=tuple(model.inputs), eliminated=tuple(model.eliminated),
-        tracked=tuple(design.tracked), free=tuple(design.free), free_reference=design.free_reference,
-        units=_units(model), latex_names={k: symbol_latex(k) for k in names}, parameters=parameters,
-        definitions=definitions, constraints=constraints, matrices=matrices, checks=checks, linear=linear,
-        gains=gains, gains_origin="matched" if design.match is not None else "explicit",
+        design=design.name,
+        design_source=str(design.source),
+        design_description=design.description,
+        thesis=design.thesis,
+        model=model.name,
+        model_description=model.description,
+        model_reference=model.reference,
+        c_choice=model.c_choice,
+        coordinates=tuple(model.coordinates),
+        inputs=tuple(model.inputs),
+        eliminated=tuple(model.eliminated),
+        tracked=tuple(design.tracked),
+        free=tuple(design.free),
+        free_reference=design.free_reference,
+        units=_units(model),
+        latex_names={k: symbol_latex(k) for k in names},
+        parameters=parameters,
+        definitions=definitions,
+        constraints=constraints,
+        matrices=matrices,
+        checks=checks,
+        linear=linear,
+        gains=gains,
+        gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),
-        simulation=series, comparison=tuple(rows), timings=timings,
+        simulation=series,
+        comparison=tuple(rows),
+        timings=timings,
     )

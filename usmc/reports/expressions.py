@@ -33,7 +33,7 @@ try:
 except ImportError as err:  # pragma: no cover - sympy is a dependency of the reports
     raise ImportError("usmc reports need sympy to typeset M, C, G, B: pip install sympy") from err
 
-from usmc.errors import UsmcError
+from usmc.errors import ConversionError
 
 #: SX nodes above which an entry is shown as converted, without trying to simplify it.
 MAX_SIMPLIFY_NODES = 4000
@@ -41,10 +41,6 @@ MAX_SIMPLIFY_NODES = 4000
 MAX_EXPANDED_OPS = 6000
 #: Denominators tried when recognising a floating-point constant as a rational.
 MAX_DENOMINATOR = 1000
-
-
-class ConversionError(UsmcError):
-    """An SX expression uses an operation that has no sympy counterpart here."""
 
 
 _UNARY: dict[int, Callable] = {
@@ -307,8 +303,9 @@ def collect_kinematic(expr: sp.Expr, kinematic) -> sp.Expr:
     return sp.Add(*[c * sp.factor(m) for c, m in by_coeff.items()])
 
 
-def simplify_guarded(expr: sp.Expr, deadline: Deadline, per_entry: float = 3.0,
-                     nodes: int | None = None, kinematic=()) -> Simplified:
+def simplify_guarded(
+    expr: sp.Expr, deadline: Deadline, per_entry: float = 3.0, nodes: int | None = None, kinematic=()
+) -> Simplified:
     """Simplify an expression for display within a time budget.
 
     Steps: ``expand`` (products of sums multiplied out, trig arguments untouched),

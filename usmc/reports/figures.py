@@ -36,7 +36,7 @@ def plot_checks(checks, ax=None):
     Parameters
     ----------
     checks : sequence of objects with ``name, passed, value, tolerance``
-        :class:`usmc.reports.data.CheckRow` or :class:`usmc.synth.verify.Check`.
+        :class:`usmc.reports.data.CheckRow` or :class:`usmc.models.verify.Check`.
     ax : matplotlib Axes, optional
 
     Returns
@@ -59,8 +59,16 @@ def plot_checks(checks, ax=None):
     ax.set_xscale("log")
     tick_y = [yy for yy, t in zip(y, tols) if t > 0]
     tick_x = [t for t in tols if t > 0]
-    ax.plot(tick_x, tick_y, linestyle="none", marker="|", markersize=16, markeredgewidth=2.2, color="black",
-            label="tolerance")
+    ax.plot(
+        tick_x,
+        tick_y,
+        linestyle="none",
+        marker="|",
+        markersize=16,
+        markeredgewidth=2.2,
+        color="black",
+        label="tolerance",
+    )
     finite = [v for v in list(values) + tick_x if v > 0]
     lo = max(min(finite) / 100.0, LOG_FLOOR * 0.1)
     hi = max(finite)
@@ -71,8 +79,7 @@ def plot_checks(checks, ax=None):
     ax.set_ylim(-0.6, len(checks) - 0.4)
     ax.set_xlim(lo, hi * 1e7)
     ax.set_xlabel("|value| and tolerance (log scale; units of each check, see table)")
-    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=7, frameon=False,
-              borderaxespad=0.2)
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=7, frameon=False, borderaxespad=0.2)
     ax.grid(axis="x", which="major", alpha=0.3)
     return ax.figure
 
@@ -101,8 +108,17 @@ def plot_eigenvalues(sets: dict, ax=None):
         if marker in "x+":
             ax.scatter(z.real, z.imag, marker=marker, s=40, c=color, linewidths=1.4, label=label, zorder=3)
         else:
-            ax.scatter(z.real, z.imag, marker=marker, s=44, facecolors="none", edgecolors=color, linewidths=1.3,
-                       label=label, zorder=3)
+            ax.scatter(
+                z.real,
+                z.imag,
+                marker=marker,
+                s=44,
+                facecolors="none",
+                edgecolors=color,
+                linewidths=1.3,
+                label=label,
+                zorder=3,
+            )
     ax.axvline(0.0, color="0.5", linewidth=0.8)
     ax.axhline(0.0, color="0.5", linewidth=0.8)
     ax.set_xlabel(r"Re $\lambda$ (1/s)")
@@ -222,7 +238,7 @@ def simulation_figure(res, coordinate_units=None):
 
     Parameters
     ----------
-    res : usmc.synth.simulate.SimulationResult
+    res : usmc.synth.sim.runner.SimulationResult
     coordinate_units : mapping name -> unit, optional (radians unless given)
     """
     from usmc.reports.latex import symbol_latex
@@ -236,14 +252,23 @@ def simulation_figure(res, coordinate_units=None):
     units = dict(coordinate_units or {})
     for i in range(n):
         name = res.state[i]
-        plot_tracking(res.t, res.x[:, i], res.desired[:, i], symbol_latex(name), units.get(name, "rad"), ax=axes[i],
-                      t_diverged=res.t_diverged)
+        plot_tracking(
+            res.t,
+            res.x[:, i],
+            res.desired[:, i],
+            symbol_latex(name),
+            units.get(name, "rad"),
+            ax=axes[i],
+            t_diverged=res.t_diverged,
+        )
     plot_inputs(res.t, res.u, [symbol_latex(u) for u in res.inputs], ["N m"] * len(res.inputs), ax=axes[n])
     plot_lyapunov(res.t, res.V, ax=axes[n + 1])
     if res.path.size:
         plot_path(res.qe[:, 0], res.qe[:, 1], res.path, ax=axes[n + 2])
-    fig.suptitle(f"{res.design}: {res.controller} controller, {res.verdict}"
-                 + (f" at t = {res.t_diverged:.2f} s" if res.t_diverged is not None else ""))
+    fig.suptitle(
+        f"{res.design}: {res.controller} controller, {res.verdict}"
+        + (f" at t = {res.t_diverged:.2f} s" if res.t_diverged is not None else "")
+    )
     return fig
 
 

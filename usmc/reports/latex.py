@@ -208,8 +208,9 @@ def ordered_terms(expr: sp.Expr) -> list[sp.Expr]:
         return list(expr.as_ordered_terms())
 
 
-def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "unchanged",
-                     size: int | None = None) -> Expression:
+def expression_latex(
+    expr: sp.Expr, names: dict | None = None, status: str = "unchanged", size: int | None = None
+) -> Expression:
     """Typeset a sympy expression as an :class:`Expression` (whole, and split into terms).
 
     A sum is split into its terms; a product with one sum factor, ``c * (a + b)``, into the
@@ -258,8 +259,16 @@ def expression_latex(expr: sp.Expr, names: dict | None = None, status: str = "un
         suffix = ")"
     pieces = _signed_terms(kept, names, trusted)
     pieces = [p if len(p) <= MAX_ATOM_CHARS else _placeholder(kept[k]) for k, p in enumerate(pieces)]
-    return Expression(latex=whole, terms=tuple(pieces), prefix=prefix, suffix=suffix, omitted=omitted,
-                      text=text, status=status, size=size)
+    return Expression(
+        latex=whole,
+        terms=tuple(pieces),
+        prefix=prefix,
+        suffix=suffix,
+        omitted=omitted,
+        text=text,
+        status=status,
+        size=size,
+    )
 
 
 def _placeholder(term) -> str:
@@ -284,7 +293,7 @@ def display_fractions(tex: str) -> str:
             continue
         ch = tex[i]
         if ch == "\\" and i + 1 < len(tex):
-            out.append(tex[i: i + 2])
+            out.append(tex[i : i + 2])
             i += 2
             continue
         if ch in "^_" and i + 1 < len(tex) and tex[i + 1] == "{":

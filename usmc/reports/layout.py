@@ -143,8 +143,15 @@ class Document:
         self.text_at(MARGIN_X, self.y, text, size, weight="bold", color="#1a237e" if level < 2 else "black")
         self.y += d + {0: 0.18, 1: 0.1, 2: 0.06}[level]
 
-    def paragraph(self, text: str, size: float = BODY, indent: float = 0.0, weight: str = "normal",
-                  color: str = "black", gap: float = 0.06):
+    def paragraph(
+        self,
+        text: str,
+        size: float = BODY,
+        indent: float = 0.0,
+        weight: str = "normal",
+        color: str = "black",
+        gap: float = 0.06,
+    ):
         """Wrapped text; ``$...$`` parts are mathtext."""
         for line in wrap(text, self.width - indent, size, weight):
             _, h, d = measure(line or "x", size, weight)
@@ -186,8 +193,16 @@ class Document:
         self.y += gap
 
     # ------------------------------------------------------------------ tables
-    def table(self, columns, rows, size: float = BODY, caption: str = "", row_gap: float = 0.045,
-              highlight=None, pad: float = 0.16):
+    def table(
+        self,
+        columns,
+        rows,
+        size: float = BODY,
+        caption: str = "",
+        row_gap: float = 0.045,
+        highlight=None,
+        pad: float = 0.16,
+    ):
         """A booktabs-style table; shrinks its font (down to MIN_FONT) to fit the width.
 
         A table that fits on a fresh page is kept together; a longer one continues on the next
@@ -233,8 +248,9 @@ class Document:
         self._rule(x0, x0 + table_w, self.y, 0.9)
         self.y += 0.14
 
-    def table_height(self, columns, rows, size: float = BODY, caption: str = "", row_gap: float = 0.045,
-                     pad: float = 0.16) -> float:
+    def table_height(
+        self, columns, rows, size: float = BODY, caption: str = "", row_gap: float = 0.045, pad: float = 0.16
+    ) -> float:
         """Height in inches that :meth:`table` will take (to keep a heading with its table)."""
         *_, heights, cap_h = self._table_plan(columns, rows, size, caption, pad)
         return cap_h + sum(heights) + row_gap * len(heights) + 0.2
@@ -301,8 +317,15 @@ class Document:
         self.y = top + first + (max(len(c) for c in cells) - 1) * line_h
 
     def _rule(self, x0, x1, y, width):
-        self.page.add_artist(Line2D([self._fx(x0), self._fx(x1)], [self._fy(y), self._fy(y)],
-                                    linewidth=width, color="black", transform=self.page.transFigure))
+        self.page.add_artist(
+            Line2D(
+                [self._fx(x0), self._fx(x1)],
+                [self._fy(y), self._fy(y)],
+                linewidth=width,
+                color="black",
+                transform=self.page.transFigure,
+            )
+        )
 
     # ------------------------------------------------------------------ symbolic matrices
     def matrix(self, name_tex: str, entries, size: float = 10.0, symmetric: bool = False):
@@ -401,8 +424,15 @@ class Document:
         serif = 0.06 * direction
         xs = [x + serif, x, x, x + serif]
         ys = [top, top, bottom, bottom]
-        self.page.add_artist(Line2D([self._fx(v) for v in xs], [self._fy(v) for v in ys], linewidth=0.9,
-                                    color="black", transform=self.page.transFigure))
+        self.page.add_artist(
+            Line2D(
+                [self._fx(v) for v in xs],
+                [self._fy(v) for v in ys],
+                linewidth=0.9,
+                color="black",
+                transform=self.page.transFigure,
+            )
+        )
 
     def _long_entry(self, ref, e, fs):
         """``ref = prefix t1 t2 ... suffix`` broken into lines that fit the width."""
@@ -423,8 +453,7 @@ class Document:
             last = k == len(pieces) - 1
             trial = f"{current} {p}" + (e.suffix if last else "")
             avail = width if not lines else width - cont
-            if current.strip() not in (lead.strip(), (lead + prefix).strip()) and \
-                    measure(f"${trial}$", fs)[0] > avail:
+            if current.strip() not in (lead.strip(), (lead + prefix).strip()) and measure(f"${trial}$", fs)[0] > avail:
                 lines.append(current)
                 current = p + (e.suffix if last else "")
             else:
@@ -445,8 +474,16 @@ class Document:
         self.y += 0.04
 
     # ------------------------------------------------------------------ plots
-    def figure(self, height: float, draw, ncols: int = 1, nrows: int = 1, caption: str = "",
-               hspace: float = 0.12, wspace: float = 0.2):
+    def figure(
+        self,
+        height: float,
+        draw,
+        ncols: int = 1,
+        nrows: int = 1,
+        caption: str = "",
+        hspace: float = 0.12,
+        wspace: float = 0.2,
+    ):
         """A block of ``nrows x ncols`` axes, ``draw(axes_list)`` fills them.
 
         Each axes is then shrunk so that its tight bounding box (tick labels, axis labels,
@@ -486,8 +523,9 @@ class Document:
         for k, fig in enumerate(self.pages, 1):
             y = 1.0 - (A4[1] - 0.45) / A4[1]
             fig.text(MARGIN_X / A4[0], y, self.footer, fontsize=SMALL, color="0.4", va="baseline")
-            fig.text(1.0 - MARGIN_X / A4[0], y, f"page {k} / {n}", fontsize=SMALL, color="0.4", va="baseline",
-                     ha="right")
+            fig.text(
+                1.0 - MARGIN_X / A4[0], y, f"page {k} / {n}", fontsize=SMALL, color="0.4", va="baseline", ha="right"
+            )
         return self.pages
 
 
@@ -533,8 +571,12 @@ def overflow(fig, tolerance: float = 1.0) -> list[str]:
         bb = a.get_tightbbox(renderer) if hasattr(a, "get_tightbbox") else a.get_window_extent(renderer)
         if bb is None:
             continue
-        if bb.x0 < page.x0 - tolerance or bb.y0 < page.y0 - tolerance or bb.x1 > page.x1 + tolerance \
-                or bb.y1 > page.y1 + tolerance:
+        if (
+            bb.x0 < page.x0 - tolerance
+            or bb.y0 < page.y0 - tolerance
+            or bb.x1 > page.x1 + tolerance
+            or bb.y1 > page.y1 + tolerance
+        ):
             label = a.get_text() if hasattr(a, "get_text") else f"axes {a.get_label() or ''}"
             out.append(f"{label[:60]!r} at {bb.bounds}")
     return out

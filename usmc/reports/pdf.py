@@ -39,6 +39,7 @@ PASS, FAIL = "#2e7d32", "#c62828"
 
 # --------------------------------------------------------------------------- helpers
 
+
 def _tex(data, name: str) -> str:
     return data.latex_names.get(name, name)
 
@@ -81,17 +82,24 @@ def summary_lines(data) -> list[str]:
     """
     g = data.gains
     levels = g.get("underactuation", {}).get("levels", {})
-    what = (f"Synthesised: a USMC tracking controller (thesis eq 37) for design '{data.design}' "
-            f"on model '{data.model}' ({data.model_description}).")
+    what = (
+        f"Synthesised: a USMC tracking controller (thesis eq 37) for design '{data.design}' "
+        f"on model '{data.model}' ({data.model_description})."
+    )
     free = "; ".join(f"${_tex(data, c)}$ solved at {levels.get(c, '?')} level" for c in data.free)
-    track = (f"Tracked: {_math_list(data, data.tracked)}; free: {_math_list(data, data.free)} "
-             f"({data.free_reference} reference; {free})." if data.free else
-             f"Tracked: {_math_list(data, data.tracked)} (fully actuated).")
+    track = (
+        f"Tracked: {_math_list(data, data.tracked)}; free: {_math_list(data, data.free)} "
+        f"({data.free_reference} reference; {free})."
+        if data.free
+        else f"Tracked: {_math_list(data, data.tracked)} (fully actuated)."
+    )
     if data.gains_origin == "matched":
         exact = g.get("exact")
         how = "exact match" if exact else "best fit, NOT exact"
-        gains = (f"Gains: matched to {data.match_target} by IPOPT on {len(g.get('columns', []))} columns: "
-                 f"{how} (residual {scientific(g.get('residual'))}).")
+        gains = (
+            f"Gains: matched to {data.match_target} by IPOPT on {len(g.get('columns', []))} columns: "
+            f"{how} (residual {scientific(g.get('residual'))})."
+        )
     else:
         eig = g.get("sym_Kd_eigenvalues", [])
         pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
@@ -105,6 +113,7 @@ def summary_lines(data) -> list[str]:
 
 
 # --------------------------------------------------------------------------- sections
+
 
 def _title(doc, data):
     doc.heading(f"USMC report: {data.design}", 0)
@@ -134,15 +143,23 @@ def _title(doc, data):
         rows.append(["warning", w])
     doc.table([Column("result"), Column("value", wrap=5.0)], rows, caption="Key results")
     doc.heading("Contents", 2)
-    doc.bullets(["1  Model: coordinates, parameters, M, C, G, B",
-                 "2  Verification of the derived dynamics",
-                 "3  Linearisation and controllability",
-                 "4  Synthesis: underactuation solve, gains, closed-loop eigenvalues",
-                 "5  Simulation and comparison of controllers"])
+    doc.bullets(
+        [
+            "1  Model: coordinates, parameters, M, C, G, B",
+            "2  Verification of the derived dynamics",
+            "3  Linearisation and controllability",
+            "4  Synthesis: underactuation solve, gains, closed-loop eigenvalues",
+            "5  Simulation and comparison of controllers",
+        ]
+    )
     t = data.timings
     spent = ", ".join(f"{k} {seconds(v)}" for k, v in t.items())
-    doc.paragraph(f"Design source: {data.design_source}. Generated {datetime.date.today().isoformat()} by usmc "
-                  f"{_version()}; time spent: {spent}.", SMALL, color="0.4")
+    doc.paragraph(
+        f"Design source: {data.design_source}. Generated {datetime.date.today().isoformat()} by usmc "
+        f"{_version()}; time spent: {spent}.",
+        SMALL,
+        color="0.4",
+    )
 
 
 def _version() -> str:
@@ -157,10 +174,16 @@ def _version() -> str:
 def _model(doc, data):
     doc.new_page()
     doc.heading("1  Model")
-    doc.paragraph(f"Model '{data.model}': {data.model_description}."
-                  + (f" Reference: {data.model_reference}." if data.model_reference else ""))
-    doc.math([f"q = ({', '.join(_tex(data, c) for c in data.coordinates)}),\\quad "
-              f"u = ({', '.join(_tex(data, u) for u in data.inputs)})"])
+    doc.paragraph(
+        f"Model '{data.model}': {data.model_description}."
+        + (f" Reference: {data.model_reference}." if data.model_reference else "")
+    )
+    doc.math(
+        [
+            f"q = ({', '.join(_tex(data, c) for c in data.coordinates)}),\\quad "
+            f"u = ({', '.join(_tex(data, u) for u in data.inputs)})"
+        ]
+    )
     units = ", ".join(f"{c} in {_unit(data, c)}" for c in data.coordinates)
     iunits = ", ".join(f"{u} in {_unit(data, u)}" for u in data.inputs)
     doc.paragraph(f"Coordinates: {units}; inputs: {iunits}.", SMALL, color="0.3")
@@ -168,8 +191,10 @@ def _model(doc, data):
         doc.paragraph("Holonomic substitutions (expanded everywhere; written back as their symbol below):")
         doc.math([f"{eq.lhs} = {eq.rhs.latex or eq.rhs.text}" for eq in data.definitions])
     if data.eliminated:
-        doc.paragraph(f"Eliminated by rolling constraints (reconstructed by integrating their rates): "
-                      f"{_math_list(data, data.eliminated)}.")
+        doc.paragraph(
+            f"Eliminated by rolling constraints (reconstructed by integrating their rates): "
+            f"{_math_list(data, data.eliminated)}."
+        )
         doc.math([f"{eq.lhs} = {eq.rhs.latex or eq.rhs.text}" for eq in data.constraints])
     doc.heading("Parameters", 2)
     has_ctrl = any(p.controller_value is not None for p in data.parameters)
@@ -186,13 +211,19 @@ def _model(doc, data):
     doc.heading("Equations of motion", 2)
     cd = r" + C_{d}\,\dot{q}" if "Cd" in data.matrices else ""
     doc.math([r"M(q)\,\ddot{q} + C(q,\dot{q})\,\dot{q} + G(q)" + cd + r" = B(q)\,u"])
-    choice = {"christoffel": "C from the Christoffel symbols of the first kind, so M_dot - 2C is skew-symmetric.",
-              "christoffel+skew": "C = C_Christoffel + S, S skew-symmetric and linear in q_dot with S q_dot the "
-                                  "residual Coriolis vector of the eliminated constraints; M_dot - 2C is skew.",
-              "non-skew": "the residual Coriolis vector is not power-neutral: no skew-symmetric C exists; "
-                          "C reproduces the equations only."}.get(data.c_choice, data.c_choice)
-    doc.paragraph(f"Choice of C: {choice} Parameters are kept symbolic; entries are simplified with sympy "
-                  "(expand, trigsimp, factor, grouped by rates and trig terms).", SMALL, color="0.3")
+    choice = {
+        "christoffel": "C from the Christoffel symbols of the first kind, so M_dot - 2C is skew-symmetric.",
+        "christoffel+skew": "C = C_Christoffel + S, S skew-symmetric and linear in q_dot with S q_dot the "
+        "residual Coriolis vector of the eliminated constraints; M_dot - 2C is skew.",
+        "non-skew": "the residual Coriolis vector is not power-neutral: no skew-symmetric C exists; "
+        "C reproduces the equations only.",
+    }.get(data.c_choice, data.c_choice)
+    doc.paragraph(
+        f"Choice of C: {choice} Parameters are kept symbolic; entries are simplified with sympy "
+        "(expand, trigsimp, factor, grouped by rates and trig terms).",
+        SMALL,
+        color="0.3",
+    )
     for key, title in (("M", "M"), ("C", "C"), ("G", "G"), ("B", "B"), ("Cd", "C_{d}")):
         if key in data.matrices:
             mat = data.matrices[key]
@@ -201,53 +232,94 @@ def _model(doc, data):
 
 def _verification(doc, data):
     doc.heading("2  Verification")
-    doc.paragraph("Numerical checks of the derived dynamics at seeded random states (usmc.synth.verify); each "
-                  "value is compared with its tolerance.")
+    doc.paragraph(
+        "Numerical checks of the derived dynamics at seeded random states (usmc.models.verify); each "
+        "value is compared with its tolerance."
+    )
 
     def color(i, j, text):
         if j == 3:
             return PASS if text == "pass" else FAIL
         return None
 
-    rows = [[c.name, scientific(c.value), scientific(c.tolerance), "pass" if c.passed else "FAIL", c.detail]
-            for c in data.checks]
-    doc.table([Column("check"), Column("value", "r"), Column("tolerance", "r"), Column("result", "c"),
-               Column("what is measured", wrap=3.0)], rows, size=8.5, highlight=color)
-    doc.figure(2.6, lambda axes: figures.plot_checks(data.checks, axes[0]),
-               caption="Value of each check (bar) against its tolerance (tick); mass_matrix_pd must exceed "
-                       "its tolerance, the others must not.")
+    rows = [
+        [c.name, scientific(c.value), scientific(c.tolerance), "pass" if c.passed else "FAIL", c.detail]
+        for c in data.checks
+    ]
+    doc.table(
+        [
+            Column("check"),
+            Column("value", "r"),
+            Column("tolerance", "r"),
+            Column("result", "c"),
+            Column("what is measured", wrap=3.0),
+        ],
+        rows,
+        size=8.5,
+        highlight=color,
+    )
+    doc.figure(
+        2.6,
+        lambda axes: figures.plot_checks(data.checks, axes[0]),
+        caption="Value of each check (bar) against its tolerance (tick); mass_matrix_pd must exceed "
+        "its tolerance, the others must not.",
+    )
     doc.paragraph(summary_lines(data)[3], weight="bold", color=PASS if data.all_checks_passed else FAIL)
 
 
 def _linearisation(doc, data):
     lin = data.linear
     doc.heading("3  Linearisation and controllability")
-    kind = "an equilibrium" if lin.acceleration_residual < 1e-9 else \
-        f"not an equilibrium (max |q_ddot| = {scientific(lin.acceleration_residual)})"
+    kind = (
+        "an equilibrium"
+        if lin.acceleration_residual < 1e-9
+        else f"not an equilibrium (max |q_ddot| = {scientific(lin.acceleration_residual)})"
+    )
     doc.paragraph(f"x_dot = A (x - x*) + B (u - u*) {_point_text(data)}; the point is {kind}.")
     labels = [f"${_tex(data, s)}$" for s in lin.state]
-    doc.table([Column("A")] + [Column(l, "r") for l in labels], _matrix_rows(lin.A, labels), size=8.5,
-              caption="A = df/dx (rows: state rates, columns: states)")
-    doc.table([Column("B")] + [Column(f"${_tex(data, u)}$", "r") for u in lin.inputs],
-              _matrix_rows(lin.B, labels), size=8.5, caption="B = df/du")
-    eig = ", ".join(complex_number(z.real, z.imag) for z in sorted(lin.open_loop_eigenvalues,
-                                                                    key=lambda z: (z.real, z.imag)))
+    doc.table(
+        [Column("A")] + [Column(l, "r") for l in labels],
+        _matrix_rows(lin.A, labels),
+        size=8.5,
+        caption="A = df/dx (rows: state rates, columns: states)",
+    )
+    doc.table(
+        [Column("B")] + [Column(f"${_tex(data, u)}$", "r") for u in lin.inputs],
+        _matrix_rows(lin.B, labels),
+        size=8.5,
+        caption="B = df/du",
+    )
+    eig = ", ".join(
+        complex_number(z.real, z.imag) for z in sorted(lin.open_loop_eigenvalues, key=lambda z: (z.real, z.imag))
+    )
     doc.paragraph(f"Open-loop eigenvalues of A: {eig}.")
     doc.heading("Controllability", 2)
     N = len(lin.audit_state) or len(lin.state)
-    doc.bullets([
-        f"Linear: controllable subspace of dimension {lin.controllability_rank} of {len(lin.state)} "
-        "(orthogonal staircase reduction).",
-        "Uncontrollable modes (PBH): " + ("none" if not lin.uncontrollable_modes else "; ".join(
-            f"eigenvalue {m.get('eigenvalue')} (multiplicity {m.get('multiplicity', 1)}), left eigenvector "
-            + ", ".join(f"{k}: {number(v) if not isinstance(v, list) else v}"
-                        for k, v in m.get("left_eigenvector", {}).items())
-            for m in lin.uncontrollable_modes)) + ".",
-        f"Nonlinear: accessibility rank {lin.accessibility_rank} of {N} at the point with Lie brackets of depth "
-        f"<= {lin.depth}; generic rank nearby {lin.generic_rank}.",
-        "Spanning brackets (Philip Hall words; f the drift, g_i the input fields): "
-        + ", ".join(lin.brackets) + ".",
-    ])
+    doc.bullets(
+        [
+            f"Linear: controllable subspace of dimension {lin.controllability_rank} of {len(lin.state)} "
+            "(orthogonal staircase reduction).",
+            "Uncontrollable modes (PBH): "
+            + (
+                "none"
+                if not lin.uncontrollable_modes
+                else "; ".join(
+                    f"eigenvalue {m.get('eigenvalue')} (multiplicity {m.get('multiplicity', 1)}), left eigenvector "
+                    + ", ".join(
+                        f"{k}: {number(v) if not isinstance(v, list) else v}"
+                        for k, v in m.get("left_eigenvector", {}).items()
+                    )
+                    for m in lin.uncontrollable_modes
+                )
+            )
+            + ".",
+            f"Nonlinear: accessibility rank {lin.accessibility_rank} of {N} at the point with Lie brackets of depth "
+            f"<= {lin.depth}; generic rank nearby {lin.generic_rank}.",
+            "Spanning brackets (Philip Hall words; f the drift, g_i the input fields): "
+            + ", ".join(lin.brackets)
+            + ".",
+        ]
+    )
     doc.paragraph(f"Verdict: {lin.verdict}.", weight="bold")
 
 
@@ -255,37 +327,61 @@ def _synthesis(doc, data):
     g = data.gains
     n = len(data.coordinates)
     doc.heading("4  Synthesis")
-    doc.math([r"\dot{q}_{r} = \dot{q}_{d} - \Lambda\,(q - q_{d}),\quad s = \dot{q} - \dot{q}_{r},\quad "
-              r"\tau = M\,\ddot{q}_{r} + C\,\dot{q}_{r} + G - K_{d}\,s,\quad u = (B^{T}B)^{-1}B^{T}\tau"])
+    doc.math(
+        [
+            r"\dot{q}_{r} = \dot{q}_{d} - \Lambda\,(q - q_{d}),\quad s = \dot{q} - \dot{q}_{r},\quad "
+            r"\tau = M\,\ddot{q}_{r} + C\,\dot{q}_{r} + G - K_{d}\,s,\quad u = (B^{T}B)^{-1}B^{T}\tau"
+        ]
+    )
     doc.heading("Underactuation solve", 2)
     und = g.get("underactuation", {})
     rows = und.get("rows", [])
-    doc.paragraph("tau must lie in the range of B: with N^T B = 0 the rows N^T tau = 0 are solved for the free "
-                  "coordinates' desired motion.")
+    doc.paragraph(
+        "tau must lie in the range of B: with N^T B = 0 the rows N^T tau = 0 are solved for the free "
+        "coordinates' desired motion."
+    )
     doc.bullets([f"solved row: {r}" for r in rows] or ["none (fully actuated)"])
     levels = und.get("levels", {})
     if levels:
-        doc.table([Column("free coordinate", "c"), Column("solved at"), Column("reference")],
-                  [[f"${_tex(data, c)}$", f"{lvl} level" + (" (desired position integrated as a controller state)"
-                                                             if lvl == "velocity" else ""), data.free_reference]
-                   for c, lvl in levels.items()])
+        doc.table(
+            [Column("free coordinate", "c"), Column("solved at"), Column("reference")],
+            [
+                [
+                    f"${_tex(data, c)}$",
+                    f"{lvl} level"
+                    + (" (desired position integrated as a controller state)" if lvl == "velocity" else ""),
+                    data.free_reference,
+                ]
+                for c, lvl in levels.items()
+            ],
+        )
     if "denominator_min_relative" in und:
-        doc.paragraph(f"Denominator of the solve over 400 sampled states: min |den| / median |den| = "
-                      f"{number(und['denominator_min_relative'])}.")
+        doc.paragraph(
+            f"Denominator of the solve over 400 sampled states: min |den| / median |den| = "
+            f"{number(und['denominator_min_relative'])}."
+        )
     singular = und.get("singular_states", [])
     if singular:
         names = list(singular[0])
-        doc.table([Column("singular state")] + [Column(f"${_tex(data, k)}$", "r") for k in names],
-                  [[str(k + 1)] + [number(s[c]) for c in names] for k, s in enumerate(singular)], size=8.0,
-                  caption="States where the solve's denominator vanishes (found by bisection between samples "
-                          "of opposite sign)")
+        doc.table(
+            [Column("singular state")] + [Column(f"${_tex(data, k)}$", "r") for k in names],
+            [[str(k + 1)] + [number(s[c]) for c in names] for k, s in enumerate(singular)],
+            size=8.0,
+            caption="States where the solve's denominator vanishes (found by bisection between samples "
+            "of opposite sign)",
+        )
     doc.heading("Gains", 2)
     coords = [f"${_tex(data, c)}$" for c in data.coordinates]
-    doc.table([Column("")] + [Column(c, "r") for c in coords], [["Lambda (diagonal)"] + [number(v) for v in g["Lambda"]]],
-              caption="Lambda: sliding surface s = q_dot - q_r_dot (1/s)")
-    doc.table([Column("Kd")] + [Column(f"$s_{{{k + 1}}}$", "r") for k in range(n)],
-              _matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)]),
-              caption="Kd: tau = ... - Kd s (Kd need not be symmetric)")
+    doc.table(
+        [Column("")] + [Column(c, "r") for c in coords],
+        [["Lambda (diagonal)"] + [number(v) for v in g["Lambda"]]],
+        caption="Lambda: sliding surface s = q_dot - q_r_dot (1/s)",
+    )
+    doc.table(
+        [Column("Kd")] + [Column(f"$s_{{{k + 1}}}$", "r") for k in range(n)],
+        _matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)]),
+        caption="Kd: tau = ... - Kd s (Kd need not be symmetric)",
+    )
     eig = g.get("sym_Kd_eigenvalues", [])
     pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
     doc.paragraph(f"Eigenvalues of sym(Kd) = (Kd + Kd^T)/2: {', '.join(number(v) for v in eig)} ({pd}).")
@@ -293,14 +389,24 @@ def _synthesis(doc, data):
     inputs = [f"${_tex(data, u)}$" for u in data.inputs]
 
     if g.get("K_lqr") is not None:
-        doc.table([Column("K target")] + [Column(s, "r") for s in states], _matrix_rows(g["K_lqr"], inputs),
-                  size=8.5, caption=f"Target gains ({data.match_target}); u = -K (x - x_d)")
-    doc.table([Column("K linearised")] + [Column(s, "r") for s in states], _matrix_rows(g["K_linearized"], inputs),
-              size=8.5, caption="Linearisation of the USMC law at the operating point, u = -K (x - x_d)")
+        doc.table(
+            [Column("K target")] + [Column(s, "r") for s in states],
+            _matrix_rows(g["K_lqr"], inputs),
+            size=8.5,
+            caption=f"Target gains ({data.match_target}); u = -K (x - x_d)",
+        )
+    doc.table(
+        [Column("K linearised")] + [Column(s, "r") for s in states],
+        _matrix_rows(g["K_linearized"], inputs),
+        size=8.5,
+        caption="Linearisation of the USMC law at the operating point, u = -K (x - x_d)",
+    )
     if data.gains_origin == "matched":
         matched = ", ".join(f"${_tex(data, c)}$" for c in g.get("columns", []))
-        doc.paragraph(f"Matched columns: {matched}. Residual {scientific(g.get('residual'))}; exact: "
-                      f"{'yes' if g.get('exact') else 'no'}.")
+        doc.paragraph(
+            f"Matched columns: {matched}. Residual {scientific(g.get('residual'))}; exact: "
+            f"{'yes' if g.get('exact') else 'no'}."
+        )
     else:
         doc.paragraph("Gains are explicit (no matching); K linearised is what they amount to near the point.")
     sets = {"open loop": data.linear.open_loop_eigenvalues}
@@ -314,9 +420,12 @@ def _synthesis(doc, data):
     cols = [Column("system"), Column("eigenvalues (1/s)", wrap=5.2)]
     doc.heading("Closed-loop eigenvalues", 2, keep=doc.table_height(cols, rows, 8.5))
     doc.table(cols, rows, size=8.5)
-    doc.figure(3.0, lambda axes: figures.plot_eigenvalues(sets, axes[0]),
-               caption="Eigenvalues of A (open loop) and of A - B K for the linearised USMC law"
-                       + (" and the LQR target." if g.get("K_lqr") is not None else "."))
+    doc.figure(
+        3.0,
+        lambda axes: figures.plot_eigenvalues(sets, axes[0]),
+        caption="Eigenvalues of A (open loop) and of A - B K for the linearised USMC law"
+        + (" and the LQR target." if g.get("K_lqr") is not None else "."),
+    )
     warnings = g.get("warnings", [])
     if warnings:
         doc.heading("Warnings", 2)
@@ -331,30 +440,50 @@ def _simulation(doc, data):
     else:
         init = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in s.initial.items()) or "all zero"
         verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
-        doc.paragraph(f"USMC law in closed loop with the plant (continuous control, CVODES), {number(s.t[-1])} s; "
-                      f"initial state: {init}. Verdict: {verdict}.")
+        doc.paragraph(
+            f"USMC law in closed loop with the plant (continuous control, CVODES), {number(s.t[-1])} s; "
+            f"initial state: {init}. Verdict: {verdict}."
+        )
         panels = []
         for c in list(data.tracked) + list(data.free):
             i = data.coordinates.index(c)
             kind = "tracked" if c in data.tracked else "free"
-            panels.append((f"{kind} {c}", lambda ax, i=i, c=c: figures.plot_tracking(
-                s.t, s.q[:, i], s.desired[:, i], _tex(data, c), _unit(data, c), ax, t_diverged=s.t_diverged)))
-        panels.append(("inputs", lambda ax: figures.plot_inputs(
-            s.t, s.u, [_tex(data, u) for u in data.inputs], [_unit(data, u) for u in data.inputs], ax)))
+            panels.append(
+                (
+                    f"{kind} {c}",
+                    lambda ax, i=i, c=c: figures.plot_tracking(
+                        s.t, s.q[:, i], s.desired[:, i], _tex(data, c), _unit(data, c), ax, t_diverged=s.t_diverged
+                    ),
+                )
+            )
+        panels.append(
+            (
+                "inputs",
+                lambda ax: figures.plot_inputs(
+                    s.t, s.u, [_tex(data, u) for u in data.inputs], [_unit(data, u) for u in data.inputs], ax
+                ),
+            )
+        )
         if np.any(np.isfinite(s.V)):
             panels.append(("V", lambda ax: figures.plot_lyapunov(s.t, s.V, ax)))
         if data.planar and s.qe.shape[1] >= 2:
             ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
-            panels.append(("path", lambda ax: figures.plot_path(s.qe[:, ix], s.qe[:, iy], s.path, ax,
-                                                                desired_label=_short_path_label(s.path_label))))
+            panels.append(
+                (
+                    "path",
+                    lambda ax: figures.plot_path(
+                        s.qe[:, ix], s.qe[:, iy], s.path, ax, desired_label=_short_path_label(s.path_label)
+                    ),
+                )
+            )
         for start in range(0, len(panels), 4):
-            chunk = panels[start:start + 4]
+            chunk = panels[start : start + 4]
             nrows = (len(chunk) + 1) // 2
 
             def draw(axes, chunk=chunk):
                 for ax, (_, fn) in zip(axes, chunk):
                     fn(ax)
-                for ax in axes[len(chunk):]:
+                for ax in axes[len(chunk) :]:
                     ax.set_visible(False)
 
             doc.figure(2.35 * nrows, draw, ncols=2, nrows=nrows, hspace=0.15, wspace=0.25)
@@ -373,8 +502,7 @@ def comparison_table(data) -> tuple[list[str], list[list[str]]]:
     tracked ones, peak inputs, V at the end, mean planar position error)."""
     ran = [r for r in data.comparison if not r.skipped]
     header = ["figure"] + [r.controller for r in ran]
-    rows = [["verdict"] + [r.verdict for r in ran],
-            ["t diverged (s)"] + [number(r.t_diverged) for r in ran]]
+    rows = [["verdict"] + [r.verdict for r in ran], ["t diverged (s)"] + [number(r.t_diverged) for r in ran]]
     rows += [[f"max |{c}| ({_unit(data, c)})"] + [number(r.max_abs.get(c)) for r in ran] for c in data.free]
     rows += [[f"rms error {c} ({_unit(data, c)})"] + [number(r.rms_error.get(c)) for r in ran] for c in data.tracked]
     rows += [[f"peak |{u}| ({_unit(data, u)})"] + [number(r.peak_input.get(u)) for r in ran] for u in data.inputs]
@@ -387,9 +515,11 @@ def comparison_table(data) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
-_COMPARISON_CAPTION = ("Same design, reference and initial state for every controller. A run ends as 'diverged' at "
-                       "an integration failure, at |theta| > pi/2, or (baselines) when a coordinate exceeds ten "
-                       "times the largest value of the USMC run.")
+_COMPARISON_CAPTION = (
+    "Same design, reference and initial state for every controller. A run ends as 'diverged' at "
+    "an integration failure, at |theta| > pi/2, or (baselines) when a coordinate exceeds ten "
+    "times the largest value of the USMC run."
+)
 
 
 def _comparison(doc, data):
@@ -398,9 +528,11 @@ def _comparison(doc, data):
     ncol = len(header) - 1
     wrap = max(1.0, (doc.width - 1.9) / max(ncol, 1) - 0.15)
     cols = [Column(header[0])] + [Column(h, "r", wrap=wrap) for h in header[1:]]
-    doc.heading("Comparison of controllers", 2,
-                keep=doc.table_height(cols, rows, caption=_COMPARISON_CAPTION) if ncol else 0.0)
+    doc.heading(
+        "Comparison of controllers", 2, keep=doc.table_height(cols, rows, caption=_COMPARISON_CAPTION) if ncol else 0.0
+    )
     if ncol:
+
         def color(i, j, text):
             return FAIL if i == 0 and j > 0 and text != "ok" else (PASS if i == 0 and j > 0 else None)
 
@@ -412,11 +544,20 @@ def _comparison(doc, data):
 
 # --------------------------------------------------------------------------- entry points
 
+
 def render_pages(data) -> list:
     """Lay out the report of ``data`` and return its pages (matplotlib Figures, A4 portrait)."""
-    with matplotlib.rc_context({"font.size": BODY, "axes.titlesize": 9, "axes.labelsize": 8.5,
-                                "xtick.labelsize": 7.5, "ytick.labelsize": 7.5, "legend.fontsize": 7,
-                                "mathtext.fontset": "dejavusans"}):
+    with matplotlib.rc_context(
+        {
+            "font.size": BODY,
+            "axes.titlesize": 9,
+            "axes.labelsize": 8.5,
+            "xtick.labelsize": 7.5,
+            "ytick.labelsize": 7.5,
+            "legend.fontsize": 7,
+            "mathtext.fontset": "dejavusans",
+        }
+    ):
         doc = Document(footer=f"usmc report: {data.design} (model {data.model})")
         _title(doc, data)
         _model(doc, data)
@@ -448,8 +589,12 @@ def write_pdf(data, path) -> Path:
     InputError
         When the folder of ``path`` does not exist or is not writable.
     """
-    metadata = {"Title": f"usmc report: {data.design}", "Subject": f"model {data.model}",
-                "Creator": "usmc", "Author": "usmc"}
+    metadata = {
+        "Title": f"usmc report: {data.design}",
+        "Subject": f"model {data.model}",
+        "Creator": "usmc",
+        "Author": "usmc",
+    }
     return write_pages(lambda: render_pages(data), path, metadata)
 
 

@@ -1,7 +1,7 @@
 """Gain matching: choose Kd, Lambda so the linearised USMC law equals an LQR design.
 
 The thesis did this by hand with Maple's ``solve`` (chapter 3 end, eq 62; eq 96-98; eq 120-125;
-Appendix B/C).  Here (SPEC section 6):
+Appendix B/C).  Here (docs/design-file.md):
 
 1. K_lin(Kd, Lambda) = -du/dx of the closed-loop law at the operating point, by AD
    (convention u = -K (x - x_d)).  Tracked coordinates whose state columns are not matched
@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from usmc.synth.trajectory import ORDER
-from usmc.synth.usmc import pack_gains, unpack_gains
+from usmc.synth.law.usmc import pack_gains
+from usmc.synth.motion.trajectory import ORDER
 
 
 @dataclass(frozen=True)
@@ -49,8 +49,9 @@ class MatchOptions:
     exact_tol: float = 1e-7
     starts: int = 4
     seed: int = 7
-    ipopt: dict = field(default_factory=lambda: {"tol": 1e-16, "acceptable_tol": 1e-14, "max_iter": 3000,
-                                                 "print_level": 0, "sb": "yes"})
+    ipopt: dict = field(
+        default_factory=lambda: {"tol": 1e-16, "acceptable_tol": 1e-14, "max_iter": 3000, "print_level": 0, "sb": "yes"}
+    )
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ def linearized_gain_function(law, x0, z0, p, columns) -> ca.Function:
     ``columns``, which follow the actual state.
     """
     model = law.model
-    n, m = model.n, model.m
+    n, _m = model.n, model.m
     X = ca.SX.sym("x", 2 * n)
     k = ca.SX.sym("k", n + n * n)
     dx = X - x0
@@ -159,8 +160,9 @@ def _gains_to_decision(Lambda, Kd, n, eps):
     return np.array(v)
 
 
-def match_gains(law, x0, z0, p, K_target, columns, Lambda0=None, Kd0=None,
-                options: MatchOptions | None = None) -> MatchResult:
+def match_gains(
+    law, x0, z0, p, K_target, columns, Lambda0=None, Kd0=None, options: MatchOptions | None = None
+) -> MatchResult:
     """Solve K_lin(Kd, Lambda) = K_target on ``columns`` by IPOPT (see module docstring)."""
     opts = options or MatchOptions()
     model = law.model
@@ -173,8 +175,7 @@ def match_gains(law, x0, z0, p, K_target, columns, Lambda0=None, Kd0=None,
     k = ca.vertcat(lam, ca.reshape(Kd.T, n * n, 1))
     err = (Kfun(k) - ca.DM(K_target))[:, cols]
     obj = 0.5 * ca.sumsqr(err)
-    solver = ca.nlpsol("match", "ipopt", {"x": v, "f": obj},
-                       {"ipopt": dict(opts.ipopt), "print_time": False})
+    solver = ca.nlpsol("match", "ipopt", {"x": v, "f": obj}, {"ipopt": dict(opts.ipopt), "print_time": False})
     lbx = np.r_[np.full(n, opts.eps), np.full(nv - n, -np.inf)]
     rng = np.random.default_rng(opts.seed)
     starts = []
@@ -182,8 +183,11 @@ def match_gains(law, x0, z0, p, K_target, columns, Lambda0=None, Kd0=None,
         starts.append(_gains_to_decision(np.asarray(Lambda0, float), np.asarray(Kd0, float), n, opts.eps))
     starts.append(_gains_to_decision(np.ones(n), np.eye(n), n, opts.eps))
     while len(starts) < max(opts.starts, 1):
-        starts.append(_gains_to_decision(rng.uniform(0.5, 5, n), np.diag(rng.uniform(0.5, 20, n)) +
-                                         rng.normal(0, 1, (n, n)), n, opts.eps))
+        starts.append(
+            _gains_to_decision(
+                rng.uniform(0.5, 5, n), np.diag(rng.uniform(0.5, 20, n)) + rng.normal(0, 1, (n, n)), n, opts.eps
+            )
+        )
     scale = max(1.0, float(np.max(np.abs(np.asarray(K_target)[:, cols])))) if cols else 1.0
     best = None
     history = []
@@ -194,15 +198,26 @@ def match_gains(law, x0, z0, p, K_target, columns, Lambda0=None, Kd0=None,
         lam_v, Kd_v = _decision_to_gains(vv, n, opts.eps)
         K_lin = np.array(Kfun(pack_gains(lam_v, Kd_v)))
         res = float(np.max(np.abs((K_lin - K_target)[:, cols]))) if cols else 0.0
-        history.append({"objective": float(sol["f"]), "residual": res, "status": stats["return_status"],
-                        "iterations": stats["iter_count"]})
+        history.append(
+            {
+                "objective": float(sol["f"]),
+                "residual": res,
+                "status": stats["return_status"],
+                "iterations": stats["iter_count"],
+            }
+        )
         if best is None or res < best[0]:
             best = (res, lam_v, Kd_v, K_lin, stats)
         if res <= opts.exact_tol * scale:
             break
     res, lam_v, Kd_v, K_lin, stats = best
     return MatchResult(
-        success=bool(stats["success"]), exact=res <= opts.exact_tol * scale, residual=res,
-        Lambda=lam_v, Kd=Kd_v, K_target=np.asarray(K_target, float), K_linearized=K_lin,
+        success=bool(stats["success"]),
+        exact=res <= opts.exact_tol * scale,
+        residual=res,
+        Lambda=lam_v,
+        Kd=Kd_v,
+        K_target=np.asarray(K_target, float),
+        K_linearized=K_lin,
         stats={"return_status": stats["return_status"], "iterations": stats["iter_count"], "starts": history},
     )

@@ -6,13 +6,13 @@ from typing import Mapping
 
 import numpy as np
 
-from usmc.synth.linearise import operating_point
+from usmc.models.linearise import operating_point
 
 
 def dynamics_at(model, at: Mapping[str, float], parameters: Mapping[str, float] | None = None) -> dict:
     """M, C, G, B, Cd and q_ddot at the state and inputs given by name (others 0).
 
-    Returns plain data with the SPEC keys ``M``, ``C``, ``G``, ``B``, ``Cd``, ``q_ddot``,
+    Returns plain data with the documented keys ``M``, ``C``, ``G``, ``B``, ``Cd``, ``q_ddot``,
     ``coordinates`` (plus ``model``, ``inputs``, ``state``).
     """
     x, u = operating_point(model, at)

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from usmc.synth.design import DesignError
-from usmc.synth.trajectory import ORDER
+from usmc.errors import DesignError
+from usmc.synth.motion.trajectory import ORDER
 
 #: Sign s_a of the adaptation law â_dot = s_a Γ^-1 Y^T s derived from the Lyapunov function (eq 42).
 LYAPUNOV_SIGN = -1.0
@@ -176,9 +176,20 @@ def _nonzero_at_samples(expr: ca.SX, inputs: list, sizes: list, p_index: int, p0
     return False
 
 
-def build_law(model, tracked, free, free_reference="constant", free_value=None, free_acceleration="zero",
-              adaptive: tuple = (), gamma: tuple = (), lower=None, upper=None, adaptive_sign: float = LYAPUNOV_SIGN,
-              p0=None) -> Law:
+def build_law(
+    model,
+    tracked,
+    free,
+    free_reference="constant",
+    free_value=None,
+    free_acceleration="zero",
+    adaptive: tuple = (),
+    gamma: tuple = (),
+    lower=None,
+    upper=None,
+    adaptive_sign: float = LYAPUNOV_SIGN,
+    p0=None,
+) -> Law:
     """Build the USMC law for a model (see module docstring).
 
     Parameters
@@ -240,8 +251,11 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
     # Probe with a diagonal Kd: a free coordinate reached only through off-diagonal gains
     # (a decoupled system) would make the solve a property of the tuning, not of the plant.
     off = [n + i * n + j for i in range(n) for j in range(n) if i != j]
-    nt = ca.substitute(ca.mtimes(N.T, tau_sym), ca.vertcat(*[k[i] for i in off]), ca.SX.zeros(len(off))) \
-        if off else ca.mtimes(N.T, tau_sym)
+    nt = (
+        ca.substitute(ca.mtimes(N.T, tau_sym), ca.vertcat(*[k[i] for i in off]), ca.SX.zeros(len(off)))
+        if off
+        else ca.mtimes(N.T, tau_sym)
+    )
     probe_in = [q, qd, r, k, Fp, Fv, Fa, p]
     sizes = [n, n, r.shape[0], n + n * n, n - m, n - m, n - m, p.shape[0]]
     levels = {}
@@ -255,8 +269,11 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
                 f"free coordinate {c!r} cannot satisfy N^T tau = 0: neither its desired acceleration nor its "
                 f"desired rate appears in the unactuated rows ({'; '.join(rows)}); choose another free coordinate"
             )
-    if free_acceleration == "exact" and any(v == "acceleration" for v in levels.values()) and \
-            any(v == "velocity" for v in levels.values()):
+    if (
+        free_acceleration == "exact"
+        and any(v == "acceleration" for v in levels.values())
+        and any(v == "velocity" for v in levels.values())
+    ):
         raise DesignError("free_acceleration = 'exact' needs every free coordinate at velocity level")
 
     # --- controller state and the unknowns w
@@ -330,8 +347,9 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
         if free_acceleration == "zero":
             acc_sol = ca.SX.zeros(vel_level_acc.shape[0])
         else:
-            acc_sol = _exact_free_acceleration(model, B, M, C, G, Cd, tau, w, w_sol, vel_level_acc, q, qd, r, z,
-                                               z_names, m)
+            acc_sol = _exact_free_acceleration(
+                model, B, M, C, G, Cd, tau, w, w_sol, vel_level_acc, q, qd, r, z, z_names, m
+            )
         fix_acc = lambda ex: ca.substitute(ex, vel_level_acc, acc_sol)
     else:
         fix_acc = lambda ex: ex
@@ -374,11 +392,27 @@ def build_law(model, tracked, free, free_reference="constant", free_value=None, 
             zdot.append(rate)
     zdot = ca.vertcat(*zdot) if zdot else ca.SX(0, 1)
     x = ca.vertcat(q, qd)
-    fn = ca.Function("usmc", [x, r, z, k, p], [u, tau, zdot, sv, V, den, w_final],
-                     ["x", "r", "z", "k", "p"], ["u", "tau", "z_dot", "s", "V", "den", "w"])
+    fn = ca.Function(
+        "usmc",
+        [x, r, z, k, p],
+        [u, tau, zdot, sv, V, den, w_final],
+        ["x", "r", "z", "k", "p"],
+        ["u", "tau", "z_dot", "s", "V", "den", "w"],
+    )
     und = Underactuation(N=N, rows=rows, levels=levels, denominator=den)
-    return Law(model, tuple(tracked), tuple(free), free_reference, free_acceleration, z_names, und, fn,
-               tuple(adaptive), regressor, r.shape[0])
+    return Law(
+        model,
+        tuple(tracked),
+        tuple(free),
+        free_reference,
+        free_acceleration,
+        z_names,
+        und,
+        fn,
+        tuple(adaptive),
+        regressor,
+        r.shape[0],
+    )
 
 
 def _exact_free_acceleration(model, B, M, C, G, Cd, tau, w, w_sol, y, q, qd, r, z, z_names, m):
@@ -388,11 +422,10 @@ def _exact_free_acceleration(model, B, M, C, G, Cd, tau, w, w_sol, y, q, qd, r, 
     under the control being computed, which itself depends on y: the equation is affine in
     y and solved exactly.
     """
-    n = model.n
     tau_y = ca.substitute(tau, w, w_sol)
     u_y = ca.solve(ca.mtimes(B.T, B), ca.mtimes(B.T, tau_y))
     qdd = ca.solve(M, ca.mtimes(B, u_y) - ca.mtimes(C, qd) - G - ca.mtimes(Cd, qd))
-    if ca.depends_on(w_sol, r[3 * m:]):
+    if ca.depends_on(w_sol, r[3 * m :]):
         raise DesignError("exact free acceleration needs the fourth derivative of the reference")
     r_dot = ca.vertcat(r[m:], ca.SX.zeros(m))
     z_dot = []

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from usmc.errors import InputError
-from usmc.synth.audit import controllability_rank, uncontrollable_modes
+from usmc.models.controllability import controllability_rank, uncontrollable_modes
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class Linearization:
     uncontrollable_modes: list
 
     def to_dict(self) -> dict:
-        """Plain JSON-ready data with the SPEC keys."""
+        """Plain JSON-ready data with the documented keys."""
         return {
             "model": self.model,
             "state": self.state,
@@ -94,11 +94,14 @@ def jacobians(model) -> ca.Function:
     f = model.dynamics.functions["f"]
     X, U, P = ca.MX.sym("x", 2 * model.n), ca.MX.sym("u", model.m), ca.MX.sym("p", len(model.parameters))
     out = f(X, U, P)
-    return ca.Function("lin", [X, U, P], [ca.jacobian(out, X), ca.jacobian(out, U), out],
-                       ["x", "u", "p"], ["A", "B", "f"])
+    return ca.Function(
+        "lin", [X, U, P], [ca.jacobian(out, X), ca.jacobian(out, U), out], ["x", "u", "p"], ["A", "B", "f"]
+    )
 
 
-def linearize(model, at: Mapping[str, float] | None = None, parameters: Mapping[str, float] | None = None) -> Linearization:
+def linearize(
+    model, at: Mapping[str, float] | None = None, parameters: Mapping[str, float] | None = None
+) -> Linearization:
     """Linearise a model at an operating point.
 
     Parameters
@@ -124,7 +127,7 @@ def linearize(model, at: Mapping[str, float] | None = None, parameters: Mapping[
         x0=x0,
         u0=u0,
         equilibrium_residual=f0,
-        acceleration_residual=float(np.max(np.abs(f0[model.n:]))) if model.n else 0.0,
+        acceleration_residual=float(np.max(np.abs(f0[model.n :]))) if model.n else 0.0,
         controllability_rank=controllability_rank(A, B),
         uncontrollable_modes=modes,
     )

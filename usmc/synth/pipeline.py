@@ -1,7 +1,7 @@
 """Synthesis: design -> control law, gains (explicit or matched), and the ``gains.json`` data.
 
-``synthesize(design)`` builds the USMC law (:mod:`usmc.synth.usmc`), takes explicit gains or
-matches them to an LQR target (:mod:`usmc.synth.match`), and reports the linearised gains,
+``synthesize(design)`` builds the USMC law (:mod:`usmc.synth.law.usmc`), takes explicit gains or
+matches them to an LQR target (:mod:`usmc.synth.gains.match`), and reports the linearised gains,
 the eigenvalues of sym(Kd) and the closed-loop eigenvalues of both designs.  It never
 mutates the design and returns plain data plus the Functions.
 """
@@ -10,12 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
-from usmc.synth.linearise import linearize, operating_point
-from usmc.synth.match import MatchOptions, linearized_gain_function, lqr_target, match_gains
-from usmc.synth.usmc import build_law, pack_gains
+from usmc.models.linearise import linearize, operating_point
+from usmc.synth.gains.match import MatchOptions, linearized_gain_function, lqr_target, match_gains
+from usmc.synth.law.usmc import build_law, pack_gains
 
 
 @dataclass(frozen=True)
@@ -65,7 +64,7 @@ class SynthesisResult:
         return np.linalg.eigvalsh(0.5 * (self.Kd + self.Kd.T))
 
     def gains_json(self) -> dict:
-        """The ``gains.json`` data with the SPEC keys (section 6)."""
+        """The ``gains.json`` data with the keys of docs/design-file.md."""
         d, law = self.design, self.law
         model = d.model
         return {
@@ -74,8 +73,7 @@ class SynthesisResult:
             "tracked": list(d.tracked),
             "free": list(d.free),
             "free_reference": d.free_reference,
-            "underactuation": {"rows": law.underactuation.rows, "levels": law.underactuation.levels,
-                               **self.singular},
+            "underactuation": {"rows": law.underactuation.rows, "levels": law.underactuation.levels, **self.singular},
             "Lambda": self.Lambda.tolist(),
             "Kd": self.Kd.tolist(),
             "K_lqr": None if self.K_lqr is None else self.K_lqr.tolist(),
@@ -101,9 +99,17 @@ def build_design_law(design):
     ctrl = design.controller_model()
     a = design.adaptive
     return build_law(
-        ctrl, design.tracked, design.free, design.free_reference, design.free_value, design.free_acceleration,
-        adaptive=a.parameters if a else (), gamma=a.gamma if a else (),
-        lower=a.lower if a else None, upper=a.upper if a else None, adaptive_sign=a.sign if a else -1.0,
+        ctrl,
+        design.tracked,
+        design.free,
+        design.free_reference,
+        design.free_value,
+        design.free_acceleration,
+        adaptive=a.parameters if a else (),
+        gamma=a.gamma if a else (),
+        lower=a.lower if a else None,
+        upper=a.upper if a else None,
+        adaptive_sign=a.sign if a else -1.0,
     )
 
 
@@ -132,8 +138,10 @@ def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
         Lambda, Kd = design.Lambda, design.Kd
         eig = np.linalg.eigvalsh(0.5 * (Kd + Kd.T))
         if eig[0] <= 0:
-            warnings.append(f"sym(Kd) is not positive definite (eigenvalues {', '.join(f'{e:.4g}' for e in eig)}): "
-                            "V_dot = -s^T Kd s is not guaranteed negative")
+            warnings.append(
+                f"sym(Kd) is not positive definite (eigenvalues {', '.join(f'{e:.4g}' for e in eig)}): "
+                "V_dot = -s^T Kd s is not guaranteed negative"
+            )
     k = pack_gains(Lambda, Kd)
     K_lin = np.array(linearized_gain_function(law, x0, z0, p, columns)(k))
     if np.all(np.isfinite(K_lin)):
@@ -148,9 +156,23 @@ def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
         Kc[:, cols] = K_target[:, cols]
         closed["lqr_matched_columns"] = np.linalg.eigvals(lin.A - lin.B @ Kc)
     return SynthesisResult(
-        design=design, law=law, Lambda=np.asarray(Lambda), Kd=np.asarray(Kd), k=k, p=p, x0=x0, A=lin.A, B=lin.B,
-        K_linearized=K_lin, K_lqr=K_target, exact=exact, residual=residual, closed_loop=closed,
-        warnings=warnings, singular=singular_states(law, k, p), match_stats=stats,
+        design=design,
+        law=law,
+        Lambda=np.asarray(Lambda),
+        Kd=np.asarray(Kd),
+        k=k,
+        p=p,
+        x0=x0,
+        A=lin.A,
+        B=lin.B,
+        K_linearized=K_lin,
+        K_lqr=K_target,
+        exact=exact,
+        residual=residual,
+        closed_loop=closed,
+        warnings=warnings,
+        singular=singular_states(law, k, p),
+        match_stats=stats,
     )
 
 
@@ -162,7 +184,7 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
     a state on the singular surface found by bisection.
     """
     model = law.model
-    n, m = model.n, model.m
+    n, _m = model.n, model.m
     rng = np.random.default_rng(seed)
     f = law.function
     xs = np.c_[rng.uniform(-1.5, 1.5, (samples, n)), rng.uniform(-3, 3, (samples, n))]

@@ -19,7 +19,7 @@ reduced equations are::
 
 The residual g = h - C_christoffel(M) q_dot is quadratic in q_dot and, for ideal rolling
 constraints, power-neutral (q_dot^T g = 0).  Then S = 1/3 (dg/dq_dot - dg/dq_dot^T) is skew,
-linear in q_dot and S q_dot = g (this is SPEC section 4's S_ij = sum_k 2/3 (gamma_ijk -
+linear in q_dot and S q_dot = g (this is the closed form S_ij = sum_k 2/3 (gamma_ijk -
 gamma_jik) q_dot_k with dg_i/dq_dot_j = 2 sum_k gamma_ijk q_dot_k), so C = C_christoffel + S
 keeps M_dot - 2C skew.  If g is not power-neutral, C = C_christoffel + 1/2 dg/dq_dot
 reproduces the equations but is not skew, and ``Dynamics.power_neutral`` is False.
@@ -186,8 +186,21 @@ def derive(s, T: ca.SX, V: ca.SX, B: ca.SX, Cd: ca.SX, qe_rates: ca.SX) -> Dynam
     if ca.depends_on(M, qd):
         raise ModelError("the mass matrix depends on the velocities: kinetic energy is not quadratic in them")
     return Dynamics.from_expressions(
-        q, qd, u, p, M, C, G, B, Cd, energy, qe_rates, g,
-        power_neutral=neutral, power_residual=value, c_choice=choice,
+        q,
+        qd,
+        u,
+        p,
+        M,
+        C,
+        G,
+        B,
+        Cd,
+        energy,
+        qe_rates,
+        g,
+        power_neutral=neutral,
+        power_residual=value,
+        c_choice=choice,
     )
 
 

@@ -2,7 +2,7 @@
 
 A reference for the m tracked coordinates is a Function ``ref(t) -> r`` with
 ``r = (q_d, q_d_dot, q_d_ddot, q_d_dddot)`` stacked (4m), the layout the control law
-(:mod:`usmc.synth.usmc`) takes.  The thesis differentiated its paths by hand (Appendix A's
+(:mod:`usmc.synth.law.usmc`) takes.  The thesis differentiated its paths by hand (Appendix A's
 ``dddx``); here the derivatives are exact to machine precision at any order.
 """
 
@@ -12,8 +12,7 @@ from typing import Mapping, Sequence
 
 import casadi as ca
 
-from usmc.errors import ExpressionError
-from usmc.synth.design import DesignError
+from usmc.errors import DesignError, ExpressionError
 
 #: Number of time derivatives carried with each desired coordinate (position .. jerk).
 ORDER = 4
@@ -29,7 +28,9 @@ def derivatives(expr: ca.SX, t: ca.SX = T, order: int = ORDER) -> list[ca.SX]:
     return out
 
 
-def reference_function(coordinates: Sequence[str], expressions: Mapping[str, str], label: str = "reference") -> ca.Function:
+def reference_function(
+    coordinates: Sequence[str], expressions: Mapping[str, str], label: str = "reference"
+) -> ca.Function:
     """``ref(t) -> r`` for the tracked coordinates (unnamed ones are held at 0).
 
     Parameters
@@ -37,7 +38,7 @@ def reference_function(coordinates: Sequence[str], expressions: Mapping[str, str
     coordinates : sequence of str
         Tracked coordinates in order.
     expressions : mapping
-        Coordinate -> expression string of ``t`` (SPEC section 3 syntax) or number.
+        Coordinate -> expression string of ``t`` (the expression syntax of docs/model-file.md) or number.
     """
     from usmc.models.expr import parse_expression
 
@@ -53,7 +54,7 @@ def reference_function(coordinates: Sequence[str], expressions: Mapping[str, str
     return ca.Function("ref", [T], [r], ["t"], ["r"])
 
 
-#: Planar paths (SPEC section 8): name -> (X(t), Y(t)) builder with size r [m] and rate omega [rad/s].
+#: Planar paths (docs/conventions.md): name -> (X(t), Y(t)) builder with size r [m] and rate omega [rad/s].
 def _figure8_eq87(t, r, w):
     """Eq 87 without its sign logic: X = r sin(wt), Y = r sin cos sqrt(2 / (1 + 2 sin^2 + sqrt(1 + 8 sin^2))).
 
@@ -78,8 +79,9 @@ def _circle(t, r, w):
 PATHS = {"figure8": _figure8_eq87, "lemniscate": _lemniscate_eq124, "circle": _circle}
 
 
-def planar_path_function(kind: str, r: float, omega: float, x_expr: str | None = None,
-                         y_expr: str | None = None) -> ca.Function:
+def planar_path_function(
+    kind: str, r: float, omega: float, x_expr: str | None = None, y_expr: str | None = None
+) -> ca.Function:
     """``path(t) -> (X_d, Y_d, v_d, phi_d_dot, v_d_dot, phi_d_ddot, heading)`` by AD.
 
     v_d = |p_dot| (forward motion), phi_d_dot = (X_dot Y_ddot - Y_dot X_ddot) / v_d^2, and the
@@ -104,5 +106,4 @@ def planar_path_function(kind: str, r: float, omega: float, x_expr: str | None =
     v = ca.sqrt(speed2)
     w = (Xd[1] * Yd[2] - Yd[1] * Xd[2]) / speed2
     out = [X, Y, v, w, ca.jacobian(v, T), ca.jacobian(w, T), ca.atan2(Yd[1], Xd[1])]
-    return ca.Function("path", [T], out, ["t"], ["X_d", "Y_d", "v_d", "phi_d_dot", "v_d_dot", "phi_d_ddot",
-                                                 "heading"])
+    return ca.Function("path", [T], out, ["t"], ["X_d", "Y_d", "v_d", "phi_d_dot", "v_d_dot", "phi_d_ddot", "heading"])

@@ -2,7 +2,7 @@
 
 ``controller(t, x, qe, z, p) -> (u, z_dot, V, den, q_des, p_des)`` assembles, for a synthesis
 result, the desired motion of the tracked coordinates (a reference of t, or the navigational
-outer loop of :mod:`usmc.synth.navigation` fed by a planar path), the inner law (USMC,
+outer loop of :mod:`usmc.synth.motion.navigation` fed by a planar path), the inner law (USMC,
 adaptive, linear state feedback or PFL) and the controller state's derivative.  The
 continuous simulation integrates it; :func:`step_function` discretises it for a sample time
 and is what is simulated at a rate and exported to C and Python:
@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from usmc.synth.baselines import pfl_expression
-from usmc.synth.design import DesignError
-from usmc.synth.navigation import (NavigationSpec, error_rates, navigation_law, posture_error, rate_map)
-from usmc.synth.trajectory import ORDER, reference_function
+from usmc.errors import DesignError
+from usmc.synth.law.baselines import pfl_expression
+from usmc.synth.motion.navigation import NavigationSpec, error_rates, navigation_law, posture_error, rate_map
+from usmc.synth.motion.trajectory import reference_function
 
 STATUS_OK, STATUS_SINGULAR, STATUS_NOT_FINITE = 0, 1, 2
 KINDS = ("usmc", "linear", "pfl-collocated", "pfl-noncollocated", "adaptive")
@@ -61,7 +61,7 @@ class Controller:
         z = []
         if self.kind in ("usmc", "adaptive"):
             z = list(self.law.initial_state(x0, p, free_value))
-        for name in self.z_names[len(z):]:
+        for name in self.z_names[len(z) :]:
             if name == "nav:phi_d":
                 z.append(float(self.path(0.0)[6]))
             elif name.startswith("ref:"):
@@ -136,8 +136,7 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
                 vs, ws = navigation_law(Es[0], Es[1], Es[2], ss[0], ss[1], nav.k, nav.law)
                 law_vw = ca.vertcat(vs, ws)
                 Jd = ca.jacobian(law_vw, ca.vertcat(Es, ss))
-                dvw = ca.mtimes(ca.substitute(Jd, ca.vertcat(Es, ss), ca.vertcat(E, sig)),
-                                ca.vertcat(*rates, sig_dot))
+                dvw = ca.mtimes(ca.substitute(Jd, ca.vertcat(Es, ss), ca.vertcat(E, sig)), ca.vertcat(*rates, sig_dot))
                 vdot, wdot = dvw[0], dvw[1]
             pos = [x[i] for i in iT]  # the navigation owns position: q_T,d = q_T (thesis after eq 98)
         else:
@@ -191,18 +190,29 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
         u = -ca.mtimes(ca.DM(K), x - ca.vertcat(qdes, vdes))
         zdot_law = ca.SX(0, 1)
     else:
-        pfl = pfl_expression(model, "collocated" if kind == "pfl-collocated" else "noncollocated",
-                             qdes, vdes, ades, p)
+        pfl = pfl_expression(model, "collocated" if kind == "pfl-collocated" else "noncollocated", qdes, vdes, ades, p)
         u = ca.substitute(pfl, ca.vertcat(s.q, s.q_dot), x)
         zdot_law = ca.SX(0, 1)
     zdot = ca.vertcat(zdot_law, *extra_dot) if extra_dot else zdot_law
-    fn = ca.Function("controller", [t, x, qe, z, p], [u, zdot, V, den, qdes, p_des],
-                     ["t", "x", "qe", "z", "p"], ["u", "z_dot", "V", "den", "q_des", "p_des"])
+    fn = ca.Function(
+        "controller",
+        [t, x, qe, z, p],
+        [u, zdot, V, den, qdes, p_des],
+        ["t", "x", "qe", "z", "p"],
+        ["u", "z_dot", "V", "den", "q_des", "p_des"],
+    )
     return Controller(kind, fn, z_names, law, nav if nav is not None else None, heading_fn, path_fn)
 
 
-def step_function(syn, dt: float = 0.01, kind: str = "usmc", navigation: bool | None = None,
-                  adaptive_law=None, den_tol: float = 1e-9, name: str = "usmc_step") -> ca.Function:
+def step_function(
+    syn,
+    dt: float = 0.01,
+    kind: str = "usmc",
+    navigation: bool | None = None,
+    adaptive_law=None,
+    den_tol: float = 1e-9,
+    name: str = "usmc_step",
+) -> ca.Function:
     """The sampled controller step (see module docstring)."""
     ctrl = build_controller(syn, kind, navigation, adaptive_law)
     f = ctrl.function
@@ -212,15 +222,18 @@ def step_function(syn, dt: float = 0.01, kind: str = "usmc", navigation: bool | 
     finite_in = _all_finite(ca.vertcat(t, x, qe, z, p))
     finite_out = _all_finite(ca.vertcat(u, z_next))
     singular = ca.fabs(den) < den_tol if kind in ("usmc", "adaptive") else ca.SX(0)
-    status = ca.if_else(ca.logic_not(finite_in), STATUS_NOT_FINITE,
-                        ca.if_else(singular, STATUS_SINGULAR,
-                                   ca.if_else(ca.logic_not(finite_out), STATUS_NOT_FINITE, STATUS_OK)))
+    status = ca.if_else(
+        ca.logic_not(finite_in),
+        STATUS_NOT_FINITE,
+        ca.if_else(singular, STATUS_SINGULAR, ca.if_else(ca.logic_not(finite_out), STATUS_NOT_FINITE, STATUS_OK)),
+    )
     ok = status == STATUS_OK
     u_safe = ca.if_else(ok, u, ca.SX.zeros(u.shape[0]))
     nz = z.shape[0]
     z_safe = ca.if_else(ok, z_next, ca.if_else(_all_finite(z), z, ca.SX.zeros(nz))) if nz else z_next
-    return ca.Function(name, [t, x, qe, z, p], [u_safe, z_safe, status],
-                       ["t", "x", "qe", "z", "p"], ["u", "z_next", "status"])
+    return ca.Function(
+        name, [t, x, qe, z, p], [u_safe, z_safe, status], ["t", "x", "qe", "z", "p"], ["u", "z_next", "status"]
+    )
 
 
 def _all_finite(v: ca.SX) -> ca.SX:

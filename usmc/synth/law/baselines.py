@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from usmc.synth.design import DesignError
+from usmc.errors import DesignError
 
 
 def simply_underactuated_split(model, p0):

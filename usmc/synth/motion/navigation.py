@@ -36,8 +36,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from usmc.synth.design import DesignError
-from usmc.synth.trajectory import planar_path_function
+from usmc.errors import DesignError
+from usmc.synth.motion.trajectory import planar_path_function
 
 LAWS = ("eq72", "mfile")
 ACCELERATIONS = ("commanded", "zero", "exact")
@@ -79,8 +79,22 @@ class NavigationSpec:
         def fail(key, msg):
             raise DesignError(f"{label}.{key}: {msg}")
 
-        allowed = {"path", "r", "omega", "k1", "k2", "k3", "k4", "k5", "law", "acceleration", "heading", "x", "y",
-                   "enabled"}
+        allowed = {
+            "path",
+            "r",
+            "omega",
+            "k1",
+            "k2",
+            "k3",
+            "k4",
+            "k5",
+            "law",
+            "acceleration",
+            "heading",
+            "x",
+            "y",
+            "enabled",
+        }
         extra = sorted(set(table) - allowed)
         if extra:
             fail(extra[0], f"unknown key (allowed: {', '.join(sorted(allowed))})")
@@ -95,10 +109,18 @@ class NavigationSpec:
         acc = table.get("acceleration", "commanded")
         if acc not in ACCELERATIONS:
             fail("acceleration", f"must be one of {', '.join(ACCELERATIONS)}")
-        return cls(path=str(table.get("path", "figure8")), r=float(table.get("r", 10.0)),
-                   omega=float(table.get("omega", 0.5)), k=(k1, k2, k3, k4, k5), law=law, acceleration=acc,
-                   heading=str(table.get("heading", "phi")), x=table.get("x"), y=table.get("y"),
-                   enabled=bool(table.get("enabled", True)))
+        return cls(
+            path=str(table.get("path", "figure8")),
+            r=float(table.get("r", 10.0)),
+            omega=float(table.get("omega", 0.5)),
+            k=(k1, k2, k3, k4, k5),
+            law=law,
+            acceleration=acc,
+            heading=str(table.get("heading", "phi")),
+            x=table.get("x"),
+            y=table.get("y"),
+            enabled=bool(table.get("enabled", True)),
+        )
 
     def path_function(self) -> ca.Function:
         return planar_path_function(self.path, self.r, self.omega, self.x, self.y)
@@ -141,8 +163,10 @@ def rate_map(model, tracked, heading: str):
     """
     s = model.symbols
     if len(model.eliminated) != 2:
-        raise DesignError(f"navigation needs a model with two eliminated planar coordinates (X, Y); "
-                          f"{model.name!r} has {list(model.eliminated)}")
+        raise DesignError(
+            f"navigation needs a model with two eliminated planar coordinates (X, Y); "
+            f"{model.name!r} has {list(model.eliminated)}"
+        )
     if heading not in s:
         raise DesignError(f"navigation heading {heading!r} is not a coordinate or definition of {model.name!r}")
     h = s[heading]

@@ -1,4 +1,4 @@
-"""Design files (SPEC section 6): what to synthesise for a model.
+"""Design files (docs/design-file.md): what to synthesise for a model.
 
 A design names the model, the m tracked and n - m free coordinates, how the free
 coordinates' references are formed, the gains (explicit, or matched to an LQR design), an
@@ -17,16 +17,24 @@ from pathlib import Path
 
 import numpy as np
 
-from usmc.errors import ModelError, UsmcError
+from usmc.errors import DesignError, ModelError
 from usmc.models import get_model
 
-
-class DesignError(UsmcError):
-    """A design file is malformed or inconsistent with its model."""
-
-
-_TOP = {"model", "description", "thesis", "parameters", "control", "adaptive", "gains", "match",
-        "reference", "navigation", "simulation", "actuator", "baselines"}
+_TOP = {
+    "model",
+    "description",
+    "thesis",
+    "parameters",
+    "control",
+    "adaptive",
+    "gains",
+    "match",
+    "reference",
+    "navigation",
+    "simulation",
+    "actuator",
+    "baselines",
+}
 _CONTROL = {"tracked", "free", "free_reference", "free_value", "free_acceleration", "parameters"}
 _MATCH = {"at", "Q", "R", "bryson", "K", "columns", "accept_best_fit", "starts"}
 FREE_REFERENCES = ("constant", "integrated", "trajectory")
@@ -115,14 +123,14 @@ class Design:
 
 def builtin_designs() -> list[str]:
     """Names of the built-in designs (TOML files in ``usmc/designs``)."""
-    folder = resources.files("usmc") / "designs"
+    folder = resources.files("usmc.synth.design") / "builtin"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def load_design(name_or_path: str) -> Design:
     """Load a built-in design by name or a design TOML file by path."""
     if name_or_path in builtin_designs():
-        path = Path(str(resources.files("usmc") / "designs" / f"{name_or_path}.toml"))
+        path = Path(str(resources.files("usmc.synth.design") / "builtin" / f"{name_or_path}.toml"))
         label = name_or_path
     else:
         path = Path(name_or_path)
@@ -188,14 +196,18 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
             fail(f"control.{key}", "must be a list of coordinate names")
         for c in control[key]:
             if c not in model.coordinates:
-                fail(f"control.{key}", f"model {model.name!r} has no coordinate {c!r} "
-                                       f"(has: {', '.join(model.coordinates)})")
+                fail(
+                    f"control.{key}",
+                    f"model {model.name!r} has no coordinate {c!r} (has: {', '.join(model.coordinates)})",
+                )
     tracked, free = tuple(control["tracked"]), tuple(control["free"])
     if len(tracked) != model.m:
         fail("control.tracked", f"needs exactly {model.m} coordinates (one per input), got {len(tracked)}")
     if sorted(tracked + free) != sorted(model.coordinates):
-        fail("control.free", f"tracked and free must together name every coordinate once "
-                             f"({', '.join(model.coordinates)})")
+        fail(
+            "control.free",
+            f"tracked and free must together name every coordinate once ({', '.join(model.coordinates)})",
+        )
     free_reference = control.get("free_reference", "constant")
     if free_reference not in FREE_REFERENCES:
         fail("control.free_reference", f"must be one of {', '.join(FREE_REFERENCES)}, got {free_reference!r}")
@@ -251,11 +263,14 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         fail("reference", "must be a table of coordinate = expression of t")
     for key in reference:
         if key not in tracked and not (free_reference == "trajectory" and key in free):
-            fail(f"reference.{key}", f"is not a tracked coordinate ({', '.join(tracked)})"
-                                     + (" (free coordinates need free_reference = 'trajectory')" if key in free else ""))
+            fail(
+                f"reference.{key}",
+                f"is not a tracked coordinate ({', '.join(tracked)})"
+                + (" (free coordinates need free_reference = 'trajectory')" if key in free else ""),
+            )
     navigation = data.get("navigation")
     if navigation is not None:
-        from usmc.synth.navigation import NavigationSpec  # validates the table
+        from usmc.synth.motion.navigation import NavigationSpec  # validates the table
 
         if not isinstance(navigation, dict):
             fail("navigation", "must be a table")
@@ -277,11 +292,26 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
             if key not in model.state and key not in model.eliminated:
                 fail(f"simulation.initial.{key}", f"model {model.name!r} has no state {key!r}")
     return Design(
-        name=name, source=label, model=model, control_parameters=control_params, tracked=tracked, free=free,
-        free_reference=free_reference, free_value=free_value, free_acceleration=free_acc,
-        Lambda=Lambda, Kd=Kd, match=match, adaptive=adaptive, reference=dict(reference),
-        navigation=navigation, simulation=dict(simulation), actuator=data.get("actuator"), linear_K=linear_K,
-        description=str(data.get("description", "")), thesis=str(data.get("thesis", "")),
+        name=name,
+        source=label,
+        model=model,
+        control_parameters=control_params,
+        tracked=tracked,
+        free=free,
+        free_reference=free_reference,
+        free_value=free_value,
+        free_acceleration=free_acc,
+        Lambda=Lambda,
+        Kd=Kd,
+        match=match,
+        adaptive=adaptive,
+        reference=dict(reference),
+        navigation=navigation,
+        simulation=dict(simulation),
+        actuator=data.get("actuator"),
+        linear_K=linear_K,
+        description=str(data.get("description", "")),
+        thesis=str(data.get("thesis", "")),
     )
 
 
@@ -316,8 +346,10 @@ def _match_spec(table, model, fail) -> MatchSpec | None:
             fail("match.K", f"must be {m} x {nx} (inputs x states), got shape {list(K.shape)}")
     elif "bryson" in table:
         b = table["bryson"]
-        bryson = {"x_max": _floats(b.get("x_max"), "match.bryson.x_max", fail, nx),
-                  "u_max": _floats(b.get("u_max"), "match.bryson.u_max", fail, m)}
+        bryson = {
+            "x_max": _floats(b.get("x_max"), "match.bryson.x_max", fail, nx),
+            "u_max": _floats(b.get("u_max"), "match.bryson.u_max", fail, m),
+        }
         if np.any(bryson["x_max"] <= 0) or np.any(bryson["u_max"] <= 0):
             fail("match.bryson", "maximum values must be positive")
     else:
@@ -335,6 +367,13 @@ def _match_spec(table, model, fail) -> MatchSpec | None:
     for c in columns:
         if c not in model.state:
             fail("match.columns", f"model {model.name!r} has no state {c!r} (has: {', '.join(model.state)})")
-    return MatchSpec(at=dict(at), Q=Q, R=R, bryson=bryson, K=K, columns=columns,
-                     accept_best_fit=bool(table.get("accept_best_fit", False)),
-                     starts=int(table.get("starts", 4)))
+    return MatchSpec(
+        at=dict(at),
+        Q=Q,
+        R=R,
+        bryson=bryson,
+        K=K,
+        columns=columns,
+        accept_best_fit=bool(table.get("accept_best_fit", False)),
+        starts=int(table.get("starts", 4)),
+    )

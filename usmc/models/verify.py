@@ -1,4 +1,4 @@
-"""Numerical verification of a model's derived dynamics (SPEC section 5).
+"""Numerical verification of a model's derived dynamics (docs/architecture.md).
 
 Each check evaluates at seeded samples (``q ~ U(-1.5, 1.5)``, ``q_dot ~ U(-2, 2)``,
 ``u ~ U(-1, 1)``, parameters at their defaults) and returns a figure with its tolerance:
@@ -20,7 +20,7 @@ Each check evaluates at seeded samples (``q ~ U(-1.5, 1.5)``, ``q_dot ~ U(-2, 2)
     max distance between the eliminated coordinates reconstructed by integrating their rates
     along the reduced motion and those of the full constrained motion.
 ``power_neutral`` (non-holonomic)
-    max |q_dot^T g| / (|q_dot| |g|) of the residual Coriolis vector (SPEC section 4).
+    max |q_dot^T g| / (|q_dot| |g|) of the residual Coriolis vector (docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from usmc.synth.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
+from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
 
 SEED = 20261212
 SAMPLES = 200
@@ -47,8 +47,13 @@ class Check:
     detail: str = ""
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "passed": bool(self.passed), "value": float(self.value),
-                "tolerance": float(self.tolerance), "detail": self.detail}
+        return {
+            "name": self.name,
+            "passed": bool(self.passed),
+            "value": float(self.value),
+            "tolerance": float(self.tolerance),
+            "detail": self.detail,
+        }
 
 
 @dataclass(frozen=True)
@@ -183,8 +188,14 @@ def _integrate(x, p, ode, x0, pv, t_end, extra=0):
     sym = ca.MX if isinstance(x, ca.MX) else ca.SX
     z = sym.sym("z", ode.shape[0])
     body = ca.Function("f", [x, p], [ode])(z[: x.shape[0]], p)
-    F = ca.integrator("free", "cvodes", {"x": z, "p": p, "ode": body}, 0.0, [t_end],
-                      {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000})
+    F = ca.integrator(
+        "free",
+        "cvodes",
+        {"x": z, "p": p, "ode": body},
+        0.0,
+        [t_end],
+        {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000},
+    )
     return np.array(F(x0=np.r_[x0, np.zeros(extra)], p=pv)["xf"]).ravel()
 
 
@@ -217,8 +228,14 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     w = ca.SX.sym("w", 2 * (n + ne))
     Pw = ca.SX.sym("p", len(model.parameters))
     ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
-    F = ca.integrator("full", "cvodes", {"x": w, "p": Pw, "ode": ode_full}, 0.0, [t_end],
-                      {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000})
+    F = ca.integrator(
+        "full",
+        "cvodes",
+        {"x": w, "p": Pw, "ode": ode_full},
+        0.0,
+        [t_end],
+        {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000},
+    )
     worst = 0.0
     for _ in range(2):
         q0 = rng.uniform(-0.5, 0.5, n)
@@ -229,11 +246,17 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
             wf = np.array(F(x0=np.r_[q0, np.zeros(ne), qd0, rate0], p=p)["xf"]).ravel()
         except RuntimeError:
             return Check("constraint", False, float("inf"), 1e-6, "the motion could not be integrated")
-        worst = max(worst, float(np.max(np.abs(red[2 * n :] - wf[n : n + ne]))),
-                    float(np.max(np.abs(red[:n] - wf[:n]))))
+        worst = max(
+            worst, float(np.max(np.abs(red[2 * n :] - wf[n : n + ne]))), float(np.max(np.abs(red[:n] - wf[:n])))
+        )
     tol = 1e-6
-    return Check("constraint", worst <= tol, worst, tol,
-                 f"max |reconstructed - full constrained| of {', '.join(model.eliminated)} and q over {t_end} s")
+    return Check(
+        "constraint",
+        worst <= tol,
+        worst,
+        tol,
+        f"max |reconstructed - full constrained| of {', '.join(model.eliminated)} and q over {t_end} s",
+    )
 
 
 def check_power_neutral(model) -> Check:

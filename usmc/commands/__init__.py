@@ -1,0 +1,1 @@
+"""The CLI commands, one module per group; :mod:`usmc.cli` assembles them."""

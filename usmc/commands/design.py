@@ -1,0 +1,124 @@
+"""Commands about designs: designs, synthesize."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import typer
+
+from usmc.commands.common import (
+    DESIGN_HELP,
+    JSON_HELP,
+    _emit_json,
+    _fmt_matrix,
+    _print_table,
+    _progress,
+    _user_errors,
+    app,
+)
+
+
+@app.command("designs")
+@_user_errors
+def designs_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
+    """List the built-in designs (the thesis's experiments).
+
+    Example: usmc designs
+    """
+    from usmc.synth.design.loader import builtin_designs, load_design
+
+    rows = []
+    for name in builtin_designs():
+        d = load_design(name)
+        rows.append(
+            {
+                "name": name,
+                "model": d.model.name,
+                "tracked": ", ".join(d.tracked),
+                "free": ", ".join(d.free),
+                "gains": "matched" if d.match else "explicit",
+                "reference": d.thesis,
+            }
+        )
+    if json_out:
+        _emit_json(rows)
+        return
+    _print_table(
+        rows,
+        {
+            "name": "name",
+            "model": "model",
+            "tracked": "tracked",
+            "free": "free",
+            "gains": "gains",
+            "reference": "thesis",
+        },
+    )
+
+
+@app.command("synthesize")
+@_user_errors
+def synthesize_cmd(
+    design: str = typer.Argument(..., help=DESIGN_HELP),
+    out: str = typer.Option(..., "--out", help="Output folder (written atomically): gains.json, controller.c/.h/.py."),
+    dt: float = typer.Option(0.01, "--dt", min=1e-6, help="Sample time of the exported step function [s]."),
+    with_report: bool = typer.Option(False, "--report", help="Also write DIR/report.pdf."),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """Build the USMC law, take or match its gains (LQR + IPOPT), export it as C and Python.
+
+    Writes DIR/gains.json, DIR/controller.c, DIR/controller.h, DIR/controller_main.c (a 100 Hz
+    loop) and DIR/controller.py.  Exit code 3 when a match is inexact and the design does not
+    set accept_best_fit = true.
+
+    Example: usmc synthesize segbot-matched --out build/segbot
+    """
+    from usmc.synth.design.loader import load_design
+    from usmc.synth.export import render_all
+    from usmc.synth.pipeline import synthesize
+    from usmc.writing import write_folder
+
+    d = load_design(design)
+    with _progress(f"synthesising {d.name}" + (" (matching gains with IPOPT)" if d.match else "")):
+        result = synthesize(d)
+    data = result.gains_json()
+    files = {"gains.json": json.dumps(data, indent=2) + "\n", **render_all(result, dt=dt)}
+    if with_report:
+        import tempfile
+        from pathlib import Path
+
+        from usmc.reports import report
+
+        with tempfile.TemporaryDirectory() as tmp, _progress(f"writing the report of {d.name}"):
+            pdf = Path(tmp) / "report.pdf"
+            report(d, pdf)
+            files["report.pdf"] = pdf.read_bytes()
+    write_folder(out, files)
+    for warning in result.warnings:
+        typer.echo(f"usmc: warning: {warning}", err=True)
+    if json_out:
+        _emit_json(data)
+    else:
+        levels = ", ".join(f"{k} at {v} level" for k, v in data["underactuation"]["levels"].items())
+        typer.echo(
+            f"design {d.name}: model {data['model']}, tracked {', '.join(data['tracked'])}, "
+            f"free {', '.join(data['free'])} ({levels})"
+        )
+        typer.echo(f"  solved: {'; '.join(data['underactuation']['rows'])}")
+        typer.echo(f"  Lambda = {np.round(data['Lambda'], 6).tolist()}")
+        typer.echo("  Kd =\n" + _fmt_matrix(data["Kd"]))
+        typer.echo(f"  eig sym(Kd) = {np.round(data['sym_Kd_eigenvalues'], 6).tolist()}")
+        typer.echo("  K_linearized =\n" + _fmt_matrix(data["K_linearized"]))
+        if data["K_lqr"] is not None:
+            typer.echo("  K_lqr =\n" + _fmt_matrix(data["K_lqr"]))
+            typer.echo(
+                f"  residual {data['residual']:.3e} on {', '.join(data['columns'])}: "
+                f"{'exact' if data['exact'] else 'NOT exact (best fit)'}"
+            )
+        typer.echo(f"wrote {', '.join(f'{out}/{name}' for name in files)}")
+    if data["exact"] is False and not d.match.accept_best_fit:
+        typer.echo(
+            "usmc: error: the gain match is not exact; set accept_best_fit = true in [match] to accept it", err=True
+        )
+        raise typer.Exit(3)

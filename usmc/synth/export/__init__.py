@@ -1,0 +1,52 @@
+"""Export the sampled controller step as embedded C and standalone Python.
+
+One exporter per target (:mod:`usmc.synth.export.c`, :mod:`usmc.synth.export.python`) behind the
+registry of :mod:`usmc.synth.export.common`; :func:`render_all` renders every registered target.
+"""
+
+from __future__ import annotations
+
+from usmc.errors import ExportError
+from usmc.synth.export.c import CExporter
+from usmc.synth.export.common import EXPORTERS, Exporter, ExportInfo, export_info, register
+from usmc.synth.export.python import PYTHON_OPERATIONS, PythonExporter
+from usmc.synth.law.controller import step_function
+
+__all__ = [
+    "EXPORTERS",
+    "PYTHON_OPERATIONS",
+    "CExporter",
+    "ExportError",
+    "ExportInfo",
+    "Exporter",
+    "PythonExporter",
+    "export_info",
+    "register",
+    "render_all",
+]
+
+
+def render_all(syn, dt: float = 0.01) -> dict[str, str]:
+    """Every registered exporter's files for a synthesis result's step Function.
+
+    Parameters
+    ----------
+    syn : SynthesisResult
+    dt : float
+        Sample time in s.
+
+    Returns
+    -------
+    dict
+        ``controller.c``, ``controller.h``, ``controller_main.c``, ``controller.py`` -> content.
+    """
+    function = step_function(syn, dt)
+    info = export_info(syn, dt)
+    files: dict[str, str] = {}
+    for name, cls in EXPORTERS.items():
+        rendered = cls(function, info).render()
+        clash = sorted(set(files) & set(rendered))
+        if clash:
+            raise ExportError(f"exporter {name!r} renders {', '.join(clash)}, already rendered by another exporter")
+        files.update(rendered)
+    return files

@@ -1,0 +1,85 @@
+"""The time series and verdict of one closed-loop run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series and verdict of one closed-loop run.
+
+    Attributes
+    ----------
+    t : (N,) array [s]
+    x : (N, 2n) plant state (q, q_dot)
+    qe : (N, ne) eliminated coordinates (X, Y)
+    z : (N, nz) controller state (``z_names``)
+    u : (N, m) inputs applied to the plant (torques after the motor model)
+    duty : (N, m) duty cycles, or empty without a motor model
+    V : (N,) 1/2 s^T M s of the USMC sliding vector (nan for baselines)
+    desired : (N, n) desired positions of every coordinate
+    path : (N, 2) desired planar position, or empty
+    verdict : "ok" | "diverged"; t_diverged, reason
+    """
+
+    design: str
+    controller: str
+    t: np.ndarray
+    x: np.ndarray
+    qe: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    duty: np.ndarray
+    V: np.ndarray
+    desired: np.ndarray
+    path: np.ndarray
+    z_names: list
+    state: list
+    verdict: str
+    t_diverged: float | None
+    reason: str = ""
+    metrics: dict = field(default_factory=dict)
+    eliminated: list = field(default_factory=list)
+    inputs: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {
+            "design": self.design,
+            "controller": self.controller,
+            "verdict": self.verdict,
+            "t_diverged": self.t_diverged,
+            "reason": self.reason,
+            "metrics": self.metrics,
+        }
+
+    def to_csv(self) -> str:
+        """The time series as CSV text (one row per sample, named columns)."""
+        cols = {"t": self.t}
+        for j, name in enumerate(self.state):
+            cols[name] = self.x[:, j]
+        for j, name in enumerate(self.eliminated):
+            cols[name] = self.qe[:, j]
+        for j, name in enumerate(self.z_names):
+            cols[name] = self.z[:, j]
+        for j, name in enumerate(self.inputs):
+            cols[name] = self.u[:, j]
+        for j in range(self.duty.shape[1]):
+            cols[f"duty_{self.inputs[j]}"] = self.duty[:, j]
+        cols["V"] = self.V
+        n = self.desired.shape[1]
+        for j, name in enumerate(self.state[:n]):
+            cols[f"{name}_d"] = self.desired[:, j]
+        for j in range(self.path.shape[1]):
+            cols[("X_d", "Y_d")[j] if j < 2 else f"path{j}"] = self.path[:, j]
+        names = list(cols)
+        rows = [",".join(names)]
+        data = np.column_stack([cols[k] for k in names])
+        rows += [",".join(f"{v:.10g}" for v in row) for row in data]
+        return "\n".join(rows) + "\n"
+
+    def position_error(self) -> np.ndarray:
+        """|(X, Y) - (X_d, Y_d)| over time (planar designs)."""
+        return np.hypot(*(self.qe[:, :2] - self.path).T) if self.path.size else np.zeros(0)
