@@ -1,0 +1,116 @@
+"""usmc: underactuated sliding-mode tracking control, derived, verified and exported.
+
+The public API, loaded lazily so that ``import usmc`` (and the CLI's start-up) does not import
+CasADi until a name that needs it is used::
+
+    import usmc
+
+    model = usmc.get_model("cart-pole")          # or usmc.load_model("examples/models/cart-pole.toml")
+    report = usmc.verify(model)
+    design = usmc.load_design("cart-pole-x")
+    synthesis = usmc.synthesize(design)
+    result = usmc.simulate(design, "usmc")
+
+File formats: docs/model-file.md, docs/design-file.md; conventions: docs/conventions.md.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+try:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        __version__ = version("usmc")
+    except PackageNotFoundError:
+        __version__ = "0.1.0"
+except ImportError:  # pragma: no cover - importlib.metadata is in every supported Python
+    __version__ = "0.1.0"
+
+# Public name -> (module, attribute).  A name whose module or attribute is missing in this
+# checkout is left out of __all__ rather than failing on import.
+_EXPORTS: dict[str, tuple[str, str]] = {
+    # the plant
+    "Model": ("usmc.models.model", "Model"),
+    "Symbols": ("usmc.models.model", "Symbols"),
+    "get_model": ("usmc.models", "get_model"),
+    "load_model": ("usmc.models.toml_model", "load_model_toml"),
+    "builtin_models": ("usmc.models", "builtin_names"),
+    "verify": ("usmc.models.verify", "verify"),
+    "linearize": ("usmc.models.linearise", "linearize"),
+    "audit": ("usmc.models.accessibility", "audit"),
+    "dynamics_at": ("usmc.models.evaluate", "dynamics_at"),
+    # the controller
+    "Design": ("usmc.synth.design", "Design"),
+    "load_design": ("usmc.synth.design", "load_design"),
+    "builtin_designs": ("usmc.synth.design", "builtin_designs"),
+    "synthesize": ("usmc.synth.pipeline", "synthesize"),
+    "Synthesis": ("usmc.synth.pipeline", "Synthesis"),
+    "run": ("usmc.synth.run", "run"),
+    "Run": ("usmc.synth.run", "Run"),
+    "simulate": ("usmc.synth.sim.runner", "simulate"),
+    "SimulationResult": ("usmc.synth.sim.result", "SimulationResult"),
+    "render_all": ("usmc.synth.export", "render_all"),
+    # errors
+    "UsmcError": ("usmc.errors", "UsmcError"),
+    "ExpressionError": ("usmc.errors", "ExpressionError"),
+    "ModelError": ("usmc.errors", "ModelError"),
+    "InputError": ("usmc.errors", "InputError"),
+    "DesignError": ("usmc.errors", "DesignError"),
+    "ExportError": ("usmc.errors", "ExportError"),
+}
+
+# Alternative spellings kept for code written against earlier versions.
+_ALIASES: dict[str, tuple[str, str]] = {
+    "SynthesisResult": ("usmc.synth.pipeline", "SynthesisResult"),
+}
+
+
+def _defines(module: str, attribute: str) -> bool:
+    """Whether ``module``'s source defines ``attribute`` at top level (read, not imported: no CasADi)."""
+    import ast
+    from pathlib import Path
+
+    base = Path(__file__).resolve().parent.joinpath(*module.split(".")[1:])
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            break
+    else:
+        return False
+    try:
+        tree = ast.parse(path.read_text())
+    except (OSError, SyntaxError):
+        return False
+    names: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.add(node.target.id)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names.update((a.asname or a.name).split(".")[0] for a in node.names)
+    return attribute in names
+
+
+__all__ = ["__version__", *(name for name, target in _EXPORTS.items() if _defines(*target))]
+
+
+def __getattr__(name: str) -> Any:
+    target = _EXPORTS.get(name) or _ALIASES.get(name)
+    if target is None:
+        raise AttributeError(f"module 'usmc' has no attribute {name!r}")
+    module, attribute = target
+    try:
+        value = getattr(import_module(module), attribute)
+    except (ImportError, AttributeError) as err:
+        raise AttributeError(f"module 'usmc' has no attribute {name!r} ({module}.{attribute}: {err})") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
