@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 
 # Importing a command module registers its commands, in this order in --help.
+import usmc.commands.models  # noqa: F401  (first: imports sort before from-imports)
 from usmc.commands import (
     design,  # noqa: E402, F401, I001
     plant,  # noqa: E402, F401, I001

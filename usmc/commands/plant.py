@@ -1,4 +1,4 @@
-"""Commands about the plant: models, verify, dynamics, linearize, audit."""
+"""Commands about the plant: verify, dynamics, linearize, audit (``models`` lives in models.py)."""
 
 from __future__ import annotations
 
@@ -14,36 +14,11 @@ from usmc.commands.common import (
     _at,
     _emit_json,
     _fmt_matrix,
-    _is_coordinate_like,
     _load,
-    _print_table,
     _progress,
     _user_errors,
     app,
 )
-
-
-@app.command("models")
-@_user_errors
-def models_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
-    """List the built-in models.
-
-    Example: usmc models
-    """
-    from usmc.models import builtin_names, get_model
-
-    rows = []
-    for name in builtin_names():
-        m = get_model(name)
-        hidden = list(m.eliminated) + [k for k, v in m.symbols.definitions.items() if _is_coordinate_like(m, v)]
-        coords = ", ".join(m.coordinates) + (f" ({', '.join(hidden)})" if hidden else "")
-        rows.append({"name": name, "coordinates": coords, "inputs": ", ".join(m.inputs), "reference": m.reference})
-    if json_out:
-        _emit_json(rows)
-        return
-    _print_table(
-        rows, {"name": "name", "coordinates": "coordinates (eliminated)", "inputs": "inputs", "reference": "thesis"}
-    )
 
 
 @app.command("verify")
