@@ -179,7 +179,8 @@ class _Parser:
         if kind == "num":
             number = float(val)
             if not math.isfinite(number):
-                raise ExpressionError(f"number {val[:20]}{'...' if len(val) > 20 else ''} is too large (expected a finite double)", pos)
+                shown = val if len(val) <= 20 else val[:20] + "..."
+                raise ExpressionError(f"number {shown} is too large (expected a finite double)", pos)
             return number
         if kind == "name":
             if self.peek()[1] == "(":
