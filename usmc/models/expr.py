@@ -217,7 +217,7 @@ class _Parser:
         if len(args) != arity:
             raise ExpressionError(f"{name} takes {arity} argument(s), got {len(args)}", pos)
         if all(isinstance(a, float) for a in args):
-            return _fold(fn_num, tuple(args), f"{name}(...) of constants", pos)
+            return _fold(fn_num, tuple(float(a) for a in args), f"{name}(...) of constants", pos)
         return fn(*[ca.SX(a) for a in args])
 
 
