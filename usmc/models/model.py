@@ -148,6 +148,8 @@ class Model:
         One-line description and the thesis equations it implements.
     c_choice : str
         Which skew-symmetric C the model uses (documented per model).
+    positive : tuple of str
+        Parameters that must be positive (masses, lengths, inertias, g); overrides are checked.
     """
 
     name: str
@@ -167,6 +169,7 @@ class Model:
     description: str = ""
     reference: str = ""
     c_choice: str = ""
+    positive: tuple[str, ...] = ()
 
     @classmethod
     def declare(
@@ -181,6 +184,7 @@ class Model:
         units: Mapping[str, str] | None = None,
         description: str = "",
         reference: str = "",
+        positive: Sequence[str] = (),
     ) -> "Model":
         """Declare a model in one call and derive its dynamics.
 
@@ -199,6 +203,8 @@ class Model:
         eliminated_rates : mapping str -> casadi.SX, optional
             For each eliminated coordinate, its rate as a function of (q, q_dot), linear in q_dot
             (the rolling constraints).  Required iff ``symbols.eliminated`` is not empty.
+        positive : sequence of str, optional
+            Parameters whose values must be positive (defaults and every override).
 
         Returns
         -------
@@ -215,6 +221,11 @@ class Model:
             missing = sorted(set(s.eliminated) - set(rates))
             extra = sorted(set(rates) - set(s.eliminated))
             raise ModelError(f"eliminated coordinates need exactly one rate each (missing: {missing}, extra: {extra})")
+        for key in positive:
+            if key not in s.parameters:
+                raise ModelError(f"positive parameter {key!r} is not a parameter (has: {', '.join(s.parameters)})")
+            if s.parameters[key] <= 0:
+                raise ModelError(f"parameter {key!r} is {s.parameters[key]!r} (expected a positive number)")
         qe_rates = ca.vertcat(*[ca.SX(rates[c]) for c in s.eliminated]) if s.eliminated else ca.SX(0, 1)
         T, V = ca.SX(kinetic), ca.SX(potential)
         for label, ex in (("kinetic energy", T), ("potential energy", V)):
@@ -247,6 +258,7 @@ class Model:
             description=description,
             reference=reference,
             c_choice=dyn.c_choice,
+            positive=tuple(positive),
         )
 
     # ----------------------------------------------------------------- convenience
@@ -280,8 +292,15 @@ class Model:
         return np.array([values[k] for k in self.parameters], dtype=float)
 
     def with_parameters(self, overrides: Mapping[str, float]) -> "Model":
-        """A copy with new default parameter values (the derivation is shared, not redone)."""
+        """A copy with new default parameter values (the derivation is shared, not redone).
+
+        Every value must be finite, and positive for the parameters in :attr:`positive`.
+        """
         p = self.p_vector(overrides)
+        for key, value in zip(self.parameters, p):
+            if not np.isfinite(value) or (key in self.positive and value <= 0):
+                need = "positive" if key in self.positive else "finite"
+                raise ModelError(f"parameter {key!r} of model {self.name!r} is {value!r} (expected a {need} number)")
         return replace(self, defaults=dict(zip(self.parameters, map(float, p))))
 
     def state_vector(self, values: Mapping[str, float]) -> np.ndarray:
