@@ -8,11 +8,73 @@ thesis equations they reproduce; discrepancies with printed equations are record
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Callable
+
 import casadi as ca
 
 from usmc.models.model import Model, Symbols
 
 _G = 9.81
+
+
+@dataclass(frozen=True)
+class ModelSignature:
+    """What a design is checked against before any derivation: the model's names.
+
+    Attributes
+    ----------
+    name : str
+    coordinates, inputs, eliminated : tuple of str
+    parameters : dict str -> float
+        Parameter names with their defaults, in declaration order.
+    definitions : tuple of str
+        Named expressions (with their rates ``<name>_dot`` when they depend on positions only).
+    positive : tuple of str
+        Parameters that must be positive.
+    symbols : Symbols
+        The symbol table (cheap to build: no derivation), to parse expressions against.
+    """
+
+    name: str
+    coordinates: tuple[str, ...]
+    inputs: tuple[str, ...]
+    parameters: dict
+    eliminated: tuple[str, ...]
+    definitions: tuple[str, ...]
+    positive: tuple[str, ...]
+    symbols: Symbols = field(repr=False, compare=False)
+
+    @classmethod
+    def of(cls, name: str, s: Symbols, positive=()) -> "ModelSignature":
+        """The signature of a symbol table under declaration."""
+        return cls(
+            name,
+            s.coordinates,
+            s.inputs,
+            dict(s.parameters),
+            s.eliminated,
+            tuple(s.definitions),
+            tuple(positive),
+            s,
+        )
+
+    @property
+    def n(self) -> int:
+        return len(self.coordinates)
+
+    @property
+    def m(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def state(self) -> list[str]:
+        """State names in the order of x = (q, q_dot)."""
+        return list(self.coordinates) + [c + "_dot" for c in self.coordinates]
+
+    def names(self) -> dict[str, ca.SX]:
+        """Every name an expression of (q, q_dot, p, u) may use."""
+        return self.symbols.names()
 
 
 def _velocity(r: ca.SX, coords: ca.SX, rates: ca.SX) -> ca.SX:
@@ -30,7 +92,7 @@ def cart_pole() -> Model:
     base; theta = 0 is upright.  C is the Christoffel choice, C = [[0, 1/2 m_p l sin(theta)
     theta_dot], [0, 0]]; the printed eq 44 has cos(theta) in C12, a typo (eq 45 uses sin).
     """
-    s = Symbols(["x", "theta"], dict(Mm=5.0, m_p=1.0, l=0.7, J=0.2, g=_G), ["F"])
+    s = _cart_pole_symbols()
     xd, th, thd = s["x_dot"], s["theta"], s["theta_dot"]
     Mm, mp, l, J, g = (s[k] for k in ("Mm", "m_p", "l", "J", "g"))
     T = 0.5 * Mm * xd**2 - 0.5 * mp * l * ca.cos(th) * xd * thd + 0.5 * J * thd**2
@@ -44,7 +106,12 @@ def cart_pole() -> Model:
         units=dict(Mm="kg", m_p="kg", l="m", J="kg m^2", g="m/s^2"),
         description="inverted pendulum on a cart, force on the cart",
         reference="thesis eq 44, Table 1",
+        positive=_POSITIVE["cart-pole"],
     )
+
+
+def _cart_pole_symbols() -> Symbols:
+    return Symbols(["x", "theta"], dict(Mm=5.0, m_p=1.0, l=0.7, J=0.2, g=_G), ["F"])
 
 
 def segbot_holonomic() -> Model:
@@ -59,11 +126,7 @@ def segbot_holonomic() -> Model:
     chapter 4's value is the one that reproduces eq 62.  C is the Christoffel choice, equal to
     eq 54's printed C.
     """
-    s = Symbols(
-        ["psi", "theta"],
-        dict(m_p=1.0, m_w=0.25, R=0.1016, h_c=0.3, I_theta=0.0027, N=10.0, g=_G),
-        ["tau"],
-    )
+    s = _segbot_holonomic_symbols()
     psid, th, thd = s["psi_dot"], s["theta"], s["theta_dot"]
     mp, mw, R, hc, It, N, g = (s[k] for k in ("m_p", "m_w", "R", "h_c", "I_theta", "N", "g"))
     T = (
@@ -81,6 +144,15 @@ def segbot_holonomic() -> Model:
         units=dict(m_p="kg", m_w="kg", R="m", h_c="m", I_theta="kg m^2", N="1", g="m/s^2"),
         description="two-wheeled balancing robot moving straight, reaction torque -tau/N on the body",
         reference="thesis eq 54-62, Table 4",
+        positive=_POSITIVE["segbot-holonomic"],
+    )
+
+
+def _segbot_holonomic_symbols() -> Symbols:
+    return Symbols(
+        ["psi", "theta"],
+        dict(m_p=1.0, m_w=0.25, R=0.1016, h_c=0.3, I_theta=0.0027, N=10.0, g=_G),
+        ["tau"],
     )
 
 
@@ -100,7 +172,7 @@ def rolling_wheel() -> Model:
     typo.  C = Christoffel(M) + S with S skew (docs/conventions.md); eq 76's printed C reproduces
     C q_dot but is not skew.
     """
-    s = Symbols(["psi", "theta", "phi"], dict(m=5.0, R=0.5, g=_G), ["tau1", "tau2"], eliminated=["X", "Y"])
+    s = _rolling_wheel_symbols()
     X, Y, _psi, th, ph = s["X"], s["Y"], s["psi"], s["theta"], s["phi"]
     Xd, Yd, psid, thd, phd = s["X_dot"], s["Y_dot"], s["psi_dot"], s["theta_dot"], s["phi_dot"]
     m, R, g = s["m"], s["R"], s["g"]
@@ -120,7 +192,12 @@ def rolling_wheel() -> Model:
         units=dict(m="kg", R="m", g="m/s^2"),
         description="rolling disk, drive torque tau1 and lean torque tau2, heading unactuated",
         reference="thesis eq 76-86, Tables 5-6, Appendix A",
+        positive=_POSITIVE["rolling-wheel"],
     )
+
+
+def _rolling_wheel_symbols() -> Symbols:
+    return Symbols(["psi", "theta", "phi"], dict(m=5.0, R=0.5, g=_G), ["tau1", "tau2"], eliminated=["X", "Y"])
 
 
 def _segbot_pendulum(s, phi, phid):
@@ -149,14 +226,9 @@ def segbot() -> Model:
     without N, which does not reproduce eq 96).  Table 7 gives I1 = 0.0094, the Appendix B
     sheet uses 0.0049; I1 does not enter the linearisation at rest.  C = Christoffel + skew S.
     """
-    s = Symbols(
-        ["psi_r", "psi_l", "theta"],
-        dict(m_w=0.25, m_p=1.0, R=0.1016, h_c=0.15, I1=0.0094, I2=0.0079, I3=0.0023, W=0.15, N=10.0, g=_G),
-        ["tau_r", "tau_l"],
-        eliminated=["X", "Y"],
-    )
-    R, W, mw, N = s["R"], s["W"], s["m_w"], s["N"]
-    phi = s.define("phi", R * (s["psi_r"] - s["psi_l"]) / W)
+    s = _segbot_symbols()
+    R, mw, N = s["R"], s["m_w"], s["N"]
+    phi = s["phi"]
     phid = s["phi_dot"]
     wheels = sum(0.75 * mw * R**2 * s[w] ** 2 + 0.125 * mw * R**2 * phid**2 for w in ("psi_r_dot", "psi_l_dot"))
     T = wheels + _segbot_pendulum(s, phi, phid)
@@ -172,6 +244,24 @@ def segbot() -> Model:
         units=dict(m_w="kg", m_p="kg", R="m", h_c="m", I1="kg m^2", I2="kg m^2", I3="kg m^2", W="m", N="1", g="m/s^2"),
         description="two-wheeled balancing robot in the plane, reaction torque -(tau_r + tau_l)/N on the body",
         reference="thesis eq 91-98, Tables 7-8, Appendix B",
+        positive=_POSITIVE["segbot"],
+    )
+
+
+def _heading(s: Symbols) -> Symbols:
+    """The Segbot's heading phi = R (psi_r - psi_l) / W (eq 91), a holonomic substitution."""
+    s.define("phi", s["R"] * (s["psi_r"] - s["psi_l"]) / s["W"])
+    return s
+
+
+def _segbot_symbols() -> Symbols:
+    return _heading(
+        Symbols(
+            ["psi_r", "psi_l", "theta"],
+            dict(m_w=0.25, m_p=1.0, R=0.1016, h_c=0.15, I1=0.0094, I2=0.0079, I3=0.0023, W=0.15, N=10.0, g=_G),
+            ["tau_r", "tau_l"],
+            eliminated=["X", "Y"],
+        )
     )
 
 
@@ -189,30 +279,9 @@ def segbot_hw() -> Model:
     only (0.1639 gives 696.279, 148.836); chapter 5's gains (eq 125-126) use 0.16375 too.
     C = Christoffel + skew S, as for :func:`segbot`.
     """
-    s = Symbols(
-        ["psi_r", "psi_l", "theta"],
-        dict(
-            J=0.00157,
-            I1=0.00153,
-            I2=0.00111,
-            I3=0.00089,
-            W=0.16375,
-            m_w=0.0332,
-            R=0.0508,
-            m_p=1.2398,
-            h_c=0.0746,
-            g=_G,
-            K_b=0.594,
-            K_t=0.594,
-            R_a=12.36,
-            V_s=12.08,
-            b_w=0.0,
-        ),
-        ["tau_r", "tau_l"],
-        eliminated=["X", "Y"],
-    )
-    R, W, mw, J, bw = s["R"], s["W"], s["m_w"], s["J"], s["b_w"]
-    phi = s.define("phi", R * (s["psi_r"] - s["psi_l"]) / W)
+    s = _segbot_hw_symbols()
+    R, mw, J, bw = s["R"], s["m_w"], s["J"], s["b_w"]
+    phi = s["phi"]
     phid = s["phi_dot"]
     wheels = sum(0.5 * (J + mw * R**2) * s[w] ** 2 for w in ("psi_r_dot", "psi_l_dot"))
     T = wheels + _segbot_pendulum(s, phi, phid)
@@ -245,15 +314,38 @@ def segbot_hw() -> Model:
         ),
         description="the Segbot hardware: wheel/gearbox/motor inertia J, motor constants, reaction -(tau_r + tau_l)",
         reference="thesis chapter 5, eq 99-125, Table 11",
+        positive=_POSITIVE["segbot-hw"],
     )
+
+
+def _segbot_hw_symbols() -> Symbols:
+    s = Symbols(
+        ["psi_r", "psi_l", "theta"],
+        dict(
+            J=0.00157,
+            I1=0.00153,
+            I2=0.00111,
+            I3=0.00089,
+            W=0.16375,
+            m_w=0.0332,
+            R=0.0508,
+            m_p=1.2398,
+            h_c=0.0746,
+            g=_G,
+            K_b=0.594,
+            K_t=0.594,
+            R_a=12.36,
+            V_s=12.08,
+            b_w=0.0,
+        ),
+        ["tau_r", "tau_l"],
+        eliminated=["X", "Y"],
+    )
+    return _heading(s)
 
 
 def _double_pendulum(name: str, actuated: int) -> Model:
-    s = Symbols(
-        ["q1", "q2"],
-        dict(m1=1.0, m2=1.0, l1=1.0, lc1=0.5, lc2=0.5, I1=0.083, I2=0.33, g=_G),
-        ["tau"],
-    )
+    s = _double_pendulum_symbols()
     q1, q2, d1, d2 = s["q1"], s["q2"], s["q1_dot"], s["q2_dot"]
     m1, m2, l1, lc1, lc2, I1, I2, g = (s[k] for k in ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g"))
     T = (
@@ -272,6 +364,15 @@ def _double_pendulum(name: str, actuated: int) -> Model:
         units=dict(m1="kg", m2="kg", l1="m", lc1="m", lc2="m", I1="kg m^2", I2="kg m^2", g="m/s^2"),
         description=f"two-link pendulum, torque at joint {actuated}; angles from the downward vertical",
         reference="classic check (Spong 1995 parameters), not in the thesis",
+        positive=_POSITIVE[name],
+    )
+
+
+def _double_pendulum_symbols() -> Symbols:
+    return Symbols(
+        ["q1", "q2"],
+        dict(m1=1.0, m2=1.0, l1=1.0, lc1=0.5, lc2=0.5, I1=0.083, I2=0.33, g=_G),
+        ["tau"],
     )
 
 
@@ -300,3 +401,52 @@ BUILTIN = {
     "acrobot": acrobot,
     "pendubot": pendubot,
 }
+
+#: Parameters that must be positive (masses, lengths, inertias, gravity, motor constants).
+_POSITIVE: dict[str, tuple[str, ...]] = {
+    "cart-pole": ("Mm", "m_p", "l", "J", "g"),
+    "segbot-holonomic": ("m_p", "m_w", "R", "h_c", "I_theta", "N", "g"),
+    "rolling-wheel": ("m", "R", "g"),
+    "segbot": ("m_w", "m_p", "R", "h_c", "I1", "I2", "I3", "W", "N", "g"),
+    "segbot-hw": ("J", "I1", "I2", "I3", "W", "m_w", "R", "m_p", "h_c", "g", "K_b", "K_t", "R_a", "V_s"),
+    "acrobot": ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g"),
+    "pendubot": ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g"),
+}
+
+_SYMBOLS: dict[str, Callable[[], Symbols]] = {
+    "cart-pole": _cart_pole_symbols,
+    "segbot-holonomic": _segbot_holonomic_symbols,
+    "rolling-wheel": _rolling_wheel_symbols,
+    "segbot": _segbot_symbols,
+    "segbot-hw": _segbot_hw_symbols,
+    "acrobot": _double_pendulum_symbols,
+    "pendubot": _double_pendulum_symbols,
+}
+
+
+def builtin_signature(name: str) -> ModelSignature:
+    """The names of a built-in model without deriving it (for checks before derivation)."""
+    return ModelSignature.of(name, _SYMBOLS[name](), _POSITIVE[name])
+
+
+def model_signature(name_or_path: str) -> ModelSignature:
+    """The signature of a built-in model or a model TOML file, without any derivation.
+
+    Raises
+    ------
+    InputError
+        When the name is neither a built-in model nor an existing ``.toml`` file.
+    ModelError
+        When the model file is malformed (see :func:`usmc.models.toml_model.toml_signature`).
+    """
+    from pathlib import Path
+
+    from usmc.errors import InputError
+
+    if name_or_path in BUILTIN:
+        return builtin_signature(name_or_path)
+    if str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
+        from usmc.models.toml_model import toml_signature
+
+        return toml_signature(name_or_path)
+    raise InputError(f"unknown model {name_or_path!r}: not a built-in ({', '.join(BUILTIN)}) nor a .toml file")

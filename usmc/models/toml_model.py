@@ -2,17 +2,25 @@
 
 Every error is one line ``FILE: KEY: [position P: ]what is wrong`` raised as
 :class:`~usmc.errors.ModelError`.
+
+``[parameters]`` holds ``name = number`` (finite, SI units) and an optional
+``positive = ["m", "l", ...]``: the parameters whose values (defaults and every override,
+from a design's ``[parameters]`` or the command line) must be positive.  ``positive`` is
+therefore not a parameter name.
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
+from typing import NoReturn
 
 import casadi as ca
 
 from usmc.errors import ExpressionError, ModelError
 from usmc.models.expr import parse_expression
+from usmc.models.library import ModelSignature
 from usmc.models.model import Model, Symbols
 
 _TOP_KEYS = {
@@ -30,6 +38,23 @@ _TOP_KEYS = {
 }
 
 
+def _read(path) -> tuple[dict, str]:
+    path = Path(path)
+    label = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ModelError(f"{label}: cannot read model file ({err.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ModelError(f"{label}: not UTF-8 text (byte {err.start}; expected a UTF-8 TOML file)") from None
+    try:
+        return tomllib.loads(text), label
+    except tomllib.TOMLDecodeError as err:
+        raise ModelError(f"{label}: TOML syntax error: {err}") from None
+
+
 def load_model_toml(path) -> Model:
     """Load and derive a model from a TOML file.
 
@@ -39,23 +64,28 @@ def load_model_toml(path) -> Model:
         With file, key and position for syntax errors, unknown names, disallowed calls,
         wrong matrix shapes, missing keys and non-numeric parameters.
     """
-    path = Path(path)
-    label = str(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ModelError(f"{label}: cannot read model file ({err.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ModelError(f"{label}: TOML syntax error: {err}") from None
+    data, label = _read(path)
     return model_from_dict(data, label)
 
 
-def model_from_dict(data: dict, label: str = "<model>") -> Model:
-    """Build a model from the parsed TOML table (see :func:`load_model_toml`)."""
+def toml_signature(path) -> ModelSignature:
+    """The names of a TOML model (coordinates, inputs, parameters, definitions) without deriving it.
 
-    def fail(key: str, message: str):
+    Raises
+    ------
+    ModelError
+        As :func:`load_model_toml` for the tables it reads (everything but the energies,
+        the input map and the damping).
+    """
+    data, label = _read(path)
+    s, positive, _ = _declaration(data, label)
+    return ModelSignature.of(data["name"], s, positive)
+
+
+def _declaration(data, label: str):
+    """Symbols (with definitions), the positive parameters and the expression helper of a model table."""
+
+    def fail(key: str, message: str) -> NoReturn:
         raise ModelError(f"{label}: {key}: {message}")
 
     def need(table: dict, key: str, prefix: str = ""):
@@ -63,24 +93,30 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
             raise ModelError(f"{label}: missing key '{prefix}{key}'")
         return table[key]
 
+    if not isinstance(data, dict):
+        raise ModelError(f"{label}: must be a TOML table")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         fail(unknown[0], f"unknown key (allowed: {', '.join(sorted(_TOP_KEYS))})")
     name = need(data, "name")
     if not isinstance(name, str) or not name:
         fail("name", "must be a non-empty string")
+    for key in ("description", "reference"):
+        if key in data and not isinstance(data[key], str):
+            fail(key, f"must be a string, got {type(data[key]).__name__}")
+    units = data.get("units", {})
+    if not isinstance(units, dict) or not all(isinstance(v, str) for v in units.values()):
+        fail("units", 'must be a table of parameter = "unit" (for example m = "kg")')
     coords = need(data, "coordinates")
     if not isinstance(coords, list) or not coords or not all(isinstance(c, str) for c in coords):
         fail("coordinates", "must be a non-empty list of names")
-    params = data.get("parameters", {})
-    if not isinstance(params, dict):
-        fail("parameters", "must be a table of name = number")
-    for key, value in params.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(f"parameters.{key}", f"must be a number, got {value!r}")
+    params, positive = _parameters(data.get("parameters", {}), fail)
     inputs = need(data, "inputs")
     if not isinstance(inputs, dict):
         fail("inputs", "must be a table with 'names' and 'map'")
+    bad = sorted(set(inputs) - {"names", "map"})
+    if bad:
+        fail(f"inputs.{bad[0]}", "unknown key (allowed: map, names)")
     input_names = need(inputs, "names", "inputs.")
     if not isinstance(input_names, list) or not all(isinstance(c, str) for c in input_names):
         fail("inputs.names", "must be a list of names")
@@ -94,6 +130,14 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
         s = Symbols(coords, params, input_names, eliminated)
     except ModelError as err:
         raise ModelError(f"{label}: {err}") from None
+    for key in units:
+        if key not in params:
+            fail(f"units.{key}", f"is not a parameter (has: {', '.join(params) or 'none'})")
+    for key in positive:
+        if key not in params:
+            fail("parameters.positive", f"{key!r} is not a parameter (has: {', '.join(params) or 'none'})")
+        if params[key] <= 0:
+            fail(f"parameters.{key}", f"is {params[key]!r} (expected a positive number: it is listed in positive)")
 
     def expr(key: str, text, names=None):
         try:
@@ -110,9 +154,50 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
             s.define(key, value)
         except ModelError as err:
             fail(f"definitions.{key}", str(err))
+    return s, positive, expr
+
+
+def _parameters(params, fail) -> tuple[dict, tuple[str, ...]]:
+    """``[parameters]``: name = finite number, plus the optional ``positive = ["m", ...]`` list."""
+    if not isinstance(params, dict):
+        fail("parameters", "must be a table of name = number")
+    positive = params.get("positive", [])
+    if not isinstance(positive, list) or not all(isinstance(c, str) for c in positive):
+        fail("parameters.positive", "must be a list of parameter names")
+    values = {}
+    for key, value in params.items():
+        if key == "positive":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fail(f"parameters.{key}", f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            fail(f"parameters.{key}", f"is {value!r} (expected a finite number)")
+        values[key] = float(value)
+    return values, tuple(positive)
+
+
+def model_from_dict(data: dict, label: str = "<model>") -> Model:
+    """Build a model from the parsed TOML table (see :func:`load_model_toml`)."""
+
+    def fail(key: str, message: str) -> NoReturn:
+        raise ModelError(f"{label}: {key}: {message}")
+
+    def need(table: dict, key: str, prefix: str = ""):
+        if key not in table:
+            raise ModelError(f"{label}: missing key '{prefix}{key}'")
+        return table[key]
+
+    s, positive, expr = _declaration(data, label)
+    coords, input_names, eliminated = s.coordinates, s.inputs, s.eliminated
+    inputs = data["inputs"]
+    nh = data.get("nonholonomic", {})
+    name = data["name"]
     energy = need(data, "energy")
     if not isinstance(energy, dict):
         fail("energy", "must be a table with 'kinetic' and 'potential'")
+    bad = sorted(set(energy) - {"kinetic", "potential"})
+    if bad:
+        fail(f"energy.{bad[0]}", "unknown key (allowed: kinetic, potential)")
     no_inputs = {k: v for k, v in s.names().items() if k not in s.inputs}
     T = expr("energy.kinetic", need(energy, "kinetic", "energy."), no_inputs)
     V = expr("energy.potential", need(energy, "potential", "energy."), no_inputs)
@@ -123,6 +208,8 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
     if damping is not None:
         if not isinstance(damping, dict):
             fail("damping", "must be a table with 'matrix'")
+        if set(damping) - {"matrix"}:
+            fail(f"damping.{sorted(set(damping) - {'matrix'})[0]}", "unknown key (allowed: matrix)")
         Cd = _matrix(need(damping, "matrix", "damping."), n, n, "damping.matrix", f"{n} x {n}", expr, fail)
     rates = {}
     for coord in eliminated:
@@ -141,6 +228,7 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
             damping=Cd,
             eliminated_rates=rates,
             units=dict(data.get("units", {})),
+            positive=positive,
             description=str(data.get("description", "")),
             reference=str(data.get("reference", label)),
         )
