@@ -1,66 +1,247 @@
-"""Atomic output: a folder's files appear all together or not at all."""
+"""Atomic output: a folder's files appear all together or not at all, a file whole or not at all.
+
+Folders
+    The new folder is written completely under a hidden temporary sibling ``.NAME.XXXXXXXX``
+    and then put in place by one rename.  An existing folder is swapped with the new one by
+    ``renameat2(RENAME_EXCHANGE)`` (Linux): at every instant ``NAME`` is either the complete
+    old folder or the complete new one; the old one is then removed from the temporary name.
+    Where that call is missing the old folder is renamed aside (``.NAME.old.XXXXXXXX``), the
+    new one renamed in, the old one removed: a crash between the two renames leaves no
+    ``NAME`` but both complete folders under their hidden names.  Files of an earlier run
+    never stay beside new ones.  Two runs into one folder end with one complete folder (the
+    last to commit): no step tests ``exists()`` before renaming, each rename's own error says
+    whether the target is there.
+
+    To keep ``--out ~`` from replacing a home folder, an existing folder is replaced only if
+    it holds nothing but regular files with names usmc writes (``gains.json``, ``report.pdf``,
+    ``controller*`` and the names being written).
+
+Files
+    Written to a hidden temporary sibling and put in place by ``os.replace``.  A symlink at
+    the path is replaced by the file (its target is left alone).
+
+Every ``OSError`` (read-only file system, disk full, a folder where a file should go) becomes
+an :class:`~usmc.errors.InputError` of one line naming the path, and nothing is left behind.
+A SIGINT/SIGTERM received before the commit aborts it (:mod:`usmc.interrupt`); one arriving
+during the commit is held until the rename is done.
+"""
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import errno
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Iterable, Mapping
 
+from usmc import interrupt
 from usmc.errors import InputError
 
+__all__ = ["write_folder", "write_file"]
 
-def write_folder(folder, files: Mapping[str, str | bytes]) -> Path:
-    """Write ``files`` (name -> content) into ``folder`` through a temporary sibling folder.
+_KNOWN = ("gains.json", "report.pdf")
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
 
-    A new folder is created by renaming the temporary one; into an existing folder each
-    file is moved with ``os.replace``.  On any error nothing is left behind.
+
+def _where(path: Path, label: str | None) -> str:
+    return f"{label} {path}" if label else str(path)
+
+
+def _oserror(path: Path, label: str | None, err: OSError, doing: str) -> InputError:
+    reason = err.strerror or type(err).__name__
+    return InputError(f"{_where(path, label)}: cannot {doing} ({reason})")
+
+
+def _check_name(path: Path, label: str | None) -> None:
+    if path.name in ("", ".", ".."):
+        raise InputError(f"{_where(path, label)}: not a file or folder name (expected a path such as build/out)")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _renameat2() -> Callable[[str, str], None] | None:
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return None
+
+    def exchange(a: str, b: str) -> None:
+        if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) != 0:
+            code = ctypes.get_errno()
+            raise OSError(code, os.strerror(code), b)
+
+    return exchange
+
+
+_EXCHANGE = _renameat2()
+
+
+def _replaceable(folder: Path, names: Iterable[str], label: str | None) -> None:
+    """Raise unless ``folder`` holds only regular files with names usmc writes."""
+    allowed = set(names) | set(_KNOWN)
+    try:
+        entries = list(os.scandir(folder))
+    except OSError as err:
+        raise _oserror(folder, label, err, "read the existing folder") from None
+    for e in entries:
+        ok = e.is_file(follow_symlinks=False) and (e.name in allowed or e.name.startswith("controller"))
+        if not ok:
+            kind = "folder" if e.is_dir(follow_symlinks=False) else "file"
+            raise InputError(
+                f"{_where(folder, label)}: exists and holds the {kind} {e.name!r}, which usmc did not write "
+                "(expected a folder of an earlier run, an empty folder, or a new path)"
+            )
+
+
+def _commit_folder(tmp: Path, folder: Path, names: Iterable[str], label: str | None) -> None:
+    """Put ``tmp`` at ``folder`` (see the module docstring); retried if another run races."""
+    for _ in range(20):
+        try:
+            os.rename(tmp, folder)  # fails when folder exists and is not empty
+            return
+        except OSError as err:
+            if err.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.ENOTDIR, errno.EISDIR):
+                raise
+        try:
+            st = os.lstat(folder)
+        except FileNotFoundError:
+            continue  # removed meanwhile by a racing run: try the plain rename again
+        if not stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{_where(folder, label)}: exists and is not a folder")
+        _replaceable(folder, names, label)
+        if _EXCHANGE is not None:
+            try:
+                _EXCHANGE(str(tmp), str(folder))
+            except FileNotFoundError:
+                continue
+            except OSError as err:
+                if err.errno not in (errno.EINVAL, errno.ENOSYS):
+                    raise
+            else:
+                shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old folder
+                return
+        aside = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old.", dir=folder.parent))
+        try:
+            os.rename(folder, aside / "old")
+        except FileNotFoundError:
+            aside.rmdir()
+            continue
+        try:
+            os.rename(tmp, folder)
+        except OSError as err:
+            if err.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                raise
+            shutil.rmtree(aside, ignore_errors=True)
+            continue  # another run committed between our two renames: replace it in turn
+        shutil.rmtree(aside, ignore_errors=True)
+        return
+    raise InputError(f"{_where(folder, label)}: other processes keep replacing it; try again")
+
+
+def write_folder(folder, files: Mapping[str, str | bytes], label: str | None = None) -> Path:
+    """Write ``files`` (name -> content) as the folder ``folder``, atomically (module docstring).
+
+    Parameters
+    ----------
+    folder : str or Path
+    files : mapping of file name to text or bytes
+    label : str, optional
+        Prefix of error messages (the command line passes its option, e.g. ``--out``).
+
+    Raises
+    ------
+    InputError
+        On any ``OSError``, when ``folder`` is not a folder name, is a file, or is a folder
+        with files usmc did not write.  Nothing is left behind.
+    Interrupted
+        When SIGINT/SIGTERM arrived before the commit (nothing is written).
     """
     folder = Path(folder)
-    parent = folder.parent if str(folder.parent) else Path(".")
+    _check_name(folder, label)
+    parent = folder.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--out {folder}: cannot create the parent folder ({err.strerror})") from None
-    if folder.exists() and not folder.is_dir():
-        raise InputError(f"--out {folder}: exists and is not a folder")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+        raise _oserror(parent, label, err, "create the folder") from None
     try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=parent))
+    except OSError as err:
+        raise _oserror(folder, label, err, "write in its folder") from None
+    try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; the result is an ordinary folder
         for name, content in files.items():
-            mode = "wb" if isinstance(content, bytes) else "w"
-            with open(tmp / name, mode) as fh:
+            if not name or os.sep in name or name in (".", ".."):
+                raise InputError(f"{_where(folder, label)}: {name!r} is not a file name")
+            binary = isinstance(content, bytes)
+            with open(tmp / name, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
                 fh.write(content)
-        if folder.exists():
-            for name in files:
-                os.replace(tmp / name, folder / name)
-            shutil.rmtree(tmp)
-        else:
-            os.replace(tmp, folder)
+                fh.flush()
+                os.fsync(fh.fileno())
+        interrupt.check()
+        with interrupt.deferred():
+            _commit_folder(tmp, folder, files, label)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise _oserror(folder, label, err, "write the folder") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return folder
 
 
-def write_file(path, content: str | bytes) -> Path:
-    """Write one file through a temporary sibling and ``os.replace`` (all or nothing)."""
+def write_file(path, content: str | bytes, label: str | None = None) -> Path:
+    """Write one file through a temporary sibling and ``os.replace`` (all or nothing).
+
+    Parameters
+    ----------
+    path : str or Path
+    content : text or bytes
+    label : str, optional
+        Prefix of error messages (the command line passes its option, e.g. ``--csv``).
+
+    Raises
+    ------
+    InputError
+        On any ``OSError``, when ``path`` is a folder or its folder does not exist.
+    Interrupted
+        When SIGINT/SIGTERM arrived before the commit (nothing is written).
+    """
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
+    _check_name(path, label)
+    parent = path.parent
     if not parent.is_dir():
-        raise InputError(f"{path}: the folder {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+        raise InputError(f"{_where(path, label)}: the folder {parent} does not exist")
+    if path.is_dir():
+        raise InputError(f"{_where(path, label)}: is a folder (expected a file name)")
     try:
-        with os.fdopen(fd, "wb" if isinstance(content, bytes) else "w") as fh:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
+    except OSError as err:
+        raise _oserror(path, label, err, "write in its folder") from None
+    tmp = Path(tmp_name)
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())
+        binary = isinstance(content, bytes)
+        with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
             fh.write(content)
-        os.replace(tmp, path)
+            fh.flush()
+            os.fsync(fh.fileno())
+        interrupt.check()
+        with interrupt.deferred():
+            os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise _oserror(path, label, err, "write the file") from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path

@@ -1,14 +1,59 @@
-"""The typer app and what every command shares: option help, error handling, loading, output."""
+"""The typer app and what every command shares: option help, error handling, loading, output.
+
+Every command runs inside :func:`_user_errors`, which
+
+* installs the SIGINT/SIGTERM handlers of :mod:`usmc.interrupt` (exit 130 / 143, one line);
+* keeps the numerical libraries quiet unless ``-v/--verbose``: Python warnings (numpy's
+  ``RuntimeWarning``) are ignored and lines CasADi prints on stderr from C++ (``nlp_grad_f
+  failed`` at IPOPT's first iterate, CVODES messages) are dropped, while usmc's own lines
+  (``usmc: ...``) pass;
+* turns a user error (:class:`~usmc.errors.UsmcError`) or an ``OSError`` into one line on
+  stderr and exit code 2.
+
+Usage errors of the parser (unknown option, missing argument, a value of the wrong type) are
+one line and exit 2 as well (:class:`_Group`).
+"""
 
 from __future__ import annotations
 
 import contextlib
 import functools
-import json
+import io
+import math
 import sys
-from typing import Optional
+import warnings
+from typing import Iterator, Optional
 
 import typer
+from typer.core import TyperGroup
+
+try:  # typer >= 0.20 vendors click
+    from typer._click import exceptions as _cx
+except ImportError:  # pragma: no cover - older typer on click
+    from click import exceptions as _cx  # type: ignore[no-redef]
+
+
+class _Group(TyperGroup):
+    """The top-level group: usage errors as one line ``usmc: error: ...`` and exit 2."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):  # type: ignore[override]
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except getattr(_cx, "NoArgsIsHelpError", ()) as err:
+            typer.echo(err.ctx.get_help() if err.ctx else "usmc --help", err=True)
+            sys.exit(2)
+        except _cx.ClickException as err:
+            where = err.ctx.command_path if getattr(err, "ctx", None) else "usmc"  # type: ignore[attr-defined]
+            message = " ".join(err.format_message().split())
+            typer.echo(f"usmc: error: {where}: {message} (see {where} --help)", err=True)
+            sys.exit(err.exit_code)
+        except typer.Abort:
+            typer.echo("usmc: aborted", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
 
 app = typer.Typer(
     name="usmc",
@@ -17,7 +62,21 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=_Group,
 )
+
+_OPTIONS = {"verbose": False}
+
+
+@app.callback()
+def _main_options(
+    verbose: bool = typer.Option(
+        False, "-v", "--verbose", help="Show the warnings of the numerical libraries (numpy, CasADi, IPOPT)."
+    ),
+):
+    """Underactuated sliding-mode control: derive, verify, linearise, audit, synthesise, simulate, export and report."""
+    _OPTIONS["verbose"] = verbose
+
 
 MODEL_HELP = "Built-in model name (see `usmc models`) or path to a model TOML file."
 AT_HELP = "Operating point: name=value,... over states (theta, psi_dot) and inputs; others are 0."
@@ -25,35 +84,150 @@ PARAM_HELP = "Parameter overrides: name=value,..."
 JSON_HELP = "Print machine-readable JSON on stdout."
 
 
+class _OursOnly(io.TextIOBase):
+    """A stderr that passes whole lines starting with ``usmc:`` and drops the rest.
+
+    CasADi writes its C++ diagnostics through ``sys.stderr``; usmc's own messages all start
+    with ``usmc:``.  Partial lines are buffered until their newline.
+    """
+
+    def __init__(self, real):
+        self.real = real
+        self.pending = ""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text) -> int:
+        self.pending += text
+        *lines, self.pending = self.pending.split("\n")
+        for line in lines:
+            if line.startswith("usmc:"):
+                self.real.write(line + "\n")
+        return len(text)
+
+    def flush(self) -> None:
+        self.real.flush()
+
+    def isatty(self) -> bool:
+        return self.real.isatty()
+
+
+@contextlib.contextmanager
+def _quiet_libraries() -> Iterator[None]:
+    """Hide library warnings and foreign stderr lines unless ``-v`` (module docstring)."""
+    if _OPTIONS["verbose"]:
+        yield
+        return
+    real = sys.stderr
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sys.stderr = _OursOnly(real)  # type: ignore[assignment]
+        try:
+            yield
+        finally:
+            sys.stderr = real
+
+
+def _fail(message: str, code: int) -> typer.Exit:
+    message = " ".join(str(message).split()) or "error"
+    typer.echo(f"usmc: {message}", err=True)
+    return typer.Exit(code)
+
+
 def _user_errors(fn):
-    """Turn usmc's typed user errors into one line on stderr and exit code 2."""
+    """Run a command: interrupts, quiet libraries, user errors as one line and exit 2 (module docstring)."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from usmc.errors import UsmcError
+        from usmc import interrupt
+        from usmc.errors import Interrupted, UsmcError
 
         try:
-            return fn(*args, **kwargs)
+            with interrupt.handling(), _quiet_libraries():
+                try:
+                    return fn(*args, **kwargs)
+                except RuntimeError:
+                    interrupt.check()  # a solver that swallowed the interrupt reports a failure
+                    raise
+        except Interrupted as err:
+            raise _fail(str(err), err.exit_code) from None
         except UsmcError as err:
-            typer.echo(f"usmc: error: {err}", err=True)
-            raise typer.Exit(2)
+            raise _fail(f"error: {err}", getattr(err, "exit_code", 2)) from None
+        except BrokenPipeError:
+            raise  # stdout closed early (usmc ... | head): typer exits quietly
+        except OSError as err:
+            where = f"{err.filename}: " if err.filename else ""
+            raise _fail(f"error: {where}{err.strerror or err}", 2) from None
 
     return wrapper
 
 
-def _load(model: str, param: Optional[str]):
-    from usmc.models import get_model
+def _number(
+    value: float | None,
+    flag: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+) -> float | None:
+    """Check a number of the command line: finite and in [low, high] (``low_open``: > low).
+
+    Raises
+    ------
+    InputError
+        ``flag: value is ... (expected ...)``.
+    """
+    from usmc.errors import InputError
+
+    if value is None:
+        return None
+    v = float(value)
+    if not math.isfinite(v):
+        raise InputError(f"{flag}: {value} is not a finite number")
+    if low is not None and (v <= low if low_open else v < low):
+        raise InputError(f"{flag}: {v:g} is out of range (expected {'>' if low_open else '>='} {low:g})")
+    if high is not None and v > high:
+        raise InputError(f"{flag}: {v:g} is out of range (expected <= {high:g})")
+    return v
+
+
+def _assignments(text: Optional[str], flag: str) -> dict:
+    """``name=value,...`` of the command line, each value finite (the flag names the error)."""
+    from usmc.errors import InputError
     from usmc.models.expr import parse_assignments
 
-    overrides = parse_assignments(param or "", "--param")
+    values = parse_assignments(text or "", flag)
+    for name, v in values.items():
+        if not math.isfinite(float(v)):
+            raise InputError(f"{flag}: {name} = {v} is not a finite number")
+    return values
+
+
+#: Longest simulated time and most output steps of one run (a run beyond either is refused).
+MAX_T_END = 1e5
+MAX_STEPS = 1e7
+
+
+def _simulation_span(t_end: float, step: float, flag: str) -> None:
+    """Refuse a run of more than :data:`MAX_STEPS` steps of ``step`` seconds over ``t_end``."""
+    from usmc.errors import InputError
+
+    steps = t_end / step
+    if steps > MAX_STEPS:
+        raise InputError(f"{flag}: {steps:.3g} steps of {step:g} s over {t_end:g} s (expected at most {MAX_STEPS:g})")
+
+
+def _load(model: str, param: Optional[str]):
+    from usmc.models import get_model
+
+    overrides = _assignments(param, "--param")
     m = get_model(model)
     return m.with_parameters(overrides) if overrides else m
 
 
 def _at(text: Optional[str]) -> dict:
-    from usmc.models.expr import parse_assignments
-
-    return parse_assignments(text or "", "--at")
+    return _assignments(text, "--at")
 
 
 @contextlib.contextmanager
@@ -69,7 +243,7 @@ def _progress(description: str):
         SpinnerColumn(),
         TextColumn("{task.description}"),
         TimeElapsedColumn(),
-        console=Console(stderr=True),
+        console=Console(file=sys.__stderr__ or sys.stderr),
         transient=True,
     ) as bar:
         bar.add_task(description, total=None)
@@ -77,7 +251,9 @@ def _progress(description: str):
 
 
 def _emit_json(data) -> None:
-    typer.echo(json.dumps(data, indent=2))
+    from usmc.jsonio import dumps  # strict: non-finite numbers as null with a reason
+
+    typer.echo(dumps(data))
 
 
 def _is_coordinate_like(model, expr) -> bool:
