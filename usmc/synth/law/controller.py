@@ -20,17 +20,33 @@ and is what is simulated at a rate and exported to C and Python:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError
 from usmc.synth.law.baselines import pfl_expression
+from usmc.synth.law.state import PATH_HEADING, StateEntry, StateKind, StateLayout
 from usmc.synth.motion.navigation import NavigationSpec, error_rates, navigation_law, posture_error, rate_map
 from usmc.synth.motion.trajectory import reference_function
 
 STATUS_OK, STATUS_SINGULAR, STATUS_NOT_FINITE = 0, 1, 2
-KINDS = ("usmc", "linear", "pfl-collocated", "pfl-noncollocated", "adaptive")
+
+
+class ControllerKind(StrEnum):
+    """The inner law of a controller: USMC, its adaptive form, or a baseline."""
+
+    USMC = "usmc"
+    LINEAR = "linear"
+    PFL_COLLOCATED = "pfl-collocated"
+    PFL_NONCOLLOCATED = "pfl-noncollocated"
+    ADAPTIVE = "adaptive"
+
+
+KINDS = tuple(k.value for k in ControllerKind)
+#: Kinds whose inner law is the USMC law (with its controller state and denominator).
+USMC_KINDS = (ControllerKind.USMC, ControllerKind.ADAPTIVE)
 
 
 @dataclass(frozen=True)
@@ -39,34 +55,135 @@ class Controller:
 
     Attributes
     ----------
-    kind : str
+    kind : ControllerKind
     function : casadi.Function
         ``controller(t, x, qe, z, p) -> (u, z_dot, V, den, q_des, p_des)``; V is 1/2 s^T M s
         (nan for baselines), q_des the desired positions of every coordinate, p_des the
         desired planar position (empty without a path).
-    z_names : list of str
+    state : StateLayout
+        What each entry of z holds (the law's state, then the path heading and open-loop
+        integrated references).
     navigation : NavigationSpec or None
     """
 
-    kind: str
+    kind: ControllerKind
     function: ca.Function = field(repr=False)
-    z_names: list
+    state: StateLayout
     law: object = field(repr=False)
     navigation: NavigationSpec | None = None
     heading: ca.Function | None = field(default=None, repr=False)
     path: ca.Function | None = field(default=None, repr=False)
 
+    @property
+    def z_names(self) -> list[str]:
+        return self.state.names
+
     def initial_state(self, x0, p, free_value=None) -> np.ndarray:
         """z at t = 0: the law's state, then the path heading and open-loop integrated references."""
         z = []
-        if self.kind in ("usmc", "adaptive"):
+        if self.kind in USMC_KINDS:
             z = list(self.law.initial_state(x0, p, free_value))
-        for name in self.z_names[len(z) :]:
-            if name == "nav:phi_d":
-                z.append(float(self.path(0.0)[6]))
-            elif name.startswith("ref:"):
-                z.append(x0[self.law.model.coordinates.index(name[4:])])
+        for e in list(self.state)[len(z) :]:
+            if e.kind is StateKind.PATH_HEADING:
+                z.append(float(self.path(t=0.0)["heading"]))
+            elif e.kind is StateKind.OPEN_LOOP_REFERENCE:
+                z.append(x0[self.law.model.coordinates.index(e.target)])
         return np.array(z, dtype=float)
+
+
+@dataclass
+class _Outer:
+    """What the desired-motion part adds to the controller: references r, state, rates, path."""
+
+    r: ca.SX
+    entries: list = field(default_factory=list)
+    z: list = field(default_factory=list)
+    z_dot: list = field(default_factory=list)
+    p_des: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    heading: ca.Function | None = None
+    path: ca.Function | None = None
+
+
+def _navigation_rates(nav, e_d, e_l, phi_e, v, w, path, body_rates):
+    """d/dt of the navigation law's (v, omega) through its explicit arguments (eq 72 differentiated).
+
+    The posture error E is built from symbols whose rates are the error rates, so the law is
+    differentiated with stand-in symbols and the chain rule applied with the rates of E (from the
+    commanded or the measured body rates) and of the path's (v_d, omega_d).
+    """
+    v_d, w_d = path["v_d"], path["phi_d_dot"]
+    if nav.acceleration == "commanded":
+        rates = error_rates(e_d, e_l, phi_e, v, w, v_d, w_d)
+    else:
+        rates = error_rates(e_d, e_l, phi_e, body_rates[0], body_rates[1], v_d, w_d)
+    Es, ss = ca.SX.sym("E", 3), ca.SX.sym("sig", 2)
+    vs, ws = navigation_law(Es[0], Es[1], Es[2], ss[0], ss[1], nav.k, nav.law)
+    Jd = ca.jacobian(ca.vertcat(vs, ws), ca.vertcat(Es, ss))
+    at_E = ca.substitute(Jd, ca.vertcat(Es, ss), ca.vertcat(e_d, e_l, phi_e, v_d, w_d))
+    dvw = ca.mtimes(at_E, ca.vertcat(*rates, path["v_d_dot"], path["phi_d_ddot"]))
+    return dvw[0], dvw[1]
+
+
+def _path_outer(design, model, nav, use_nav: bool, t, x, qe, at) -> _Outer:
+    """Tracked references from a planar path: the navigational loop (eq 65-72) or open loop (Fig 14)."""
+    n, m, s = model.n, model.m, model.symbols
+    path_fn = nav.path_function()
+    path = path_fn(t=t)
+    h, Vb, Wb, solve = rate_map(model, design.tracked, nav.heading)
+    out = _Outer(r=ca.SX(0, 1), path=path_fn, heading=ca.Function("heading", [s.q, s.p], [h]))
+    phid = ca.SX.sym(PATH_HEADING.name)
+    out.entries.append(PATH_HEADING)
+    out.z.append(phid)
+    out.z_dot.append(path["phi_d_dot"])
+    out.p_des = ca.vertcat(path["X_d"], path["Y_d"])
+    vw = ca.SX.sym("vw", 2)
+    if use_nav:
+        e_d, e_l, phi_e = posture_error(qe[0], qe[1], at(h), path["X_d"], path["Y_d"], phid)
+        v, w = navigation_law(e_d, e_l, phi_e, path["v_d"], path["phi_d_dot"], nav.k, nav.law)
+        if nav.acceleration == "zero":
+            vdot = wdot = None
+        else:
+            vdot, wdot = _navigation_rates(nav, e_d, e_l, phi_e, v, w, path, (at(Vb), at(Wb)))
+        pos = [x[model.coordinates.index(c)] for c in design.tracked]  # navigation owns position (after eq 98)
+    else:
+        v, w = path["v_d"], path["phi_d_dot"]
+        vdot, wdot = path["v_d_dot"], path["phi_d_ddot"]
+        pos = []
+        for c in design.tracked:
+            e = StateEntry(StateKind.OPEN_LOOP_REFERENCE, c)
+            zc = ca.SX.sym(e.name)
+            out.entries.append(e)
+            out.z.append(zc)
+            pos.append(zc)
+    qdT_fun = at(solve(vw[0], vw[1]))
+    vel = ca.substitute(qdT_fun, vw, ca.vertcat(v, w))
+    if vdot is None:
+        acc = ca.SX.zeros(m)
+    else:
+        acc = ca.mtimes(ca.jacobian(qdT_fun, x[:n]), x[n:]) + ca.mtimes(
+            ca.jacobian(qdT_fun, vw), ca.vertcat(vdot, wdot)
+        )
+        acc = ca.substitute(acc, vw, ca.vertcat(v, w))
+    if not use_nav:
+        out.z_dot += [vel[j] for j in range(m)]
+    out.r = ca.vertcat(*pos, vel, acc, ca.SX.zeros(m))
+    return out
+
+
+def _desired_all(design, model, r, r_free):
+    """q_d, q_d_dot, q_d_ddot of every coordinate (free ones at their constant or trajectory values)."""
+    n, m = model.n, model.m
+    qdes = [ca.SX(design.free_value.get(c, 0.0)) for c in model.coordinates]
+    vdes = [ca.SX(0)] * n
+    ades = [ca.SX(0)] * n
+    for j, c in enumerate(design.tracked):
+        i = model.coordinates.index(c)
+        qdes[i], vdes[i], ades[i] = r[j], r[m + j], r[2 * m + j]
+    if r_free.shape[0]:
+        for j, c in enumerate(design.free):
+            i = model.coordinates.index(c)
+            qdes[i], vdes[i] = r_free[j], r_free[(n - m) + j]
+    return qdes, vdes, ades
 
 
 def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, adaptive_law=None) -> Controller:
@@ -74,7 +191,7 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
 
     Parameters
     ----------
-    syn : SynthesisResult
+    syn : Synthesis
     kind : one of :data:`KINDS`
     navigation : bool, optional
         Use the design's navigational loop (default: iff the design has ``[navigation]``);
@@ -84,124 +201,67 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
     """
     if kind not in KINDS:
         raise DesignError(f"unknown controller {kind!r} (choose from {', '.join(KINDS)})")
+    kind = ControllerKind(kind)
     design = syn.design
-    law = adaptive_law if kind == "adaptive" else syn.law
-    if kind == "adaptive" and law is None:
+    law = adaptive_law if kind is ControllerKind.ADAPTIVE else syn.law
+    if kind is ControllerKind.ADAPTIVE and law is None:
         raise DesignError(f"design {design.name!r} has no [adaptive] table")
     model = law.model
     n, m, ne = model.n, model.m, len(model.eliminated)
     s = model.symbols
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 2 * n)
-    qe = ca.SX.sym("qe", ne)
-    p = ca.SX.sym("p", len(model.parameters))
-    nav = NavigationSpec.from_table(design.navigation) if design.navigation else None
+    t, x, qe, p = ca.SX.sym("t"), ca.SX.sym("x", 2 * n), ca.SX.sym("qe", ne), ca.SX.sym("p", len(model.parameters))
+    nav = _navigation_spec(design)
     use_nav = nav is not None and (nav.enabled if navigation is None else navigation)
-    iT = [model.coordinates.index(c) for c in design.tracked]
-    law_nz = law.nz if kind in ("usmc", "adaptive") else 0
-    z_names = list(law.z_names) if law_nz else []
-    extra_z, extra_dot = [], []
-    p_des = ca.SX(0, 1)
-    heading_fn = path_fn = None
-    # Model expressions evaluated at the controller's inputs (x, p) rather than the model symbols.
-    at = lambda ex: ca.substitute(ca.substitute(ex, ca.vertcat(s.q, s.q_dot), x), s.p, p)
+    law_nz = law.nz if kind in USMC_KINDS else 0
+
+    def at(ex):
+        """A model expression evaluated at the controller's inputs (x, p) instead of the model symbols."""
+        return ca.substitute(ca.substitute(ex, ca.vertcat(s.q, s.q_dot), x), s.p, p)
+
     if nav is not None:
-        path_fn = nav.path_function()
-        Xd, Yd, v_d, w_d, vd_dot, wd_dot, _ = path_fn(t)
-        h, Vb, Wb, solve = rate_map(model, design.tracked, nav.heading)
-        heading_fn = ca.Function("heading", [s.q, s.p], [h])
-        phid = ca.SX.sym("nav:phi_d")
-        z_names.append("nav:phi_d")
-        extra_z.append(phid)
-        extra_dot.append(w_d)
-        p_des = ca.vertcat(Xd, Yd)
-        vw = ca.SX.sym("vw", 2)
-        qdT = solve(vw[0], vw[1])
-        if use_nav:
-            e_d, e_l, phi_e = posture_error(qe[0], qe[1], at(h), Xd, Yd, phid)
-            v, w = navigation_law(e_d, e_l, phi_e, v_d, w_d, nav.k, nav.law)
-            if nav.acceleration == "zero":
-                vdot = wdot = None
-            else:
-                if nav.acceleration == "commanded":
-                    rates = error_rates(e_d, e_l, phi_e, v, w, v_d, w_d)
-                else:
-                    rates = error_rates(e_d, e_l, phi_e, at(Vb), at(Wb), v_d, w_d)
-                E = ca.vertcat(e_d, e_l, phi_e)
-                sig = ca.vertcat(v_d, w_d)
-                sig_dot = ca.vertcat(vd_dot, wd_dot)
-                # d/dt of the law through its explicit arguments; E is built from symbols whose
-                # rates are the error rates, so differentiate with stand-in symbols.
-                Es, ss = ca.SX.sym("E", 3), ca.SX.sym("sig", 2)
-                vs, ws = navigation_law(Es[0], Es[1], Es[2], ss[0], ss[1], nav.k, nav.law)
-                law_vw = ca.vertcat(vs, ws)
-                Jd = ca.jacobian(law_vw, ca.vertcat(Es, ss))
-                dvw = ca.mtimes(ca.substitute(Jd, ca.vertcat(Es, ss), ca.vertcat(E, sig)), ca.vertcat(*rates, sig_dot))
-                vdot, wdot = dvw[0], dvw[1]
-            pos = [x[i] for i in iT]  # the navigation owns position: q_T,d = q_T (thesis after eq 98)
-        else:
-            v, w = v_d, w_d
-            vdot, wdot = vd_dot, wd_dot
-            pos = []
-            for c in design.tracked:
-                zc = ca.SX.sym(f"ref:{c}")
-                z_names.append(f"ref:{c}")
-                extra_z.append(zc)
-                pos.append(zc)
-        qdT_fun = at(qdT)
-        vel = ca.substitute(qdT_fun, vw, ca.vertcat(v, w))
-        if vdot is None:
-            acc = ca.SX.zeros(m)
-        else:
-            J_q = ca.jacobian(qdT_fun, x[:n])
-            J_vw = ca.jacobian(qdT_fun, vw)
-            acc = ca.mtimes(J_q, x[n:]) + ca.mtimes(J_vw, ca.vertcat(vdot, wdot))
-            acc = ca.substitute(acc, vw, ca.vertcat(v, w))
-        if not use_nav:
-            extra_dot += [vel[j] for j in range(m)]
-        r = ca.vertcat(*pos, vel, acc, ca.SX.zeros(m))
+        outer = _path_outer(design, model, nav, use_nav, t, x, qe, at)
     else:
-        r = reference_function(design.tracked, design.reference)(t)
-    r_free = ca.SX(0, 1)
+        outer = _Outer(r=reference_function(design.tracked, design.reference)(t))
+    r, r_free = outer.r, ca.SX(0, 1)
     if law.free_reference == "trajectory":
-        rf = reference_function(design.free, design.reference)(t)
-        r_free = rf[: 2 * (n - m)]
+        r_free = reference_function(design.free, design.reference)(t)[: 2 * (n - m)]
         r = ca.vertcat(r, r_free)
     z_law = ca.SX.sym("z", law_nz)
-    z = ca.vertcat(z_law, *extra_z) if extra_z else z_law
-    qdes = [ca.SX(design.free_value.get(c, 0.0)) for c in model.coordinates]
-    vdes = [ca.SX(0)] * n
-    ades = [ca.SX(0)] * n
-    for j, i in enumerate(iT):
-        qdes[i], vdes[i], ades[i] = r[j], r[m + j], r[2 * m + j]
-    if r_free.shape[0]:
-        for j, c in enumerate(design.free):
-            i = model.coordinates.index(c)
-            qdes[i], vdes[i] = r_free[j], r_free[(n - m) + j]
-    qdes, vdes, ades = ca.vertcat(*qdes), ca.vertcat(*vdes), ca.vertcat(*ades)
+    z = ca.vertcat(z_law, *outer.z) if outer.z else z_law
+    qdes, vdes, ades = _desired_all(design, model, r, r_free)
     V = den = ca.SX(np.nan)
-    if kind in ("usmc", "adaptive"):
-        u, _, zdot_law, _, V, den, _ = law.function(x, r, z_law, ca.DM(syn.k), p)
-        for j, name in enumerate(law.z_names):
-            if name.startswith("qd:"):
-                qdes[model.coordinates.index(name[3:])] = z_law[j]
-    elif kind == "linear":
+    if kind in USMC_KINDS:
+        out = law.function(x=x, r=r, z=z_law, k=ca.DM(syn.k), p=p)
+        u, zdot_law, V, den = out["u"], out["z_dot"], out["V"], out["den"]
+        for j in law.state.indices(StateKind.FREE_POSITION):
+            qdes[model.coordinates.index(law.state.entries[j].target)] = z_law[j]
+    elif kind is ControllerKind.LINEAR:
         K = design.linear_K if design.linear_K is not None else syn.K_linearized
-        u = -ca.mtimes(ca.DM(K), x - ca.vertcat(qdes, vdes))
+        u = -ca.mtimes(ca.DM(K), x - ca.vertcat(*qdes, *vdes))
         zdot_law = ca.SX(0, 1)
     else:
-        pfl = pfl_expression(model, "collocated" if kind == "pfl-collocated" else "noncollocated", qdes, vdes, ades, p)
+        pfl_kind = "collocated" if kind is ControllerKind.PFL_COLLOCATED else "noncollocated"
+        pfl = pfl_expression(model, pfl_kind, ca.vertcat(*qdes), ca.vertcat(*vdes), ca.vertcat(*ades), p)
         u = ca.substitute(pfl, ca.vertcat(s.q, s.q_dot), x)
         zdot_law = ca.SX(0, 1)
-    zdot = ca.vertcat(zdot_law, *extra_dot) if extra_dot else zdot_law
+    zdot = ca.vertcat(zdot_law, *outer.z_dot) if outer.z_dot else zdot_law
     fn = ca.Function(
         "controller",
         [t, x, qe, z, p],
-        [u, zdot, V, den, qdes, p_des],
+        [u, zdot, V, den, ca.vertcat(*qdes), outer.p_des],
         ["t", "x", "qe", "z", "p"],
         ["u", "z_dot", "V", "den", "q_des", "p_des"],
     )
-    return Controller(kind, fn, z_names, law, nav if nav is not None else None, heading_fn, path_fn)
+    layout = (law.state if law_nz else StateLayout()) + StateLayout(tuple(outer.entries))
+    return Controller(kind, fn, layout, law, nav, outer.heading, outer.path)
+
+
+def _navigation_spec(design) -> NavigationSpec | None:
+    """The design's navigation spec (a raw table in older designs)."""
+    nav = design.navigation
+    if not nav or isinstance(nav, NavigationSpec):
+        return nav or None
+    return NavigationSpec.from_table(nav)
 
 
 def step_function(
@@ -212,16 +272,19 @@ def step_function(
     adaptive_law=None,
     den_tol: float = 1e-9,
     name: str = "usmc_step",
+    controller: Controller | None = None,
 ) -> ca.Function:
-    """The sampled controller step (see module docstring)."""
-    ctrl = build_controller(syn, kind, navigation, adaptive_law)
+    """The sampled controller step (see module docstring); ``controller`` reuses a built one."""
+    ctrl = controller or build_controller(syn, kind, navigation, adaptive_law)
+    kind = ctrl.kind
     f = ctrl.function
     t, x, qe, z, p = (ca.SX.sym(nm, f.size1_in(i)) for i, nm in enumerate(("t", "x", "qe", "z", "p")))
-    u, zdot, _, den, _, _ = f(t, x, qe, z, p)
+    out = f(t=t, x=x, qe=qe, z=z, p=p)
+    u, zdot, den = out["u"], out["z_dot"], out["den"]
     z_next = z + dt * zdot
     finite_in = _all_finite(ca.vertcat(t, x, qe, z, p))
     finite_out = _all_finite(ca.vertcat(u, z_next))
-    singular = ca.fabs(den) < den_tol if kind in ("usmc", "adaptive") else ca.SX(0)
+    singular = ca.fabs(den) < den_tol if kind in USMC_KINDS else ca.SX(0)
     status = ca.if_else(
         ca.logic_not(finite_in),
         STATUS_NOT_FINITE,

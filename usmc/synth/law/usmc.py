@@ -39,31 +39,13 @@ import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError
+from usmc.synth.gains.vector import pack_gains, unpack_gains
+from usmc.synth.law.adaptive import LYAPUNOV_SIGN, AdaptiveOptions, adaptation_rates, estimate_symbols, regressor
+from usmc.synth.law.state import StateEntry, StateKind, StateLayout
+from usmc.synth.law.underactuation import Level, Underactuation, left_null_space, solve_levels, solve_unknowns
 from usmc.synth.motion.trajectory import ORDER
 
-#: Sign s_a of the adaptation law â_dot = s_a Γ^-1 Y^T s derived from the Lyapunov function (eq 42).
-LYAPUNOV_SIGN = -1.0
-
-
-@dataclass(frozen=True)
-class Underactuation:
-    """How the law was made to respect the input map.
-
-    Attributes
-    ----------
-    N : casadi.SX
-        n x (n - m) basis of the left null space of B (N^T B = 0).
-    rows : list of str
-        The solved equations N^T tau = 0 in words, e.g. ``"1*tau[theta] = 0"``.
-    levels : dict coordinate -> "acceleration" | "velocity"
-    denominator : casadi.SX
-        det of d(N^T tau)/d(unknowns); the solve is singular where it vanishes.
-    """
-
-    N: ca.SX = field(repr=False)
-    rows: list
-    levels: dict
-    denominator: ca.SX = field(repr=False)
+__all__ = ["LYAPUNOV_SIGN", "Law", "Underactuation", "build_law", "left_null_space", "pack_gains", "unpack_gains"]
 
 
 @dataclass(frozen=True)
@@ -73,9 +55,10 @@ class Law:
     ``function(x, r, z, k, p) -> (u, tau, z_dot, s, V, den, w)`` where x = (q, q_dot), r the
     tracked references (4m: q_d, q_d_dot, q_d_ddot, q_d_dddot; then, for ``trajectory`` free
     references, the free coordinates' q_d and q_d_dot: ``nr`` entries), z the controller state
-    (``z_names``), k the gains (Lambda diagonal then Kd row-major, n + n^2), p the controller's
-    parameter vector; u the inputs, tau the generalised forces, s the sliding vector, V = 1/2
-    s^T M s, den the solve's denominator, w the solved free desired values.
+    (``state``), k the gains (:class:`usmc.synth.gains.vector.Gains` packing, n + n^2), p the
+    controller's parameter vector; u the inputs, tau the generalised forces, s the sliding vector,
+    V = 1/2 s^T M s, den the solve's denominator (1 where not monitored), w the solved free
+    desired values.
     """
 
     model: object = field(repr=False)
@@ -83,7 +66,7 @@ class Law:
     free: tuple
     free_reference: str
     free_acceleration: str
-    z_names: list
+    state: StateLayout
     underactuation: Underactuation
     function: ca.Function = field(repr=False)
     adaptive: tuple = ()
@@ -91,89 +74,200 @@ class Law:
     nr: int = 0
 
     @property
+    def z_names(self) -> list[str]:
+        return self.state.names
+
+    @property
     def nz(self) -> int:
-        return len(self.z_names)
+        return len(self.state)
 
     def initial_state(self, x0: np.ndarray, p: np.ndarray, free_value: dict | None = None) -> np.ndarray:
-        """Controller state at start: integrated references at the plant's initial values,
-        adaptive estimates at the controller's belief."""
+        """Controller state at start: integrated references at the plant's initial values (or the
+        design's constant free values), adaptive estimates at the controller's belief."""
         model = self.model
         values = []
-        for name in self.z_names:
-            kind, coord = name.split(":", 1)
-            if kind == "qd":
-                values.append((free_value or {}).get(coord, x0[model.coordinates.index(coord)]))
-            elif kind == "qd_dot":
-                values.append(x0[model.n + model.coordinates.index(coord)])
+        for e in self.state:
+            if e.kind is StateKind.FREE_POSITION:
+                values.append((free_value or {}).get(e.target, x0[model.coordinates.index(e.target)]))
+            elif e.kind is StateKind.FREE_RATE:
+                values.append(x0[model.n + model.coordinates.index(e.target)])
             else:
-                values.append(p[model.parameters.index(coord)])
+                values.append(p[model.parameters.index(e.target)])
         return np.array(values, dtype=float)
 
 
-def pack_gains(Lambda, Kd) -> np.ndarray:
-    """k = (diag Lambda, Kd row-major)."""
-    Lambda = np.asarray(Lambda, float).ravel()
-    Kd = np.asarray(Kd, float)
-    return np.r_[Lambda, Kd.ravel()]
+@dataclass(frozen=True)
+class _Frame:
+    """The symbols of one law build: state, references, gains, free unknowns."""
+
+    model: object
+    tracked: tuple
+    free: tuple
+    r: ca.SX
+    k: ca.SX
+    Fp: ca.SX
+    Fv: ca.SX
+    Fa: ca.SX
+
+    @property
+    def n(self) -> int:
+        return self.model.n
+
+    @property
+    def m(self) -> int:
+        return self.model.m
+
+    def desired(self, pos_free, vel_free, acc_free):
+        """q_d, q_d_dot, q_d_ddot of every coordinate: tracked from r, free from the arguments."""
+        n, m, r, coords = self.n, self.m, self.r, self.model.coordinates
+        qdes, vdes, ades = [ca.SX(0)] * n, [ca.SX(0)] * n, [ca.SX(0)] * n
+        for j, c in enumerate(self.tracked):
+            i = coords.index(c)
+            qdes[i], vdes[i], ades[i] = r[j], r[m + j], r[2 * m + j]
+        for j, c in enumerate(self.free):
+            i = coords.index(c)
+            qdes[i], vdes[i], ades[i] = pos_free[j], vel_free[j], acc_free[j]
+        return ca.vertcat(*qdes), ca.vertcat(*vdes), ca.vertcat(*ades)
+
+    def terms(self, plant, qdes, vdes, ades):
+        """q_r_dot, q_r_ddot, s and tau of eq 8, 9, 37 (+ Cd q_dot compensating known damping)."""
+        s = self.model.symbols
+        lam, Kd = unpack_gains(self.k, self.n)
+        M, C, G, Cd = plant["M"], plant["C"], plant["G"], plant["Cd"]
+        qr_dot = vdes - lam * (s.q - qdes)
+        qr_ddot = ades - lam * (s.q_dot - vdes)
+        sv = s.q_dot - qr_dot
+        tau = ca.mtimes(M, qr_ddot) + ca.mtimes(C, qr_dot) + G + ca.mtimes(Cd, s.q_dot) - ca.mtimes(Kd, sv)
+        return qr_dot, qr_ddot, sv, tau
 
 
-def unpack_gains(k, n):
-    """Inverse of :func:`pack_gains` (works on numpy arrays and CasADi symbols)."""
-    if isinstance(k, (ca.SX, ca.MX)):
-        return k[:n], ca.reshape(k[n:], n, n).T
-    k = np.asarray(k, float).ravel()
-    return k[:n], k[n:].reshape(n, n)
+def _plant_terms(model, pa: ca.SX | None) -> dict:
+    """M, C, G, Cd, B of the model, with the estimates in place of the estimated parameters."""
+    d = model.dynamics
+    terms = {"M": d.M, "C": d.C, "G": d.G, "Cd": d.Cd, "B": d.B}
+    if pa is None:
+        return terms
+    return {key: ca.substitute(v, model.symbols.p, pa) for key, v in terms.items()}
 
 
-def left_null_space(B: ca.SX, model, p0: np.ndarray) -> tuple[ca.SX, list]:
-    """N (n x (n-m)) with N^T B = 0, from the best-conditioned m x m block of B.
+def _levels(frame: _Frame, N: ca.SX, rows: list, p0) -> dict:
+    """Which free coordinates enter N^T tau = 0 at acceleration and which at velocity level.
 
-    Rows a with B_a invertible (chosen at q = 0, default parameters): N^T = [-B_u B_a^-1, I]
-    arranged in the original row order, so each row of N^T is "unactuated row + combination
-    of actuated rows" (cart-pole: row 2; Segbot: rows 1 + 2 + N row 3, scaled).
+    Probed with a diagonal Kd: a free coordinate reached only through off-diagonal gains (a
+    decoupled system) would make the solve a property of the tuning, not of the plant.
     """
-    n, m = B.shape
-    fB = ca.Function("B", [model.symbols.q, model.symbols.p], [B])
-    B0 = np.array(fB(np.zeros(n), p0), dtype=float)
-    from itertools import combinations
-
-    best, best_cond = None, np.inf
-    for rows in combinations(range(n), m):
-        sub = B0[list(rows)]
-        if abs(np.linalg.det(sub)) > 1e-12:
-            c = np.linalg.cond(sub)
-            if c < best_cond:
-                best, best_cond = rows, c
-    if best is None:
-        raise DesignError(f"model {model.name!r}: the input map B does not have full column rank at q = 0")
-    a = list(best)
-    u_rows = [i for i in range(n) if i not in a]
-    Ba = B[a, :]
-    Bu = B[u_rows, :]
-    X = -ca.mtimes(Bu, ca.inv(Ba)) if m else ca.SX(len(u_rows), 0)
-    NT = ca.SX(n - m, n)
-    for j, i in enumerate(u_rows):
-        NT[j, i] = 1
-        for col, ia in enumerate(a):
-            NT[j, ia] = X[j, col]
-    words = []
-    fN = ca.Function("NT", [model.symbols.q, model.symbols.p], [NT])
-    N0 = np.array(fN(np.zeros(n), p0), dtype=float)
-    for j in range(n - m):
-        terms = [f"{N0[j, i]:.6g}*tau[{model.coordinates[i]}]" for i in range(n) if abs(N0[j, i]) > 1e-14]
-        words.append(" + ".join(terms) + " = 0")
-    return NT.T, words
+    model, n = frame.model, frame.n
+    s = model.symbols
+    qdes, vdes, ades = frame.desired(frame.Fp, frame.Fv, frame.Fa)
+    _, _, _, tau = frame.terms(_plant_terms(model, None), qdes, vdes, ades)
+    nt = ca.mtimes(N.T, tau)
+    off = [n + i * n + j for i in range(n) for j in range(n) if i != j]
+    if off:
+        nt = ca.substitute(nt, ca.vertcat(*[frame.k[i] for i in off]), ca.SX.zeros(len(off)))
+    probe = [s.q, s.q_dot, frame.r, frame.k, frame.Fp, frame.Fv, frame.Fa, s.p]
+    unknowns = {"Fa": frame.Fa, "Fv": frame.Fv}
+    return solve_levels(nt, frame.free, unknowns, probe, 7, p0, rows)
 
 
-def _nonzero_at_samples(expr: ca.SX, inputs: list, sizes: list, p_index: int, p0, count=12, seed=3) -> bool:
-    f = ca.Function("nz", inputs, [expr])
-    rng = np.random.default_rng(seed)
-    for _ in range(count):
-        args = [rng.uniform(-1.2, 1.2, s) for s in sizes]
-        args[p_index] = p0
-        if np.max(np.abs(np.array(f(*args)))) > 1e-12:
-            return True
-    return False
+@dataclass
+class _FreeDesired:
+    """Desired values of the free coordinates, the controller state they need and the unknowns w."""
+
+    layout: list = field(default_factory=list)
+    z_parts: list = field(default_factory=list)
+    pos: list = field(default_factory=list)
+    vel: list = field(default_factory=list)
+    acc: list = field(default_factory=list)
+    w: list = field(default_factory=list)
+
+
+def _free_desired(frame: _Frame, levels: dict, free_reference: str, free_value: dict) -> _FreeDesired:
+    """Constant, integrated (controller state) or trajectory references of the free coordinates."""
+    n, m, r = frame.n, frame.m, frame.r
+    out = _FreeDesired()
+    integrated = free_reference == "integrated"
+    for j, c in enumerate(frame.free):
+        const = ca.SX(free_value.get(c, 0.0))
+        if free_reference == "trajectory":
+            if levels[c] != Level.ACCELERATION:
+                raise DesignError(f"free_reference = 'trajectory' needs {c!r} at acceleration level")
+            out.pos.append(r[ORDER * m + j])
+            out.vel.append(r[ORDER * m + (n - m) + j])
+            out.acc.append(frame.Fa[j])
+            out.w.append(frame.Fa[j])
+            continue
+        if integrated:
+            e_pos = StateEntry(StateKind.FREE_POSITION, c)
+            zp = ca.SX.sym(e_pos.name)
+            out.layout.append(e_pos)
+            out.z_parts.append(zp)
+            out.pos.append(zp)
+        else:
+            out.pos.append(const)
+        if levels[c] == Level.ACCELERATION:
+            if integrated:
+                e_vel = StateEntry(StateKind.FREE_RATE, c)
+                zv = ca.SX.sym(e_vel.name)
+                out.layout.append(e_vel)
+                out.z_parts.append(zv)
+                out.vel.append(zv)
+            else:
+                out.vel.append(ca.SX(0))
+            out.w.append(frame.Fa[j])
+        else:
+            out.vel.append(frame.Fv[j])
+            out.w.append(frame.Fv[j])
+        out.acc.append(frame.Fa[j])  # velocity level: 0 or exact, substituted later
+    return out
+
+
+@dataclass(frozen=True)
+class _Solved:
+    """The law's generalised force and sliding vector with the free unknowns w solved."""
+
+    tau: ca.SX
+    w: ca.SX
+    w_sol: ca.SX
+
+
+def _exact_free_acceleration(frame: _Frame, plant: dict, solved: _Solved, y: ca.SX, z: ca.SX, layout) -> ca.SX:
+    """Desired accelerations y of velocity-level free coordinates as d/dt of their solution.
+
+    d/dt w_sol = dw/dx x_dot + dw/dr r_dot + dw/dz z_dot with x_dot from the model's dynamics
+    under the control being computed, which itself depends on y: the equation is affine in
+    y and solved exactly.
+    """
+    s, m, r = frame.model.symbols, frame.m, frame.r
+    M, C, G, Cd, B = (plant[k] for k in ("M", "C", "G", "Cd", "B"))
+    q, qd = s.q, s.q_dot
+    tau_y = ca.substitute(solved.tau, solved.w, solved.w_sol)
+    u_y = ca.solve(ca.mtimes(B.T, B), ca.mtimes(B.T, tau_y))
+    qdd = ca.solve(M, ca.mtimes(B, u_y) - ca.mtimes(C, qd) - G - ca.mtimes(Cd, qd))
+    if ca.depends_on(solved.w_sol, r[3 * m :]):
+        raise DesignError("exact free acceleration needs the fourth derivative of the reference")
+    r_dot = ca.vertcat(r[m:], ca.SX.zeros(m))
+    positions = StateLayout(tuple(layout)).indices(StateKind.FREE_POSITION)
+    zd = ca.vertcat(*[solved.w_sol[j] for j in range(len(positions))]) if positions else ca.SX(0, 1)
+    x = ca.vertcat(q, qd)
+    w_sol = solved.w_sol
+    E = ca.mtimes(ca.jacobian(w_sol, x), ca.vertcat(qd, qdd)) + ca.mtimes(ca.jacobian(w_sol, r), r_dot)
+    if z.shape[0]:
+        E = E + ca.mtimes(ca.jacobian(w_sol, z[: zd.shape[0]]), zd)
+    Jy = ca.jacobian(E - y, y)
+    return -ca.solve(Jy, ca.substitute(E - y, y, ca.SX.zeros(y.shape[0])))
+
+
+def _reference_rates(frame: _Frame, levels: dict, free_reference: str, desired: _FreeDesired, w_final) -> list:
+    """z_dot of the integrated free references: (q_F_d_dot, solved acceleration) or the solved rate."""
+    if free_reference != "integrated":
+        return []
+    zdot = []
+    for j, c in enumerate(frame.free):
+        if levels[c] == Level.ACCELERATION:
+            zdot += [desired.vel[j], w_final[j]]
+        else:
+            zdot.append(w_final[j])
+    return zdot
 
 
 def build_law(
@@ -196,7 +290,7 @@ def build_law(
     ----------
     model : Model
     tracked, free : sequences of coordinate names (m and n - m)
-    free_reference : "constant" | "integrated"
+    free_reference : "constant" | "integrated" | "trajectory"
     free_value : dict, optional
         Constant references of free coordinates (default 0).
     free_acceleration : "zero" | "exact"
@@ -214,229 +308,69 @@ def build_law(
         parameter when the law is not linear in an adaptive parameter.
     """
     s = model.symbols
-    d = model.dynamics
     n, m = model.n, model.m
     p0 = model.p_vector() if p0 is None else np.asarray(p0, float)
-    free_value = dict(free_value or {})
-    q, qd, p = s.q, s.q_dot, s.p
-    iT = [model.coordinates.index(c) for c in tracked]
-    iF = [model.coordinates.index(c) for c in free]
-    if free_reference == "trajectory":
-        r = ca.SX.sym("r", ORDER * m + 2 * (n - m))
-    else:
-        r = ca.SX.sym("r", ORDER * m)
-    k = ca.SX.sym("k", n + n * n)
-    lam, Kd = unpack_gains(k, n)
-    Fp, Fv, Fa = ca.SX.sym("Fp", n - m), ca.SX.sym("Fv", n - m), ca.SX.sym("Fa", n - m)
-
-    def desired(pos_free, vel_free, acc_free):
-        qdes, vdes, ades = [ca.SX(0)] * n, [ca.SX(0)] * n, [ca.SX(0)] * n
-        for j, i in enumerate(iT):
-            qdes[i], vdes[i], ades[i] = r[j], r[m + j], r[2 * m + j]
-        for j, i in enumerate(iF):
-            qdes[i], vdes[i], ades[i] = pos_free[j], vel_free[j], acc_free[j]
-        return ca.vertcat(*qdes), ca.vertcat(*vdes), ca.vertcat(*ades)
-
-    def law_terms(M, C, G, Cd, qdes, vdes, ades):
-        qr_dot = vdes - lam * (q - qdes)
-        qr_ddot = ades - lam * (qd - vdes)
-        sv = qd - qr_dot
-        tau = ca.mtimes(M, qr_ddot) + ca.mtimes(C, qr_dot) + G + ca.mtimes(Cd, qd) - ca.mtimes(Kd, sv)
-        return qr_dot, qr_ddot, sv, tau
-
-    N, rows = left_null_space(d.B, model, p0)
-    # --- structure: which free coordinates appear at acceleration / velocity level
-    qdes, vdes, ades = desired(Fp, Fv, Fa)
-    _, _, _, tau_sym = law_terms(d.M, d.C, d.G, d.Cd, qdes, vdes, ades)
-    # Probe with a diagonal Kd: a free coordinate reached only through off-diagonal gains
-    # (a decoupled system) would make the solve a property of the tuning, not of the plant.
-    off = [n + i * n + j for i in range(n) for j in range(n) if i != j]
-    nt = (
-        ca.substitute(ca.mtimes(N.T, tau_sym), ca.vertcat(*[k[i] for i in off]), ca.SX.zeros(len(off)))
-        if off
-        else ca.mtimes(N.T, tau_sym)
-    )
-    probe_in = [q, qd, r, k, Fp, Fv, Fa, p]
-    sizes = [n, n, r.shape[0], n + n * n, n - m, n - m, n - m, p.shape[0]]
-    levels = {}
-    for j, c in enumerate(free):
-        if _nonzero_at_samples(ca.jacobian(nt, Fa[j]), probe_in, sizes, 7, p0):
-            levels[c] = "acceleration"
-        elif _nonzero_at_samples(ca.jacobian(nt, Fv[j]), probe_in, sizes, 7, p0):
-            levels[c] = "velocity"
-        else:
-            raise DesignError(
-                f"free coordinate {c!r} cannot satisfy N^T tau = 0: neither its desired acceleration nor its "
-                f"desired rate appears in the unactuated rows ({'; '.join(rows)}); choose another free coordinate"
-            )
-    if (
-        free_acceleration == "exact"
-        and any(v == "acceleration" for v in levels.values())
-        and any(v == "velocity" for v in levels.values())
-    ):
+    free_reference, free_acceleration = str(free_reference), str(free_acceleration)
+    nr = ORDER * m + (2 * (n - m) if free_reference == "trajectory" else 0)
+    frame = _Frame(
+        model, tuple(tracked), tuple(free), ca.SX.sym("r", nr), ca.SX.sym("k", n + n * n),
+        ca.SX.sym("Fp", n - m), ca.SX.sym("Fv", n - m), ca.SX.sym("Fa", n - m),
+    )  # fmt: skip
+    N, rows = left_null_space(model, p0)
+    levels = _levels(frame, N, rows, p0)
+    kinds = set(levels.values())
+    if free_acceleration == "exact" and kinds == {Level.ACCELERATION, Level.VELOCITY}:
         raise DesignError("free_acceleration = 'exact' needs every free coordinate at velocity level")
 
-    # --- controller state and the unknowns w
-    z_names, z_parts = [], []
-    pos, vel, acc, w = [], [], [], []
-    for j, c in enumerate(free):
-        const = ca.SX(free_value.get(c, 0.0))
-        integrated = free_reference == "integrated"
-        if free_reference == "trajectory":
-            if levels[c] != "acceleration":
-                raise DesignError(f"free_reference = 'trajectory' needs {c!r} at acceleration level")
-            pos.append(r[ORDER * m + j])
-            vel.append(r[ORDER * m + (n - m) + j])
-            acc.append(Fa[j])
-            w.append(Fa[j])
-            continue
-        if levels[c] == "acceleration":
-            if integrated:
-                zp, zv = ca.SX.sym(f"qd:{c}"), ca.SX.sym(f"qd_dot:{c}")
-                z_names += [f"qd:{c}", f"qd_dot:{c}"]
-                z_parts += [zp, zv]
-                pos.append(zp)
-                vel.append(zv)
-            else:
-                pos.append(const)
-                vel.append(ca.SX(0))
-            acc.append(Fa[j])
-            w.append(Fa[j])
-        else:
-            if integrated:
-                zp = ca.SX.sym(f"qd:{c}")
-                z_names.append(f"qd:{c}")
-                z_parts.append(zp)
-                pos.append(zp)
-            else:
-                pos.append(const)
-            vel.append(Fv[j])
-            acc.append(Fa[j])  # 0 or exact, substituted below
-            w.append(Fv[j])
-    a_syms = []
-    pa = p
-    if adaptive:
-        a_syms = [ca.SX.sym(f"a:{name}") for name in adaptive]
-        z_names += [f"a:{name}" for name in adaptive]
-        z_parts += a_syms
-        idx = [model.parameters.index(name) for name in adaptive]
-        pa = ca.SX(p)
-        for i, sym in zip(idx, a_syms):
-            pa[i] = sym
-    z = ca.vertcat(*z_parts) if z_parts else ca.SX(0, 1)
-    w = ca.vertcat(*w)
-    sub_p = lambda ex: ca.substitute(ex, p, pa) if adaptive else ex
-    M, C, G, Cd, B = (sub_p(e) for e in (d.M, d.C, d.G, d.Cd, d.B))
-    Ns = sub_p(N)
-    qdes, vdes, ades = desired(ca.vertcat(*pos), ca.vertcat(*vel), ca.vertcat(*acc))
-    qr_dot, qr_ddot, sv, tau = law_terms(M, C, G, Cd, qdes, vdes, ades)
-    vel_level_acc = ca.vertcat(*[Fa[j] for j, c in enumerate(free) if levels[c] == "velocity"])
+    desired = _free_desired(frame, levels, free_reference, dict(free_value or {}))
+    options = AdaptiveOptions(tuple(adaptive), tuple(gamma), lower, upper, adaptive_sign)
+    a_syms, pa = estimate_symbols(model, options)
+    layout = list(desired.layout) + [StateEntry(StateKind.ESTIMATE, name) for name in options.parameters]
+    z = ca.vertcat(*desired.z_parts, *a_syms) if layout else ca.SX(0, 1)
+    w = ca.vertcat(*desired.w)
+    plant = _plant_terms(model, pa if adaptive else None)
+    Ns = ca.substitute(N, s.p, pa) if adaptive else N
+    qdes, vdes, ades = frame.desired(ca.vertcat(*desired.pos), ca.vertcat(*desired.vel), ca.vertcat(*desired.acc))
+    qr_dot, qr_ddot, sv, tau = frame.terms(plant, qdes, vdes, ades)
+    vel_level_acc = ca.vertcat(*[frame.Fa[j] for j, c in enumerate(free) if levels[c] == Level.VELOCITY])
     nt = ca.mtimes(Ns.T, tau)
     if vel_level_acc.shape[0]:
         # Velocity-level coordinates' accelerations do not enter N^T tau (that is what the level means).
         nt = ca.substitute(nt, vel_level_acc, ca.SX.zeros(vel_level_acc.shape[0]))
-    Jw = ca.jacobian(nt, w)
-    if ca.depends_on(Jw, w):
-        raise DesignError("N^T tau is not affine in the free coordinates' desired values")
-    w_sol = -ca.solve(Jw, ca.substitute(nt, w, ca.SX.zeros(w.shape[0])))
-    den = ca.det(Jw) if Jw.shape[0] <= 3 else ca.SX(1)
+    w_sol, den = solve_unknowns(nt, w)
     subs_w = lambda ex: ca.substitute(ex, w, w_sol)
 
-    # --- desired accelerations of velocity-level free coordinates
     if vel_level_acc.shape[0]:
         if free_acceleration == "zero":
             acc_sol = ca.SX.zeros(vel_level_acc.shape[0])
         else:
-            acc_sol = _exact_free_acceleration(
-                model, B, M, C, G, Cd, tau, w, w_sol, vel_level_acc, q, qd, r, z, z_names, m
-            )
+            acc_sol = _exact_free_acceleration(frame, plant, _Solved(tau, w, w_sol), vel_level_acc, z, layout)
         fix_acc = lambda ex: ca.substitute(ex, vel_level_acc, acc_sol)
     else:
         fix_acc = lambda ex: ex
-    tau = fix_acc(subs_w(tau))
-    sv = fix_acc(subs_w(sv))
+    tau, sv = fix_acc(subs_w(tau)), fix_acc(subs_w(sv))
     qr_dot_f, qr_ddot_f = fix_acc(subs_w(qr_dot)), fix_acc(subs_w(qr_ddot))
     w_final = fix_acc(w_sol)
+    B, M = plant["B"], plant["M"]
     u = ca.solve(ca.mtimes(B.T, B), ca.mtimes(B.T, tau))
     V = 0.5 * ca.mtimes([sv.T, M, sv])
 
-    # --- controller state derivative
-    zdot = []
-    wj = 0
-    for j, c in enumerate(free):
-        if levels[c] == "acceleration":
-            if free_reference == "integrated":
-                zdot += [vel[j], w_final[wj]]
-        elif free_reference == "integrated":
-            zdot.append(w_final[wj])
-        wj += 1
-    regressor = None
+    zdot = _reference_rates(frame, levels, free_reference, desired, w_final)
+    Y_fn = None
     if adaptive:
-        qrd_s, qrdd_s = ca.SX.sym("qr_dot", n), ca.SX.sym("qr_ddot", n)
-        h = ca.mtimes(d.M, qrdd_s) + ca.mtimes(d.C, qrd_s) + d.G
-        pa_syms = ca.vertcat(*[p[model.parameters.index(name)] for name in adaptive])
-        Y = ca.jacobian(h, pa_syms)
-        for j, name in enumerate(adaptive):
-            if ca.depends_on(Y, pa_syms[j]):
-                raise DesignError(f"adaptive parameter {name!r}: M q_r_ddot + C q_r_dot + G is not linear in it")
-        regressor = ca.Function("Y", [q, qd, qrd_s, qrdd_s, p], [Y], ["q", "q_dot", "qr_dot", "qr_ddot", "p"], ["Y"])
-        Yv = sub_p(ca.substitute(Y, ca.vertcat(qrd_s, qrdd_s), ca.vertcat(qr_dot_f, qr_ddot_f)))
-        gam = np.asarray(gamma, float)
-        adot = adaptive_sign * ca.mtimes(Yv.T, sv) / gam
-        for j in range(len(adaptive)):
-            rate = adot[j]
-            if lower is not None:
-                rate = ca.if_else(ca.logic_and(a_syms[j] <= lower[j], rate < 0), 0, rate)
-            if upper is not None:
-                rate = ca.if_else(ca.logic_and(a_syms[j] >= upper[j], rate > 0), 0, rate)
-            zdot.append(rate)
+        Y_fn, Y, qrd_s, qrdd_s = regressor(model, options)
+        Yv = ca.substitute(ca.substitute(Y, ca.vertcat(qrd_s, qrdd_s), ca.vertcat(qr_dot_f, qr_ddot_f)), s.p, pa)
+        zdot += adaptation_rates(Yv, sv, a_syms, options)
     zdot = ca.vertcat(*zdot) if zdot else ca.SX(0, 1)
-    x = ca.vertcat(q, qd)
     fn = ca.Function(
         "usmc",
-        [x, r, z, k, p],
-        [u, tau, zdot, sv, V, den, w_final],
+        [ca.vertcat(s.q, s.q_dot), frame.r, z, frame.k, s.p],
+        [u, tau, zdot, sv, V, den if den is not None else ca.SX(1), w_final],
         ["x", "r", "z", "k", "p"],
         ["u", "tau", "z_dot", "s", "V", "den", "w"],
     )
     und = Underactuation(N=N, rows=rows, levels=levels, denominator=den)
     return Law(
-        model,
-        tuple(tracked),
-        tuple(free),
-        free_reference,
-        free_acceleration,
-        z_names,
-        und,
-        fn,
-        tuple(adaptive),
-        regressor,
-        r.shape[0],
-    )
-
-
-def _exact_free_acceleration(model, B, M, C, G, Cd, tau, w, w_sol, y, q, qd, r, z, z_names, m):
-    """Desired accelerations y of velocity-level free coordinates as d/dt of their solution.
-
-    d/dt w_sol = dw/dx x_dot + dw/dr r_dot + dw/dz z_dot with x_dot from the model's dynamics
-    under the control being computed, which itself depends on y: the equation is affine in
-    y and solved exactly.
-    """
-    tau_y = ca.substitute(tau, w, w_sol)
-    u_y = ca.solve(ca.mtimes(B.T, B), ca.mtimes(B.T, tau_y))
-    qdd = ca.solve(M, ca.mtimes(B, u_y) - ca.mtimes(C, qd) - G - ca.mtimes(Cd, qd))
-    if ca.depends_on(w_sol, r[3 * m :]):
-        raise DesignError("exact free acceleration needs the fourth derivative of the reference")
-    r_dot = ca.vertcat(r[m:], ca.SX.zeros(m))
-    z_dot = []
-    for name in z_names:
-        if name.startswith("qd:"):
-            z_dot.append(w_sol[len(z_dot)])
-    zd = ca.vertcat(*z_dot) if z_dot else ca.SX(0, 1)
-    x = ca.vertcat(q, qd)
-    E = ca.mtimes(ca.jacobian(w_sol, x), ca.vertcat(qd, qdd)) + ca.mtimes(ca.jacobian(w_sol, r), r_dot)
-    if z.shape[0]:
-        zq = z[: zd.shape[0]]
-        E = E + ca.mtimes(ca.jacobian(w_sol, zq), zd)
-    Jy = ca.jacobian(E - y, y)
-    return -ca.solve(Jy, ca.substitute(E - y, y, ca.SX.zeros(y.shape[0])))
+        model, tuple(tracked), tuple(free), free_reference, free_acceleration, StateLayout(tuple(layout)), und, fn,
+        tuple(adaptive), Y_fn, nr,
+    )  # fmt: skip
