@@ -14,6 +14,20 @@ Appendix B/C).  Here (docs/design-file.md):
    lower triangular, S strictly lower (Kd need not be symmetric).  Several seeded starts; the
    best is returned, and ``exact`` says whether the residual is within tolerance.  A best fit
    is never reported as a match.
+
+Sampled designs (``[match] rate``, :mod:`usmc.synth.gains.lqr`): the target is the discrete LQR
+of the ZOH model at the rate (through the motors' duty map when the design has them), and the
+fit must keep the loop that runs at that rate stable, rho(Phi_cl) <= rho_max.  The spectral
+radius is not a smooth function of the gains, so it enters the second solve through a smooth
+sufficient condition, a discrete Lyapunov inequality with P a decision variable too::
+
+    rho_max^2 P - Phi_cl(k)^T P Phi_cl(k) = L_s L_s^T,   P = L_P L_P^T + I,
+
+(if Phi_cl w = z w then (rho_max^2 - |z|^2) w* P w = |L_s^T w|^2 >= 0, so |z| <= rho_max).  The
+first solve is the plain fit; only when its rho exceeds rho_max is the problem solved again
+with this constraint, from the plain fit's gains and the P of the target's loop.  The result
+states the spectral radius reached, whether the constraint was active, and whether rho <=
+rho_max holds (:class:`SampledFit`).
 """
 
 from __future__ import annotations
@@ -23,8 +37,20 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from usmc import interrupt
+from usmc.synth.gains.lqr import (
+    MotorLoop,
+    bryson_weights,
+    discrete_lqr_target,
+    lqr_target,
+    motor_loop,
+    sampled_loop_matrix,
+    zoh,
+)
 from usmc.synth.law.usmc import pack_gains
 from usmc.synth.motion.trajectory import ORDER
+
+__all__ = ["MatchOptions", "MatchResult", "SampledFit", "SampledMatch", "lqr_target", "match_design", "match_gains"]
 
 
 @dataclass(frozen=True)
@@ -80,17 +106,86 @@ class MatchResult:
     K_target: np.ndarray
     K_linearized: np.ndarray
     stats: dict
+    sampled: SampledFit | None = None
 
 
-def lqr_target(A, B, Q=None, R=None, bryson=None):
-    """K of python-control's continuous LQR (u = -K x); Bryson's rule if ``bryson`` is given."""
-    import control
+@dataclass(frozen=True)
+class SampledMatch:
+    """The sampled loop a match must keep stable (module docstring).
 
-    if bryson is not None:
-        Q = np.diag(1.0 / np.asarray(bryson["x_max"], float) ** 2)
-        R = np.diag(1.0 / np.asarray(bryson["u_max"], float) ** 2)
-    K, _, _ = control.lqr(A, B, Q, R)
-    return np.asarray(K, float)
+    Attributes
+    ----------
+    A, B : arrays
+        The plant's linearisation (torque input).
+    rate : float
+        Sample rate [Hz].
+    delay : int
+        0, or 1 for a one-sample computation delay.
+    motor : MotorLoop or None
+        The duty-cycle motors, when the design has them.
+    rho_max : float
+        Bound of the spectral radius of the sampled loop.
+    target_rho : float or None
+        Spectral radius of the target's own (optimal) sampled loop.
+    K_u : array or None
+        Feedback of the previous input dropped from the delayed target.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    rate: float
+    delay: int = 0
+    motor: MotorLoop | None = None
+    rho_max: float = 0.99
+    target_rho: float | None = None
+    K_u: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class SampledFit:
+    """How the matched gains behave at the rate.
+
+    Attributes
+    ----------
+    rate : float [Hz]
+    delay : int
+    spectral_radius : float
+        rho of the sampled loop that runs (inner-loop states, motors and delay included).
+    rho_max : float
+    stable : bool
+        spectral_radius <= rho_max.
+    constraint_active : bool
+        The plain fit broke rho <= rho_max and the Lyapunov-constrained fit was solved.
+    target_spectral_radius : float or None
+    states : tuple of str
+        The states of the loop whose spectral radius is reported.
+    dropped_K_u : list or None
+        The dropped previous-input feedback of a delayed target.
+    """
+
+    rate: float
+    delay: int
+    spectral_radius: float
+    rho_max: float
+    stable: bool
+    constraint_active: bool
+    target_spectral_radius: float | None
+    states: tuple
+    dropped_K_u: list | None = None
+
+    def to_dict(self) -> dict:
+        """JSON-ready data (finite floats only)."""
+        return {
+            "rate": self.rate,
+            "delay": self.delay,
+            "spectral_radius": self.spectral_radius,
+            "rho_max": self.rho_max,
+            "stable": self.stable,
+            "constraint_active": self.constraint_active,
+            "target_spectral_radius": self.target_spectral_radius,
+            "states": list(self.states),
+            "dropped_K_u": self.dropped_K_u,
+        }
 
 
 def linearized_gain_function(law, x0, z0, p, columns) -> ca.Function:
@@ -160,10 +255,38 @@ def _gains_to_decision(Lambda, Kd, n, eps):
     return np.array(v)
 
 
+def _starts(Lambda0, Kd0, n, opts):
+    rng = np.random.default_rng(opts.seed)
+    starts = []
+    if Lambda0 is not None and Kd0 is not None:
+        starts.append(_gains_to_decision(np.asarray(Lambda0, float), np.asarray(Kd0, float), n, opts.eps))
+    starts.append(_gains_to_decision(np.ones(n), np.eye(n), n, opts.eps))
+    while len(starts) < max(opts.starts, 1):
+        starts.append(
+            _gains_to_decision(
+                rng.uniform(0.5, 5, n), np.diag(rng.uniform(0.5, 20, n)) + rng.normal(0, 1, (n, n)), n, opts.eps
+            )
+        )
+    return starts
+
+
 def match_gains(
-    law, x0, z0, p, K_target, columns, Lambda0=None, Kd0=None, options: MatchOptions | None = None
+    law,
+    x0,
+    z0,
+    p,
+    K_target,
+    columns,
+    Lambda0=None,
+    Kd0=None,
+    options: MatchOptions | None = None,
+    sampled: SampledMatch | None = None,
 ) -> MatchResult:
-    """Solve K_lin(Kd, Lambda) = K_target on ``columns`` by IPOPT (see module docstring)."""
+    """Solve K_lin(Kd, Lambda) = K_target on ``columns`` by IPOPT (see module docstring).
+
+    With ``sampled``, the fit is then checked at the rate and, when its spectral radius exceeds
+    ``sampled.rho_max``, solved again with the Lyapunov constraint of the module docstring.
+    """
     opts = options or MatchOptions()
     model = law.model
     n = model.n
@@ -177,22 +300,12 @@ def match_gains(
     obj = 0.5 * ca.sumsqr(err)
     solver = ca.nlpsol("match", "ipopt", {"x": v, "f": obj}, {"ipopt": dict(opts.ipopt), "print_time": False})
     lbx = np.r_[np.full(n, opts.eps), np.full(nv - n, -np.inf)]
-    rng = np.random.default_rng(opts.seed)
-    starts = []
-    if Lambda0 is not None and Kd0 is not None:
-        starts.append(_gains_to_decision(np.asarray(Lambda0, float), np.asarray(Kd0, float), n, opts.eps))
-    starts.append(_gains_to_decision(np.ones(n), np.eye(n), n, opts.eps))
-    while len(starts) < max(opts.starts, 1):
-        starts.append(
-            _gains_to_decision(
-                rng.uniform(0.5, 5, n), np.diag(rng.uniform(0.5, 20, n)) + rng.normal(0, 1, (n, n)), n, opts.eps
-            )
-        )
     scale = max(1.0, float(np.max(np.abs(np.asarray(K_target)[:, cols])))) if cols else 1.0
     best = None
     history = []
-    for start in starts:
+    for start in _starts(Lambda0, Kd0, n, opts):
         sol = solver(x0=start, lbx=lbx)
+        interrupt.check()
         stats = solver.stats()
         vv = np.array(sol["x"]).ravel()
         lam_v, Kd_v = _decision_to_gains(vv, n, opts.eps)
@@ -207,10 +320,35 @@ def match_gains(
             }
         )
         if best is None or res < best[0]:
-            best = (res, lam_v, Kd_v, K_lin, stats)
+            best = (res, lam_v, Kd_v, K_lin, stats, vv)
         if res <= opts.exact_tol * scale:
             break
-    res, lam_v, Kd_v, K_lin, stats = best
+    res, lam_v, Kd_v, K_lin, stats, vv = best
+    fit = None
+    if sampled is not None:
+        keep = _loop_states(Kfun, sampled, model.state, columns, nv, opts.eps)
+        rho = _rho(sampled, K_lin, keep)
+        active = rho > sampled.rho_max
+        if active:
+            con = _lyapunov_fit(v, obj, lbx, Kfun, k, K_target, vv, sampled, keep, opts)
+            lam_v, Kd_v, stats, cstats = con
+            K_lin = np.array(Kfun(pack_gains(lam_v, Kd_v)))
+            res = float(np.max(np.abs((K_lin - K_target)[:, cols]))) if cols else 0.0
+            history.append({"constrained": True, "residual": res, **cstats})
+            rho = _rho(sampled, K_lin, keep)
+        prev = tuple(f"{u}_prev" for u in model.inputs) if sampled.delay else ()
+        names = tuple(model.state[j] for j in keep) + prev
+        fit = SampledFit(
+            rate=float(sampled.rate),
+            delay=int(sampled.delay),
+            spectral_radius=rho,
+            rho_max=float(sampled.rho_max),
+            stable=bool(rho <= sampled.rho_max * (1 + 1e-9)),
+            constraint_active=bool(active),
+            target_spectral_radius=sampled.target_rho,
+            states=names,
+            dropped_K_u=None if sampled.K_u is None else np.asarray(sampled.K_u).tolist(),
+        )
     return MatchResult(
         success=bool(stats["success"]),
         exact=res <= opts.exact_tol * scale,
@@ -220,4 +358,151 @@ def match_gains(
         K_target=np.asarray(K_target, float),
         K_linearized=K_lin,
         stats={"return_status": stats["return_status"], "iterations": stats["iter_count"], "starts": history},
+        sampled=fit,
     )
+
+
+def _loop_states(Kfun, sampled, state, columns, nv, eps) -> list:
+    """States of the inner loop: drop unmatched states that neither A nor the law feeds back.
+
+    Such a state (a tracked position set by the navigational loop, psi_d = psi) only integrates
+    the others; its sampled eigenvalue is exactly 1 and belongs to the outer loop.  The law's
+    column is tested at two seeded gain vectors, so that a zero that holds for every gain counts.
+    """
+    rng = np.random.default_rng(3)
+    n = len(state) // 2
+    Ks = [np.array(Kfun(pack_gains(*_decision_to_gains(rng.normal(0, 1, nv), n, eps)))) for _ in range(2)]
+    A = np.asarray(sampled.A)
+    Om = sampled.motor.Omega if sampled.motor is not None else np.zeros((1, len(state)))
+    keep = []
+    for j, name in enumerate(state):
+        passive = name not in columns and not np.any(A[:, j]) and not np.any(Om[:, j])
+        if not (passive and all(not np.any(K[:, j]) for K in Ks)):
+            keep.append(j)
+    return keep
+
+
+def _restricted(sampled: SampledMatch, keep):
+    A = np.asarray(sampled.A)[np.ix_(keep, keep)]
+    B = np.asarray(sampled.B)[keep]
+    mot = sampled.motor
+    return A, B, None if mot is None else MotorLoop(mot.g, mot.c, mot.Omega[:, keep])
+
+
+def _rho(sampled: SampledMatch, K, keep) -> float:
+    A, B, mot = _restricted(sampled, keep)
+    M = sampled_loop_matrix(A, B, np.asarray(K)[:, keep], sampled.rate, sampled.delay, mot)
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def _tril(v, N):
+    L = ca.SX(N, N)
+    idx = 0
+    for i in range(N):
+        for j in range(i + 1):
+            L[i, j] = v[idx]
+            idx += 1
+    return L
+
+
+def _vech(M) -> np.ndarray:
+    return np.array([M[i, j] for i in range(M.shape[0]) for j in range(i + 1)])
+
+
+def _psd_factor(M, floor=1e-6) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (M + M.T))
+    return np.linalg.cholesky(V @ np.diag(np.maximum(w, floor)) @ V.T)
+
+
+def _lyapunov_fit(v, obj, lbx, Kfun, k, K_target, v0, sampled: SampledMatch, keep, opts):
+    """The match under rho_max^2 P - Phi_cl^T P Phi_cl = L_s L_s^T, P = L_P L_P^T + I."""
+    import scipy.linalg
+
+    A, B, mot = _restricted(sampled, keep)
+    Am, Bm = mot.plant(A, B) if mot is not None else (A, B)
+    Phi, Gam = zoh(Am, Bm, 1.0 / float(sampled.rate))
+    K = Kfun(k)[:, keep]
+    Kv = K - ca.DM(mot.c[:, None] * mot.Omega) if mot is not None else K
+    m = Gam.shape[1]
+    if sampled.delay:
+        Pcl = ca.blockcat([[ca.DM(Phi), ca.DM(Gam)], [-Kv, ca.DM.zeros(m, m)]])
+    else:
+        Pcl = ca.DM(Phi) - ca.mtimes(ca.DM(Gam), Kv)
+    N = Pcl.shape[0]
+    nl = N * (N + 1) // 2
+    lp, ls = ca.SX.sym("lp", nl), ca.SX.sym("ls", nl)
+    Lp, Ls = _tril(lp, N), _tril(ls, N)
+    P = ca.mtimes(Lp, Lp.T) + ca.SX.eye(N)
+    r2 = float(sampled.rho_max) ** 2
+    M = r2 * P - ca.mtimes([Pcl.T, P, Pcl]) - ca.mtimes(Ls, Ls.T)
+    g = ca.vertcat(*[M[i, j] for i in range(N) for j in range(i + 1)])
+    # Start: the plain fit's gains, P of the target's own loop scaled so that P - I > 0.
+    Kt = np.asarray(K_target)[:, keep]
+    Pt = sampled_loop_matrix(A, B, Kt, sampled.rate, sampled.delay, mot)
+    s = max(float(sampled.rho_max), 1.0001 * float(np.max(np.abs(np.linalg.eigvals(Pt)))))
+    P0 = scipy.linalg.solve_discrete_lyapunov((Pt / s).T, np.eye(N))
+    P0 = 0.5 * (P0 + P0.T) * 2.0 / float(np.min(np.linalg.eigvalsh(P0)))
+    cl0 = np.array(ca.Function("cl", [v], [Pcl])(v0))
+    Ls0 = _psd_factor(r2 * P0 - cl0.T @ P0 @ cl0)
+    x_start = np.r_[v0, _vech(np.linalg.cholesky(P0 - np.eye(N))), _vech(Ls0)]
+    ipopt = {**dict(opts.ipopt), "tol": 1e-10, "acceptable_tol": 1e-8}
+    nlp = {"x": ca.vertcat(v, lp, ls), "f": obj, "g": g}
+    solver = ca.nlpsol("match_rho", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+    sol = solver(x0=x_start, lbx=np.r_[lbx, np.full(2 * nl, -np.inf)], lbg=0.0, ubg=0.0)
+    interrupt.check()
+    st = solver.stats()
+    vv = np.array(sol["x"]).ravel()[: v.shape[0]]
+    lam_v, Kd_v = _decision_to_gains(vv, _n_of(v.shape[0]), opts.eps)
+    return lam_v, Kd_v, st, {"status": st["return_status"], "iterations": st["iter_count"]}
+
+
+def _n_of(nv: int) -> int:
+    """n from the number of decision variables nv = n + n (n + 1) / 2 + n (n - 1) / 2 = n + n^2."""
+    return int(round((-1 + np.sqrt(1 + 4 * nv)) / 2))
+
+
+def match_design(design, law, A, B, x0, z0, p, columns, options: MatchOptions | None = None, rate=None) -> MatchResult:
+    """Match a design's gains: its target (given K, continuous or sampled LQR), then IPOPT.
+
+    Without a rate (``[match] rate`` or ``rate``) the target is the continuous LQR, as
+    :func:`match_gains` with :func:`lqr_target` (thesis eq 120).  With a rate it is the
+    discrete LQR of :func:`usmc.synth.gains.lqr.discrete_lqr_target` on the inner loop's states
+    (those of :func:`_loop_states`: the navigation-owned positions are left out, and their
+    columns of the target are 0), through the design's motors, and the fit is held to
+    rho <= rho_max at that rate.  A given ``K`` is matched as it is, with the same check.
+    """
+    ms = design.match
+    rate = getattr(ms, "rate", None) if rate is None else rate
+    opts = options or MatchOptions(starts=ms.starts)
+    if rate is None:
+        K_target = ms.K if ms.K is not None else lqr_target(A, B, ms.Q, ms.R, ms.bryson)
+        return match_gains(law, x0, z0, p, K_target, columns, design.Lambda, design.Kd, opts)
+    delay = int(getattr(ms, "delay", 0) or 0)
+    rho_max = float(getattr(ms, "rho_max", None) or 0.99)
+    motor = motor_loop(design, x0)
+    probe = SampledMatch(np.asarray(A, float), np.asarray(B, float), float(rate), delay, motor, rho_max)
+    n = law.model.n
+    Kfun = linearized_gain_function(law, np.asarray(x0, float), z0, p, columns)
+    keep = _loop_states(Kfun, probe, law.model.state, columns, n + n * n, opts.eps)
+    Ak, Bk, mk = _restricted(probe, keep)
+    K_u = None
+    if ms.K is not None:
+        K_target = np.asarray(ms.K, float)
+    else:
+        Q, R = (ms.Q, ms.R) if ms.bryson is None else bryson_weights(ms.bryson)
+        Q = np.asarray(Q, float)
+        Q = np.diag(Q) if Q.ndim == 1 else Q
+        target = discrete_lqr_target(Ak, Bk, Q[np.ix_(keep, keep)], R, rate=rate, delay=delay, motor=mk)
+        K_target = np.zeros((law.model.m, 2 * n))
+        K_target[:, keep] = target.K
+        K_u = target.K_u
+    rho_t = _rho(probe, K_target, keep) if not delay or K_u is None else None
+    if delay and K_u is not None:
+        # The optimal delayed loop, with its previous-input feedback K_u.
+        Ph, Ga = zoh(*(mk.plant(Ak, Bk) if mk is not None else (Ak, Bk)), 1.0 / float(rate))
+        Kv = mk.v_gain(K_target[:, keep]) if mk is not None else K_target[:, keep]
+        m = Bk.shape[1]
+        full = np.block([[Ph, Ga], [-Kv, -K_u]])
+        rho_t = float(np.max(np.abs(np.linalg.eigvals(full)))) if m else None
+    sampled = SampledMatch(probe.A, probe.B, float(rate), delay, motor, rho_max, rho_t, K_u)
+    return match_gains(law, x0, z0, p, K_target, columns, design.Lambda, design.Kd, opts, sampled)
