@@ -154,6 +154,13 @@ def _user_errors(fn):
             raise _fail(str(err), err.exit_code) from None
         except UsmcError as err:
             raise _fail(f"error: {err}", getattr(err, "exit_code", 2)) from None
+        except ValueError as err:
+            linalg = getattr(sys.modules.get("numpy"), "linalg", None)
+            if linalg is not None and isinstance(err, linalg.LinAlgError):
+                raise _fail(f"error: a matrix at this point is not finite (the numbers overflow: {err})", 2) from None
+            raise
+        except ArithmeticError as err:  # OverflowError, FloatingPointError at a user's point
+            raise _fail(f"error: the numbers overflow ({err})", 2) from None
         except BrokenPipeError:
             raise  # stdout closed early (usmc ... | head): typer exits quietly
         except OSError as err:
@@ -218,12 +225,75 @@ def _simulation_span(t_end: float, step: float, flag: str) -> None:
         raise InputError(f"{flag}: {steps:.3g} steps of {step:g} s over {t_end:g} s (expected at most {MAX_STEPS:g})")
 
 
-def _load(model: str, param: Optional[str]):
+def _simulation_flags(design, t_end: float | None, rate: float | None, window: str | None):
+    """Check ``--t-end``, ``--rate`` and ``--window`` of ``simulate`` against each other and the design.
+
+    t_end in (0, :data:`MAX_T_END`], rate > 0, at most :data:`MAX_STEPS` steps (of 1/rate when
+    sampled, else of the 0.01 s output step), window t0 <= t1 inside [0, t_end].
+
+    Returns
+    -------
+    (t_end, rate, window) : float or None, float or None, (float, float) or None
+    """
+    from usmc.errors import InputError
+
+    sim = design.simulation
+    get = sim.get if isinstance(sim, dict) else (lambda key, default=None: getattr(sim, key, default))
+    t_end = _number(t_end, "--t-end", low=0.0, low_open=True, high=MAX_T_END)
+    rate = _number(rate, "--rate", low=0.0, low_open=True)
+    span = t_end if t_end is not None else float(get("t_end", 10.0) or 10.0)
+    hz = rate if rate is not None else get("rate")
+    _simulation_span(span, 1.0 / float(hz) if hz else 0.01, "--rate" if rate is not None else "--t-end")
+    win = None
+    if window is not None:
+        parts = window.split(",")
+        try:
+            win = tuple(float(v) for v in parts)
+        except ValueError:
+            raise InputError(f"--window: {window!r} is not t0,t1 (expected two numbers in s)") from None
+        if len(win) != 2:
+            raise InputError(f"--window: {window!r} is not t0,t1 (expected two numbers in s)")
+        for v in win:
+            _number(v, "--window", low=0.0, high=span)
+        if win[1] < win[0]:
+            raise InputError(f"--window: {window!r} has t1 < t0 (expected 0 <= t0 <= t1 <= {span:g})")
+    return t_end, rate, win
+
+
+def _load(model: str, param: Optional[str], regular: bool = True):
+    """The model by name or file, with ``--param`` overrides.
+
+    With ``regular`` (every command but ``verify``, which reports it as a failed check) a mass
+    matrix that is singular or indefinite at q = 0 or at seeded states is exit 2
+    (:meth:`usmc.models.model.Model.mass_matrix_problem`).
+    """
     from usmc.models import get_model
 
     overrides = _assignments(param, "--param")
     m = get_model(model)
-    return m.with_parameters(overrides) if overrides else m
+    m = m.with_parameters(overrides) if overrides else m
+    if regular:
+        m.require_regular_mass_matrix()
+    return m
+
+
+def _finite_or_fail(data, where: str, what: str = "the result") -> None:
+    """Exit 2 when numbers computed at a user's point overflowed (inf or nan anywhere in ``data``)."""
+    from usmc.errors import InputError
+
+    def bad(v) -> bool:
+        if isinstance(v, dict):
+            return any(bad(x) for x in v.values())
+        if isinstance(v, (list, tuple)):
+            return any(bad(x) for x in v)
+        try:
+            return not math.isfinite(float(v))
+        except (TypeError, ValueError):
+            return False
+
+    for key, value in (data.items() if isinstance(data, dict) else [(what, data)]):
+        if bad(value):
+            raise InputError(f"{where}: {key} is not finite at this point (the numbers overflow)")
 
 
 def _at(text: Optional[str]) -> dict:

@@ -26,6 +26,8 @@ import numpy as np
 from usmc.errors import ModelError
 
 _RESERVED = {"t", "pi"}
+#: M is singular when its smallest eigenvalue is at most this times its largest (double precision).
+MASS_RTOL = 1e-12
 
 
 class Symbols:
@@ -302,6 +304,59 @@ class Model:
                 need = "positive" if key in self.positive else "finite"
                 raise ModelError(f"parameter {key!r} of model {self.name!r} is {value!r} (expected a {need} number)")
         return replace(self, defaults=dict(zip(self.parameters, map(float, p))))
+
+    def mass_matrix_problem(self, q: Sequence[float] | None = None, samples: int = 8, seed: int = 0) -> str | None:
+        """Why M(q) is not positive definite, or None when it is (at the default parameters).
+
+        Two tests, in this order:
+
+        1. structural: a coordinate whose rate does not appear in the kinetic energy gives a
+           zero row of M (M = d^2 T / d q_dot^2, thesis eq 2), singular at every state;
+        2. numerical, at ``q`` if given, else at q = 0 and ``samples`` seeded states
+           q ~ U(-1.5, 1.5) (as ``verify``): the eigenvalues of sym(M) must all exceed
+           :data:`MASS_RTOL` times the largest magnitude; a negative one makes M indefinite,
+           one below the floor singular, a non-finite entry (overflow) is reported as such.
+
+        Returns
+        -------
+        str or None
+            One sentence naming the coordinate or the state and what is wrong.
+        """
+        M = self.dynamics.M
+        for i, c in enumerate(self.coordinates):
+            if all(M[i, j].is_zero() for j in range(self.n)):
+                return (
+                    f"coordinate {c!r} does not appear in the kinetic energy, so the mass matrix has a zero row "
+                    "and is singular (expected every coordinate's rate in the kinetic energy)"
+                )
+        fM = self.dynamics.functions["M"]
+        p = self.p_vector()
+        if q is not None:
+            points = [np.asarray(q, dtype=float)]
+        else:
+            rng = np.random.default_rng(seed)
+            points = [np.zeros(self.n)] + [rng.uniform(-1.5, 1.5, self.n) for _ in range(samples)]
+        for qi in points:
+            Mi = np.array(fM(qi, p), dtype=float)
+            where = ", ".join(f"{c} = {v:.4g}" for c, v in zip(self.coordinates, qi))
+            if not np.all(np.isfinite(Mi)):
+                return f"the mass matrix is not finite at {where} (the numbers overflow)"
+            eig = np.linalg.eigvalsh(0.5 * (Mi + Mi.T))
+            floor = MASS_RTOL * max(float(np.max(np.abs(eig))), np.finfo(float).tiny)
+            if eig[0] < -floor:
+                return f"the mass matrix is indefinite at {where} (smallest eigenvalue {eig[0]:.3g}; expected > 0)"
+            if eig[0] <= floor:
+                return (
+                    f"the mass matrix is singular at {where} (smallest eigenvalue {eig[0]:.3g} <= {MASS_RTOL:g} x "
+                    f"the largest; expected positive definite)"
+                )
+        return None
+
+    def require_regular_mass_matrix(self, q: Sequence[float] | None = None) -> None:
+        """Raise :class:`~usmc.errors.ModelError` when :meth:`mass_matrix_problem` finds one."""
+        problem = self.mass_matrix_problem(q)
+        if problem:
+            raise ModelError(f"model {self.name!r}: {problem}")
 
     def state_vector(self, values: Mapping[str, float]) -> np.ndarray:
         """x = (q, q_dot) from named values; unnamed entries are 0."""
