@@ -144,7 +144,7 @@ def test_infeasible_match_is_reported_with_its_residual(tmp_path):
     assert result.returncode == 3
     data = json.loads(result.stdout)
     assert data["exact"] is False and data["residual"] > 0.1
-    assert (out / "gains.json").is_file()
+    assert not out.exists()  # an inexact match writes nothing
 
 
 @pytest.mark.parametrize("name", builtin_designs())
@@ -282,7 +282,8 @@ def test_design_errors(change, message):
 
 def test_synthesize_cli_writes_gains_and_errors_leave_nothing(tmp_path):
     out = tmp_path / "seg"
-    result = run("synthesize", "segbot-holonomic", "--out", str(out))
+    # 1 kHz: at the default 100 Hz the sampled loop is unstable (spectral radius 9.95)
+    result = run("synthesize", "segbot-holonomic", "--out", str(out), "--dt", "0.001")
     assert result.returncode == 0, result.stderr
     data = json.loads((out / "gains.json").read_text())
     assert data["K_linearized"][0][1] == pytest.approx(-216.14, abs=0.01)

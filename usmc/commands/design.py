@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import typer
 
@@ -66,24 +64,74 @@ def synthesize_cmd(
     with_report: bool = typer.Option(False, "--report", help="Also write DIR/report.pdf."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
-    """Build the USMC law, take or match its gains (LQR + IPOPT), export it as C and Python.
+    """Build the USMC law, take or match its gains (LQR + IPOPT), judge its stability, export it.
 
     Writes DIR/gains.json, DIR/controller.c, DIR/controller.h, DIR/controller_main.c (a 100 Hz
-    loop) and DIR/controller.py.  Exit code 3 when a match is inexact and the design does not
-    set accept_best_fit = true.
+    loop) and DIR/controller.py.  The closed loop is judged continuous and sampled (ZOH) at the
+    design's [simulation] rate, else 1/dt.  Writes nothing and exits with code 3 when a match
+    is inexact (unless accept_best_fit = true), 4 when the law is singular at the operating point
+    or a loop is unstable (unless accept_unstable = true in [control]).
 
     Example: usmc synthesize segbot-matched --out build/segbot
     """
     from usmc.synth.design.loader import load_design
-    from usmc.synth.export import render_all
-    from usmc.synth.pipeline import synthesize
-    from usmc.writing import write_folder
+    from usmc.synth.pipeline import controller_rate, synthesize
+    from usmc.commands.common import _number
 
+    dt = _number(dt, "--dt", low=0.0, low_open=True)
     d = load_design(design)
     with _progress(f"synthesising {d.name}" + (" (matching gains with IPOPT)" if d.match else "")):
-        result = synthesize(d)
+        result = synthesize(d, rate=controller_rate(d, dt))
     data = result.gains_json()
-    files = {"gains.json": json.dumps(data, indent=2) + "\n", **render_all(result, dt=dt)}
+    for warning in result.warnings:
+        typer.echo(f"usmc: warning: {warning}", err=True)
+    code = _verdict_messages(d, result, data)
+    if json_out:
+        _emit_json(data)
+    else:
+        _print_synthesis(d, data, result)
+    if code:
+        raise typer.Exit(code)
+    files = _render(d, result, data, dt, with_report)
+    from usmc.writing import write_folder
+
+    write_folder(out, files, label="--out")
+    if not json_out:
+        typer.echo(f"wrote {', '.join(f'{out}/{name}' for name in files)}")
+
+
+def _verdict_messages(d, result, data) -> int:
+    """Print the stability and match verdicts on stderr; the exit code they call for (0, 3, 4)."""
+    from usmc.synth.gains.stability import Verdict
+
+    accept = bool(getattr(d, "accept_unstable", False))
+    code = 0
+    for loop in (result.continuous, result.sampled):
+        if loop is None or loop.verdict is Verdict.STABLE:
+            continue
+        if loop.verdict is Verdict.UNSTABLE and not accept:
+            typer.echo(
+                f"usmc: error: {loop.describe()} (set accept_unstable = true in [control] to write it anyway)", err=True
+            )
+            code = 4
+        else:
+            note = " (accept_unstable = true: written anyway)" if loop.verdict is Verdict.UNSTABLE else ""
+            typer.echo(f"usmc: warning: {loop.describe()}{note}", err=True)
+    if data["exact"] is False and not d.match.accept_best_fit:
+        typer.echo(
+            "usmc: error: the gain match is not exact; set accept_best_fit = true in [match] to accept it", err=True
+        )
+        code = 3  # the inexact match comes first: the gains are not the design's
+    if code:
+        typer.echo("usmc: nothing written", err=True)
+    return code
+
+
+def _render(d, result, data, dt, with_report) -> dict:
+    from usmc.jsonio import dumps
+    from usmc.synth.export import render_all
+
+    files = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
     if with_report:
         import tempfile
         from pathlib import Path
@@ -94,31 +142,26 @@ def synthesize_cmd(
             pdf = Path(tmp) / "report.pdf"
             report(d, pdf)
             files["report.pdf"] = pdf.read_bytes()
-    write_folder(out, files)
-    for warning in result.warnings:
-        typer.echo(f"usmc: warning: {warning}", err=True)
-    if json_out:
-        _emit_json(data)
-    else:
-        levels = ", ".join(f"{k} at {v} level" for k, v in data["underactuation"]["levels"].items())
+    return files
+
+
+def _print_synthesis(d, data, result) -> None:
+    levels = ", ".join(f"{k} at {v} level" for k, v in data["underactuation"]["levels"].items())
+    typer.echo(
+        f"design {d.name}: model {data['model']}, tracked {', '.join(data['tracked'])}, "
+        f"free {', '.join(data['free'])} ({levels})"
+    )
+    typer.echo(f"  solved: {'; '.join(data['underactuation']['rows'])}")
+    typer.echo(f"  Lambda = {np.round(data['Lambda'], 6).tolist()}")
+    typer.echo("  Kd =\n" + _fmt_matrix(data["Kd"]))
+    typer.echo(f"  eig sym(Kd) = {np.round(data['sym_Kd_eigenvalues'], 6).tolist()}")
+    typer.echo("  K_linearized =\n" + _fmt_matrix(data["K_linearized"]))
+    if data["K_lqr"] is not None:
+        typer.echo("  K_lqr =\n" + _fmt_matrix(data["K_lqr"]))
         typer.echo(
-            f"design {d.name}: model {data['model']}, tracked {', '.join(data['tracked'])}, "
-            f"free {', '.join(data['free'])} ({levels})"
+            f"  residual {data['residual']:.3e} on {', '.join(data['columns'])}: "
+            f"{'exact' if data['exact'] else 'NOT exact (best fit)'}"
         )
-        typer.echo(f"  solved: {'; '.join(data['underactuation']['rows'])}")
-        typer.echo(f"  Lambda = {np.round(data['Lambda'], 6).tolist()}")
-        typer.echo("  Kd =\n" + _fmt_matrix(data["Kd"]))
-        typer.echo(f"  eig sym(Kd) = {np.round(data['sym_Kd_eigenvalues'], 6).tolist()}")
-        typer.echo("  K_linearized =\n" + _fmt_matrix(data["K_linearized"]))
-        if data["K_lqr"] is not None:
-            typer.echo("  K_lqr =\n" + _fmt_matrix(data["K_lqr"]))
-            typer.echo(
-                f"  residual {data['residual']:.3e} on {', '.join(data['columns'])}: "
-                f"{'exact' if data['exact'] else 'NOT exact (best fit)'}"
-            )
-        typer.echo(f"wrote {', '.join(f'{out}/{name}' for name in files)}")
-    if data["exact"] is False and not d.match.accept_best_fit:
-        typer.echo(
-            "usmc: error: the gain match is not exact; set accept_best_fit = true in [match] to accept it", err=True
-        )
-        raise typer.Exit(3)
+    for loop in (result.continuous, result.sampled):
+        if loop is not None:
+            typer.echo(f"  {loop.describe()}")

@@ -2,8 +2,11 @@
 
 ``synthesize(design)`` builds the USMC law (:mod:`usmc.synth.law.usmc`), takes explicit gains or
 matches them to an LQR target (:mod:`usmc.synth.gains.match`), and reports the linearised gains,
-the eigenvalues of sym(Kd) and the closed-loop eigenvalues of both designs.  It never
-mutates the design and returns plain data plus the Functions.
+the eigenvalues of sym(Kd) and the closed-loop eigenvalues of both designs.  It judges the
+stability of what it synthesised (:mod:`usmc.synth.gains.stability`): the continuous closed loop
+of the plant's linearisation with the linearised controller (its own state included), and the
+ZOH sampled loop at the rate the controller will run.  It never mutates the design and returns
+plain data plus the Functions; a law that is singular at the operating point is an error.
 """
 
 from __future__ import annotations
@@ -12,13 +15,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usmc.errors import SingularLawError
 from usmc.models.linearise import linearize, operating_point
-from usmc.synth.gains.match import MatchOptions, linearized_gain_function, lqr_target, match_gains
+from usmc.synth.gains.match import MatchOptions, SampledFit, linearized_gain_function, match_design
+from usmc.synth.gains.stability import LoopStability, Verdict, linearize_law, loops
 from usmc.synth.law.usmc import build_law, pack_gains
+from usmc.synth.motion.trajectory import ORDER
+
+#: Sample time of the exported step function when the design gives no [simulation] rate [s].
+DEFAULT_DT = 0.01
 
 
 @dataclass(frozen=True)
-class SynthesisResult:
+class Synthesis:
     """What ``usmc synthesize`` produces.
 
     Attributes
@@ -39,6 +48,14 @@ class SynthesisResult:
     singular : dict
         The underactuation solve's denominator: sampled min |den| and states where it vanishes.
     match_stats : dict or None
+    continuous : LoopStability or None
+        The continuous closed loop [[A - B K_x, -B K_z], [Z_x, Z_z]] at the operating point.
+    sampled : LoopStability or None
+        The ZOH sampled loop at :attr:`rate` (None when no rate was given).
+    rate : float or None
+        The rate [Hz] the controller runs at.
+    loop_operating_point : dict
+        The state where both loops were judged (:func:`loop_operating_point`).
     """
 
     design: object
@@ -58,6 +75,26 @@ class SynthesisResult:
     warnings: list = field(default_factory=list)
     singular: dict = field(default_factory=dict)
     match_stats: dict | None = None
+    continuous: LoopStability | None = None
+    sampled: LoopStability | None = None
+    rate: float | None = None
+    loop_operating_point: dict = field(default_factory=dict)
+    sampled_fit: SampledFit | None = None
+
+    @property
+    def unstable(self) -> bool:
+        """The continuous or the sampled closed loop is unstable (or a sampled match broke rho_max)."""
+        if self.sampled_fit is not None and not self.sampled_fit.stable:
+            return True
+        return any(loop is not None and loop.verdict is Verdict.UNSTABLE for loop in (self.continuous, self.sampled))
+
+    def stability_warnings(self) -> list:
+        """The verdict lines of the loops that are not stable."""
+        return [
+            loop.describe()
+            for loop in (self.continuous, self.sampled)
+            if loop is not None and loop.verdict is not Verdict.STABLE
+        ]
 
     @property
     def sym_Kd_eigenvalues(self) -> np.ndarray:
@@ -84,10 +121,19 @@ class SynthesisResult:
             "exact": self.exact,
             "sym_Kd_eigenvalues": self.sym_Kd_eigenvalues.tolist(),
             "closed_loop_eigenvalues": {k: _complex_list(v) for k, v in self.closed_loop.items()},
+            "closed_loop": None
+            if self.continuous is None
+            else {**self.continuous.to_dict(), "operating_point": self.loop_operating_point},
+            "sampled": None if self.sampled is None else self.sampled.to_dict(),
+            "sampled_match": None if self.sampled_fit is None else self.sampled_fit.to_dict(),
             "controller_parameters": dict(zip(model.parameters, self.p.tolist())),
             "controller_state": law.z_names,
-            "warnings": list(self.warnings),
+            "warnings": list(self.warnings) + self.stability_warnings(),
         }
+
+
+#: The former name of :class:`Synthesis`.
+SynthesisResult = Synthesis
 
 
 def _complex_list(values):
@@ -113,8 +159,45 @@ def build_design_law(design):
     )
 
 
-def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
-    """Build the law and its gains for a design (see module docstring)."""
+def controller_rate(design, dt: float | None = None) -> float:
+    """The rate [Hz] the controller runs at: the design's [simulation] rate, else 1 / dt.
+
+    ``dt`` defaults to :data:`DEFAULT_DT` (the exported step function's sample time).
+    """
+    rate = (design.simulation or {}).get("rate")
+    if rate is not None:
+        return float(rate)
+    return 1.0 / (DEFAULT_DT if dt is None else float(dt))
+
+
+def loop_columns(design, columns) -> tuple:
+    """State columns the running controller feeds back (see :func:`linearize_law`).
+
+    With an enabled navigational loop the tracked coordinates' desired positions are their
+    measured positions (thesis after eq 98), so the inner loop has no gain on them.
+    """
+    nav = design.navigation
+    if nav is None or not bool(nav.get("enabled", True)):
+        return tuple(columns)
+    return tuple(c for c in columns if c not in design.tracked)
+
+
+def synthesize(design, options: MatchOptions | None = None, rate: float | None = None) -> Synthesis:
+    """Build the law and its gains for a design and judge their stability (see module docstring).
+
+    Parameters
+    ----------
+    design : Design
+    options : MatchOptions, optional
+    rate : float, optional
+        Rate [Hz] of the sampled loop; default :func:`controller_rate` of the design.
+
+    Raises
+    ------
+    SingularLawError
+        When the law's linearisation at the operating point is not finite; the message names
+        the underactuation solve's denominator and the state.
+    """
     ctrl = design.controller_model()
     law = build_design_law(design)
     p = ctrl.p_vector()
@@ -124,12 +207,15 @@ def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
     lin = linearize(ctrl, at)
     columns = tuple(design.match.columns) if design.match else tuple(ctrl.state)
     warnings = []
-    K_target = residual = exact = stats = None
+    K_target = residual = exact = stats = sampled_fit = None
     if design.match is not None:
-        ms = design.match
-        K_target = ms.K if ms.K is not None else lqr_target(lin.A, lin.B, ms.Q, ms.R, ms.bryson)
-        opts = options or MatchOptions(starts=ms.starts)
-        result = match_gains(law, x0, z0, p, K_target, columns, design.Lambda, design.Kd, opts)
+        result = match_design(design, law, lin.A, lin.B, x0, z0, p, columns, options)
+        K_target, sampled_fit = result.K_target, result.sampled
+        if sampled_fit is not None and not sampled_fit.stable:
+            warnings.append(
+                f"the matched gains are unstable at {sampled_fit.rate:g} Hz: spectral radius "
+                f"{sampled_fit.spectral_radius:.6g} > rho_max {sampled_fit.rho_max:g}"
+            )
         Lambda, Kd = result.Lambda, result.Kd
         residual, exact, stats = result.residual, result.exact, result.stats
         if not exact:
@@ -144,18 +230,18 @@ def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
             )
     k = pack_gains(Lambda, Kd)
     K_lin = np.array(linearized_gain_function(law, x0, z0, p, columns)(k))
-    if np.all(np.isfinite(K_lin)):
-        closed = {"usmc": np.linalg.eigvals(lin.A - lin.B @ K_lin)}
-    else:
-        closed = {"usmc": []}
-        warnings.append("the law is singular at the operating point: its linearisation is not finite")
+    if not np.all(np.isfinite(K_lin)):
+        raise SingularLawError(_singular_message(design, law, x0, z0, k, p))
+    closed = {"usmc": np.linalg.eigvals(lin.A - lin.B @ K_lin)}
     if K_target is not None:
         closed["lqr"] = np.linalg.eigvals(lin.A - lin.B @ K_target)
         cols = [ctrl.state.index(c) for c in columns]
         Kc = np.zeros_like(K_target)
         Kc[:, cols] = K_target[:, cols]
         closed["lqr_matched_columns"] = np.linalg.eigvals(lin.A - lin.B @ Kc)
-    return SynthesisResult(
+    rate = controller_rate(design) if rate is None else float(rate)
+    continuous, sampled, loop_at = _judge(design, law, columns, k, p, x0, at, rate)
+    return Synthesis(
         design=design,
         law=law,
         Lambda=np.asarray(Lambda),
@@ -173,6 +259,92 @@ def synthesize(design, options: MatchOptions | None = None) -> SynthesisResult:
         warnings=warnings,
         singular=singular_states(law, k, p),
         match_stats=stats,
+        continuous=continuous,
+        sampled=sampled,
+        rate=rate,
+        loop_operating_point=loop_at,
+        sampled_fit=sampled_fit,
+    )
+
+
+def loop_operating_point(design, at: dict) -> dict:
+    """Where the closed loop is judged: ``[match] at``, else the steady motion the design starts in.
+
+    Without ``[match]`` the design's initial rates (its ``[simulation] initial`` entries that are
+    rates of the plant's coordinates, positions 0) are used when they are a steady motion of the
+    plant (q_ddot = 0, and the moving coordinates cyclic so the motion persists, e.g. the rolling
+    wheel at psi_dot = 14.1 rad/s), otherwise rest.
+    """
+    if design.match is not None:
+        return dict(at)
+    model = design.model
+    rates = {k: float(v) for k, v in (design.simulation or {}).get("initial", {}).items() if k in model.state[model.n :]}
+    if not any(rates.values()):
+        return {}
+    lin = linearize(model, rates)
+    scale = max(1.0, *(abs(v) for v in rates.values()))
+    moving = [model.state.index(k[: -len("_dot")]) for k, v in rates.items() if v]
+    cyclic = all(np.max(np.abs(lin.A[:, i])) <= 1e-12 * max(1.0, np.max(np.abs(lin.A))) for i in moving)
+    return rates if cyclic and lin.acceleration_residual <= 1e-9 * scale**2 else {}
+
+
+def _judge(design, law, columns, k, p, x0, at, rate):
+    """(continuous, sampled, operating point) of the plant closed by the linearised controller.
+
+    The plant is the design's model (its [parameters]); the controller runs with its own
+    parameters p ([control.parameters]).
+    """
+    loop_at = loop_operating_point(design, at)
+    plant = linearize(design.model, loop_at)
+    x_loop = plant.x0 if loop_at != at else x0
+    z_loop = law.initial_state(x_loop, p, design.free_value)
+    lin_ctrl = linearize_law(law, x_loop, z_loop, p, k, loop_columns(design, columns))
+    if not lin_ctrl.finite:
+        raise SingularLawError(_singular_message(design, law, x_loop, z_loop, k, p))
+    continuous, sampled = loops(plant.A, plant.B, lin_ctrl, rate, design.model.state)
+    return continuous, sampled, dict(zip(plant.state, plant.x0.tolist()))
+
+
+def operating_reference(law, x0) -> np.ndarray:
+    """The law's reference vector r holding every desired value at the operating point x0."""
+    model = law.model
+    n = model.n
+    r = [x0[model.coordinates.index(c)] for c in law.tracked]
+    r += [x0[n + model.coordinates.index(c)] for c in law.tracked]
+    r += [0.0] * ((ORDER - 2) * len(law.tracked))
+    if law.free_reference == "trajectory":
+        r += [x0[model.coordinates.index(c)] for c in law.free]
+        r += [x0[n + model.coordinates.index(c)] for c in law.free]
+    return np.array(r, dtype=float)
+
+
+def _with_gains(expr, k):
+    """``expr`` with the gain symbols k_i replaced by their values (parameters keep their names)."""
+    import casadi as ca
+
+    syms = [v for v in ca.symvar(expr) if v.name().startswith("k_") and v.name()[2:].isdigit()]
+    if not syms:
+        return expr
+    values = [float(k[int(v.name()[2:])]) for v in syms]
+    return ca.simplify(ca.substitute(expr, ca.vertcat(*syms), ca.DM(values)))
+
+
+def _singular_message(design, law, x0, z0, k, p) -> str:
+    """``design: the law is singular at STATE: its denominator DEN = value (expected ...)``."""
+    model = law.model
+    out = law.function(x=x0, r=operating_reference(law, x0), z=z0, k=k, p=p)
+    den = float(out["den"])
+    point = ", ".join(f"{name}={v:g}" for name, v in zip(model.state, x0))
+    unknowns = ", ".join(
+        f"{c}_d{'_dot' if law.underactuation.levels[c] == 'velocity' else '_ddot'}" for c in law.free
+    )
+    text = str(_with_gains(law.underactuation.denominator, k))
+    expr = text if len(text) <= 160 else text[:157] + "..."
+    return (
+        f"design {design.name!r}: the law is singular at the operating point ({point}): the denominator of "
+        f"its underactuation solve for {unknowns}, det d(N^T tau)/d({unknowns}) = {expr}, is {den:.3g} there "
+        "and the linearisation is not finite (expected an operating point where it is not 0: choose another "
+        "[match] at, other free coordinates, or other gains)"
     )
 
 
@@ -193,7 +365,7 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
     for j, name in enumerate(law.z_names):
         if name.startswith("a:"):
             z[j] = p[model.parameters.index(name[2:])]
-    dens = np.array([float(f(x, r, z, k, p)[5]) for x in xs])
+    dens = np.array([float(f(x=x, r=r, z=z, k=k, p=p)["den"]) for x in xs])
     med = float(np.median(np.abs(dens))) or 1.0
     out = {"denominator_min_relative": float(np.min(np.abs(dens)) / med), "singular_states": []}
     pos, neg = np.where(dens > 0)[0], np.where(dens < 0)[0]
@@ -202,7 +374,7 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
         fa = dens[a_i]
         for _ in range(60):
             mid = 0.5 * (a + b)
-            fm = float(f(mid, r, z, k, p)[5])
+            fm = float(f(x=mid, r=r, z=z, k=k, p=p)["den"])
             if np.sign(fm) == np.sign(fa):
                 a, fa = mid, fm
             else:
