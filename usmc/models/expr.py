@@ -232,7 +232,7 @@ def _power(base: _Value, exponent: _Value, pos: int) -> _Value:
     return ca.SX(base) ** ca.SX(exponent)
 
 
-def _check_text(text) -> str | float:
+def _check_text(text: object) -> str | float:
     if isinstance(text, bool) or not isinstance(text, (str, int, float)):
         raise ExpressionError(f"expected an expression string or a number, got {type(text).__name__}", 0)
     if isinstance(text, (int, float)):
@@ -248,7 +248,7 @@ def _check_text(text) -> str | float:
     return text
 
 
-def parse_expression(text: str | float, names: Mapping[str, ca.SX]) -> ca.SX:
+def parse_expression(text: object, names: Mapping[str, ca.SX]) -> ca.SX:
     """Parse ``text`` into a scalar SX expression over ``names``.
 
     Parameters
@@ -273,7 +273,7 @@ def parse_expression(text: str | float, names: Mapping[str, ca.SX]) -> ca.SX:
     return out
 
 
-def parse_number(text: str | float) -> float:
+def parse_number(text: object) -> float:
     """A constant expression (``"2*pi/0.5"``) or number as a finite float.
 
     Raises

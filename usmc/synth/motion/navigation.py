@@ -18,7 +18,9 @@ With V = e_d^2/2 + e_l^2/2 + (1 - cos(phi_e))/k2 (eq 68 prints /k^2: a typo, it 
 V_dot = -k1 e_d^2 - k3/k2 v_d sin^2(phi_e) - k4 e_d^2 e_l^2 - k5/k2 sin^2(phi_e) e_l^2 (eq 73
 prints the last term without the square on sin and e_l: it is -k5 sin(phi_e)^2 e_l^2 / k2).
 The Appendix A m-file implements v = ... + k4 e_l^2 and omega = ... + k2 k5 sin(phi_e) e_l^2
-instead (``law = "mfile"``), which is not eq 72 unless k4 = k5 = 0.
+instead (``law = "lateral-bias"``, alias ``"mfile"``), which is not eq 72 unless k4 = k5 = 0;
+eq 72 itself is ``law = "lyapunov"`` (alias ``"eq72"``).  The ``[navigation]`` table is
+:class:`~usmc.synth.design.spec.NavigationSpec`.
 
 (v, omega) become desired rates of the tracked coordinates through the model's rolling
 constraints, inverted (eq 88 for the wheel, eq 92 for the Segbot, from the same code):
@@ -31,99 +33,14 @@ Desired accelerations of the tracked coordinates (``acceleration``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
-import numpy as np
 
 from usmc.errors import DesignError
-from usmc.synth.motion.trajectory import planar_path_function
+from usmc.synth.design.spec import NavigationAcceleration, NavigationLaw, NavigationSpec
 
-LAWS = ("eq72", "mfile")
-ACCELERATIONS = ("commanded", "zero", "exact")
-
-
-@dataclass(frozen=True)
-class NavigationSpec:
-    """The design's ``[navigation]`` table.
-
-    Attributes
-    ----------
-    path : str
-        ``figure8`` (eq 87), ``lemniscate`` (eq 124), ``circle`` or ``expr`` (with x, y).
-    r, omega : float
-        Path size [m] and rate [rad/s].
-    k : tuple of 5 floats
-        k1..k5; k3 defaults to 2 sqrt(k2) (Kanayama's advice, thesis chapter 4).
-    law : "eq72" | "mfile"
-    acceleration : "commanded" | "zero" | "exact"
-    heading : str
-        Name of the heading coordinate or definition (default ``phi``).
-    enabled : bool
-        False runs the open-loop structure of Figure 14 (desired rates from the path only).
-    """
-
-    path: str
-    r: float
-    omega: float
-    k: tuple
-    law: str = "eq72"
-    acceleration: str = "commanded"
-    heading: str = "phi"
-    x: str | None = None
-    y: str | None = None
-    enabled: bool = True
-
-    @classmethod
-    def from_table(cls, table: dict, label: str = "navigation") -> "NavigationSpec":
-        def fail(key, msg):
-            raise DesignError(f"{label}.{key}: {msg}")
-
-        allowed = {
-            "path",
-            "r",
-            "omega",
-            "k1",
-            "k2",
-            "k3",
-            "k4",
-            "k5",
-            "law",
-            "acceleration",
-            "heading",
-            "x",
-            "y",
-            "enabled",
-        }
-        extra = sorted(set(table) - allowed)
-        if extra:
-            fail(extra[0], f"unknown key (allowed: {', '.join(sorted(allowed))})")
-        k1, k2 = float(table.get("k1", 1.0)), float(table.get("k2", 0.1))
-        k3 = float(table.get("k3", 2 * np.sqrt(k2)))
-        k4, k5 = float(table.get("k4", 0.0)), float(table.get("k5", 0.0))
-        if min(k1, k2, k3) <= 0 or min(k4, k5) < 0:
-            fail("k1", "k1, k2, k3 must be positive and k4, k5 non-negative")
-        law = table.get("law", "eq72")
-        if law not in LAWS:
-            fail("law", f"must be one of {', '.join(LAWS)}")
-        acc = table.get("acceleration", "commanded")
-        if acc not in ACCELERATIONS:
-            fail("acceleration", f"must be one of {', '.join(ACCELERATIONS)}")
-        return cls(
-            path=str(table.get("path", "figure8")),
-            r=float(table.get("r", 10.0)),
-            omega=float(table.get("omega", 0.5)),
-            k=(k1, k2, k3, k4, k5),
-            law=law,
-            acceleration=acc,
-            heading=str(table.get("heading", "phi")),
-            x=table.get("x"),
-            y=table.get("y"),
-            enabled=bool(table.get("enabled", True)),
-        )
-
-    def path_function(self) -> ca.Function:
-        return planar_path_function(self.path, self.r, self.omega, self.x, self.y)
+LAWS = tuple(law.value for law in NavigationLaw)
+ACCELERATIONS = tuple(a.value for a in NavigationAcceleration)
+__all__ = ["NavigationSpec", "error_rates", "lyapunov", "navigation_law", "posture_error", "rate_map"]
 
 
 def posture_error(X, Y, phi, Xd, Yd, phid):
@@ -132,10 +49,10 @@ def posture_error(X, Y, phi, Xd, Yd, phid):
     return c * (Xd - X) + s * (Yd - Y), -s * (Xd - X) + c * (Yd - Y), phid - phi
 
 
-def navigation_law(e_d, e_l, phi_e, v_d, w_d, k, law: str = "eq72"):
-    """(v, omega) of eq 72 (or the Appendix A m-file's variant)."""
+def navigation_law(e_d, e_l, phi_e, v_d, w_d, k, law: str = "lyapunov"):
+    """(v, omega) of eq 72 (``lyapunov``) or the Appendix A m-file's variant (``lateral-bias``)."""
     k1, k2, k3, k4, k5 = k
-    if law == "eq72":
+    if NavigationLaw(law) is NavigationLaw.LYAPUNOV:
         v = v_d * ca.cos(phi_e) + k1 * e_d + k4 * e_d * e_l**2
         w = w_d + v_d * (k2 * e_l + k3 * ca.sin(phi_e)) + k5 * ca.sin(phi_e) * e_l**2
     else:

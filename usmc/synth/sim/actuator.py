@@ -8,6 +8,7 @@ import casadi as ca
 
 from usmc.errors import DesignError, ExpressionError
 from usmc.models.expr import parse_expression
+from usmc.synth.design.spec import DutyLaw
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,7 @@ class Actuator:
     K_b: float
     R_a: float
     V_s: float
-    duty: str = "corrected"
+    duty: DutyLaw = DutyLaw.MOTOR_INVERSE
 
     @classmethod
     def from_table(cls, table, model, p_plant):
@@ -42,14 +43,15 @@ class Actuator:
         missing = [k for k, v in const.items() if v is None]
         if missing:
             raise DesignError(f"actuator: needs {', '.join(missing)} (as model parameters or in [actuator])")
-        duty = table.get("duty", "corrected")
-        if duty not in ("corrected", "eq119"):
-            raise DesignError("actuator.duty: must be 'corrected' or 'eq119'")
+        try:
+            duty = DutyLaw(table.get("duty", "motor-inverse"))
+        except ValueError:
+            raise DesignError(f"actuator.duty: must be one of {', '.join(d.value for d in DutyLaw)}") from None
         return cls(fn, float(const["K_t"]), float(const["K_b"]), float(const["R_a"]), float(const["V_s"]), duty)
 
     def duty_cycle(self, tau, omega):
         """D from the commanded torque, saturated at +-1."""
-        if self.duty == "eq119":
+        if self.duty is DutyLaw.SCALED_BACK_EMF:
             D = self.R_a / (self.K_t * self.V_s) * (tau + omega * self.K_b)
         else:
             D = (self.R_a * tau / self.K_t + self.K_b * omega) / self.V_s

@@ -1,0 +1,151 @@
+"""The Design: one parsed, validated design file (frozen), and its plain-data form."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usmc.models.model import Model
+from usmc.synth.design.spec import (
+    ActuatorSpec,
+    AdaptiveSpec,
+    ControlSpec,
+    FreeAcceleration,
+    FreeReference,
+    GainsSpec,
+    MatchSpec,
+    NavigationSpec,
+    SimulationSpec,
+    _plain,
+)
+from usmc.synth.design.validate import Table
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """A parsed, validated design.
+
+    Attributes
+    ----------
+    name : str
+        Built-in name or file stem.
+    source : str
+        The file (or built-in name) it was read from, for messages.
+    model : Model
+        The plant model, with the design's ``[parameters]`` overrides as defaults.
+    control_parameters : dict
+        What the controller believes where it differs from the plant (``[control.parameters]``).
+    tracked, free : tuple of str
+        Coordinates with full desired trajectories, and those solved for underactuation.
+    free_reference : FreeReference
+    free_value : dict
+        Constant references of the free coordinates (default 0).
+    free_acceleration : FreeAcceleration
+    Lambda, Kd : arrays or None
+        Explicit gains (or the start of a match).
+    match : MatchSpec or None
+    adaptive : AdaptiveSpec or None
+    reference : dict coordinate -> expression string of t (tracked coordinates)
+    navigation : NavigationSpec or None
+    simulation : SimulationSpec
+    actuator : ActuatorSpec or None
+    linear_K : array or None
+        ``[baselines] K``, the linear baseline's gains (u = -K (x - x_d)).
+    accept_unstable : bool
+        ``[control] accept_unstable``.
+    model_ref : str
+        The ``model`` key as resolved (built-in name or model file path).
+    plant_parameters : dict
+        The ``[parameters]`` overrides of the plant.
+
+    Assigning plain tables through :func:`dataclasses.replace` (``navigation={...}``) parses them.
+    """
+
+    name: str
+    source: str
+    model: Model
+    control_parameters: dict
+    tracked: tuple
+    free: tuple
+    free_reference: FreeReference
+    free_value: dict
+    free_acceleration: FreeAcceleration
+    Lambda: np.ndarray | None
+    Kd: np.ndarray | None
+    match: MatchSpec | None
+    adaptive: AdaptiveSpec | None
+    reference: dict
+    navigation: NavigationSpec | None
+    simulation: SimulationSpec = field(default_factory=SimulationSpec)
+    actuator: ActuatorSpec | None = None
+    linear_K: np.ndarray | None = None
+    description: str = ""
+    thesis: str = ""
+    accept_unstable: bool = False
+    model_ref: str = ""
+    plant_parameters: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        # Tables given as plain data (replace(design, navigation={...})) are parsed here.
+        put = lambda key, value: object.__setattr__(self, key, value)  # noqa: E731
+        put("free_reference", FreeReference(self.free_reference))
+        put("free_acceleration", FreeAcceleration(self.free_acceleration))
+        if self.navigation is not None and not isinstance(self.navigation, NavigationSpec):
+            put("navigation", NavigationSpec.parse(Table(dict(self.navigation), "navigation", self.source)))
+        if self.actuator is not None and not isinstance(self.actuator, ActuatorSpec):
+            put("actuator", ActuatorSpec.parse(Table(dict(self.actuator), "actuator", self.source), self.model))
+        if not isinstance(self.simulation, SimulationSpec):
+            put("simulation", SimulationSpec.parse(Table(dict(self.simulation), "simulation", self.source), self.model))
+        if not self.model_ref:
+            put("model_ref", self.model.name)
+
+    @property
+    def control(self) -> ControlSpec:
+        """The ``[control]`` table."""
+        return ControlSpec(
+            tuple(self.tracked),
+            tuple(self.free),
+            self.free_reference,
+            dict(self.free_value),
+            self.free_acceleration,
+            dict(self.control_parameters),
+            self.accept_unstable,
+        )
+
+    @property
+    def gains(self) -> GainsSpec:
+        """The ``[gains]`` table."""
+        return GainsSpec(self.Lambda, self.Kd)
+
+    def controller_model(self):
+        """The model with the controller's beliefs as parameter defaults."""
+        return self.model.with_parameters(self.control_parameters) if self.control_parameters else self.model
+
+    def to_dict(self) -> dict:
+        """Plain TOML-able data: ``design_from_dict(d.to_dict())`` is equal to ``d``."""
+        d: dict = {"model": self.model_ref}
+        if self.description:
+            d["description"] = self.description
+        if self.thesis:
+            d["thesis"] = self.thesis
+        if self.plant_parameters:
+            d["parameters"] = dict(self.plant_parameters)
+        d["control"] = self.control.to_dict()
+        if self.Lambda is not None or self.Kd is not None:
+            d["gains"] = self.gains.to_dict()
+        for key in ("match", "adaptive", "navigation", "actuator"):
+            spec = getattr(self, key)
+            if spec is not None:
+                d[key] = spec.to_dict()
+        if self.reference:
+            d["reference"] = dict(self.reference)
+        d["simulation"] = self.simulation.to_dict()
+        if self.linear_K is not None:
+            d["baselines"] = {"K": _plain(self.linear_K)}
+        return d
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Design) and self.to_dict() == other.to_dict() and self.model == other.model
+
+    __hash__ = None  # type: ignore[assignment]
