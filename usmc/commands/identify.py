@@ -1,0 +1,130 @@
+"""The identify command: fit model parameters to logged data (docs/identify.md)."""
+
+from __future__ import annotations
+
+import math
+from typing import List, Optional
+
+import typer
+
+from usmc.commands.common import JSON_HELP, PARAM_HELP, _emit_json, _progress, _user_errors, app
+
+IDENTIFY_MODEL_HELP = "Built-in model name, 'dc-motor' (thesis eq 110-113), or path to a model TOML file."
+
+
+@app.command("identify")
+@_user_errors
+def identify_cmd(
+    model: str = typer.Argument(..., help=IDENTIFY_MODEL_HELP),
+    data: str = typer.Option(..., "--data", help="CSV log: header t (time, optional), inputs, measured outputs."),
+    fit: str = typer.Option(..., "--fit", help="Parameters to estimate: name,..."),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP + " (first guesses of fitted ones)"),
+    model_output: Optional[List[str]] = typer.Option(
+        None, "--model-output", help="column=expression,...: what a column measures (repeatable)."
+    ),
+    ignore: Optional[str] = typer.Option(None, "--ignore", help="Columns to leave out: name,..."),
+    bounds: Optional[str] = typer.Option(None, "--bounds", help="name=lo:hi,... (an empty side is unbounded)."),
+    guess: Optional[str] = typer.Option(None, "--guess", help="Initial guesses: name=value,..."),
+    initial: Optional[str] = typer.Option(None, "--initial", help="Initial state of a time series: name=value,..."),
+    steps: int = typer.Option(4, "--steps", min=1, help="RK4 steps per sample interval."),
+    plot: Optional[str] = typer.Option(None, "--plot", help="Write measured against fitted to this PNG file."),
+    toml_out: Optional[str] = typer.Option(None, "--toml", help="Write the [parameters] snippet to this file."),
+    json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+):
+    """Fit parameters of a model to logged data by least squares, with 95 % intervals.
+
+    Exit code 4 when the solver stops before converging (the results are still written).
+
+    Example: usmc identify dc-motor --data examples/data/motor_step.csv --fit J
+    --model-output psi_right=psi,psi_left=psi
+    """
+    from usmc.errors import InputError
+    from usmc.models import get_model
+    from usmc.models.expr import parse_assignments
+    from usmc.synth.identify import MOTOR_MODEL, FitSpec, dc_motor_model, identify, read_csv
+    from usmc.synth.identify.report import plot_fit, text_table, toml_snippet
+    from usmc.writing import write_file
+
+    names = tuple(n.strip() for n in fit.split(",") if n.strip())
+    if not names:
+        raise InputError("--fit: no parameter names (expected name,...)")
+    spec = FitSpec(
+        fit=names,
+        parameters=parse_assignments(param or "", "--param"),
+        guess=parse_assignments(guess or "", "--guess"),
+        bounds=_bounds(bounds or ""),
+        outputs=_outputs(model_output or []),
+        initial=parse_assignments(initial or "", "--initial"),
+        ignore=tuple(c.strip() for c in (ignore or "").split(",") if c.strip()),
+        steps=steps,
+    )
+    m = dc_motor_model() if model == MOTOR_MODEL else get_model(model)
+    log = read_csv(data)
+    with _progress(f"fitting {', '.join(names)} of {m.name}"):
+        result = identify(m, log, spec)
+    if plot:
+        write_file(plot, plot_fit(result))
+    snippet = toml_snippet(result)
+    if toml_out:
+        write_file(toml_out, snippet)
+    if json_out:
+        _emit_json(result.to_dict())
+    else:
+        typer.echo(text_table(result))
+        typer.echo("")
+        typer.echo(snippet, nl=False)
+    if not result.converged:
+        raise typer.Exit(4)
+
+
+def _bounds(text: str) -> dict[str, tuple[float, float]]:
+    """``name=lo:hi,...`` with constant expressions or empty sides (unbounded)."""
+    from usmc.errors import InputError
+    from usmc.models.expr import parse_assignments
+
+    out: dict[str, tuple[float, float]] = {}
+    for index, item in enumerate(i for i in text.split(",") if i.strip()):
+        name, sep, rng = item.partition("=")
+        lo, colon, hi = rng.partition(":")
+        name = name.strip()
+        if not sep or not colon or not name.isidentifier():
+            raise InputError(f"--bounds: item {index + 1} {item.strip()!r} is not name=lo:hi")
+        if name in out:
+            raise InputError(f"--bounds: {name!r} is given twice")
+        sides = []
+        for side, default in ((lo, -math.inf), (hi, math.inf)):
+            side = side.strip()
+            if not side or side in ("inf", "-inf", "+inf"):
+                sides.append(default if not side else float(side))
+            else:
+                sides.append(parse_assignments(f"{name}={side}", "--bounds")[name])
+        out[name] = (sides[0], sides[1])
+    return out
+
+
+def _outputs(items: list[str]) -> dict[str, str]:
+    """``column=expression`` pairs, split at commas outside parentheses."""
+    from usmc.errors import InputError
+
+    out: dict[str, str] = {}
+    for text in items:
+        for item in _split_top(text):
+            col, sep, expr = item.partition("=")
+            col = col.strip()
+            if not sep or not col or not expr.strip():
+                raise InputError(f"--model-output: {item.strip()!r} is not column=expression")
+            if col in out:
+                raise InputError(f"--model-output: column {col!r} is given twice")
+            out[col] = expr.strip()
+    return out
+
+
+def _split_top(text: str) -> list[str]:
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += {"(": 1, ")": -1}.get(ch, 0)
+        if ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return [p for p in parts if p.strip()]
