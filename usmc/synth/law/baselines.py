@@ -18,16 +18,25 @@ import numpy as np
 
 from usmc.errors import DesignError
 
+#: Seed and number of random configurations at which B's zero rows are found.
+SPLIT_SEED = 0
+SPLIT_SAMPLES = 4
+
 
 def simply_underactuated_split(model, p0):
-    """(actuated rows, unactuated rows) if B = [B_a; 0] up to a row permutation, else DesignError."""
-    fB = ca.Function("B", [model.symbols.q, model.symbols.p], [model.dynamics.B])
-    rng = np.random.default_rng(0)
-    zero_rows = None
-    for _ in range(4):
+    """(actuated rows, unactuated rows) if B = [B_a; 0] up to a row permutation, else DesignError.
+
+    A row counts as unactuated when it is zero at :data:`SPLIT_SAMPLES` seeded configurations at
+    the parameters ``p0`` (the model's defaults when called from :func:`pfl_expression`).
+    """
+    fB = model.dynamics.functions["B"]
+    rng = np.random.default_rng(SPLIT_SEED)
+    zero_rows: set[int] | None = None
+    for _ in range(SPLIT_SAMPLES):
         B = np.array(fB(rng.uniform(-1, 1, model.n), p0))
         rows = {i for i in range(model.n) if np.all(np.abs(B[i]) < 1e-14)}
         zero_rows = rows if zero_rows is None else zero_rows & rows
+    zero_rows = zero_rows or set()
     act = [i for i in range(model.n) if i not in zero_rows]
     if len(act) != model.m:
         raise DesignError(
@@ -51,7 +60,7 @@ def pfl_expression(model, kind: str, qdes, vdes, ades, p, kp: float = 0.0, kd: f
     q, qd = s.q, s.q_dot
     sub = lambda e: ca.substitute(e, s.p, p)
     M, C, G, Cd, B = (sub(e) for e in (d.M, d.C, d.G, d.Cd, d.B))
-    act, una = simply_underactuated_split(model, np.zeros(s.p.shape[0]) + 1.0)
+    act, una = simply_underactuated_split(model, model.p_vector())
     h = ca.mtimes(C, qd) + G + ca.mtimes(Cd, qd)
     Maa, Mau, Mua, Muu = M[act, act], M[act, una], M[una, act], M[una, una]
     ha, hu = h[act], h[una]

@@ -28,6 +28,7 @@ import numpy as np
 from usmc.errors import DesignError
 from usmc.synth.law.baselines import pfl_expression
 from usmc.synth.law.state import PATH_HEADING, StateEntry, StateKind, StateLayout
+from usmc.synth.law.usmc import Law
 from usmc.synth.motion.navigation import NavigationSpec, error_rates, navigation_law, posture_error, rate_map
 from usmc.synth.motion.trajectory import reference_function
 
@@ -69,7 +70,7 @@ class Controller:
     kind: ControllerKind
     function: ca.Function = field(repr=False)
     state: StateLayout
-    law: object = field(repr=False)
+    law: Law = field(repr=False)
     navigation: NavigationSpec | None = None
     heading: ca.Function | None = field(default=None, repr=False)
     path: ca.Function | None = field(default=None, repr=False)
@@ -85,6 +86,7 @@ class Controller:
             z = list(self.law.initial_state(x0, p, free_value))
         for e in list(self.state)[len(z) :]:
             if e.kind is StateKind.PATH_HEADING:
+                assert self.path is not None  # a path heading exists only with a path
                 z.append(float(self.path(t=0.0)["heading"]))
             elif e.kind is StateKind.OPEN_LOOP_REFERENCE:
                 z.append(x0[self.law.model.coordinates.index(e.target)])
@@ -157,7 +159,7 @@ def _path_outer(design, model, nav, use_nav: bool, t, x, qe, at) -> _Outer:
             pos.append(zc)
     qdT_fun = at(solve(vw[0], vw[1]))
     vel = ca.substitute(qdT_fun, vw, ca.vertcat(v, w))
-    if vdot is None:
+    if vdot is None or wdot is None:
         acc = ca.SX.zeros(m)
     else:
         acc = ca.mtimes(ca.jacobian(qdT_fun, x[:n]), x[n:]) + ca.mtimes(

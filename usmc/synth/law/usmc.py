@@ -39,6 +39,7 @@ import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError
+from usmc.models.model import Model
 from usmc.synth.gains.vector import pack_gains, unpack_gains
 from usmc.synth.law.adaptive import LYAPUNOV_SIGN, AdaptiveOptions, adaptation_rates, estimate_symbols, regressor
 from usmc.synth.law.state import StateEntry, StateKind, StateLayout
@@ -61,7 +62,7 @@ class Law:
     desired values.
     """
 
-    model: object = field(repr=False)
+    model: Model = field(repr=False)
     tracked: tuple
     free: tuple
     free_reference: str
@@ -100,7 +101,7 @@ class Law:
 class _Frame:
     """The symbols of one law build: state, references, gains, free unknowns."""
 
-    model: object
+    model: Model
     tracked: tuple
     free: tuple
     r: ca.SX
@@ -355,13 +356,13 @@ def build_law(
     u = ca.solve(ca.mtimes(B.T, B), ca.mtimes(B.T, tau))
     V = 0.5 * ca.mtimes([sv.T, M, sv])
 
-    zdot = _reference_rates(frame, levels, free_reference, desired, w_final)
+    rates = _reference_rates(frame, levels, free_reference, desired, w_final)
     Y_fn = None
     if adaptive:
         Y_fn, Y, qrd_s, qrdd_s = regressor(model, options)
         Yv = ca.substitute(ca.substitute(Y, ca.vertcat(qrd_s, qrdd_s), ca.vertcat(qr_dot_f, qr_ddot_f)), s.p, pa)
-        zdot += adaptation_rates(Yv, sv, a_syms, options)
-    zdot = ca.vertcat(*zdot) if zdot else ca.SX(0, 1)
+        rates += adaptation_rates(Yv, sv, a_syms, options)
+    zdot = ca.vertcat(*rates) if rates else ca.SX(0, 1)
     fn = ca.Function(
         "usmc",
         [ca.vertcat(s.q, s.q_dot), frame.r, z, frame.k, s.p],

@@ -1,0 +1,129 @@
+"""The layering of the package: the plant never depends on the controller, and no import cycles.
+
+Every ``import`` and ``from ... import`` of every module is read with :mod:`ast`, at module level
+and inside functions alike (a lazy import is still a dependency), and resolved to a module of
+the package (``usmc.synth.design`` is the package's ``__init__``).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import usmc
+
+ROOT = Path(usmc.__file__).parent
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in ROOT.rglob("*.py")}
+
+
+def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
+    """The package modules that ``path`` imports (``from a.b import c`` gives a.b.c if a module)."""
+    out = set()
+    this = _module_name(path)
+    package = this if path.name == "__init__.py" else this.rsplit(".", 1)[0]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+            names = [base] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        for name in names:
+            while name and name not in modules:
+                name = name.rsplit(".", 1)[0] if "." in name else ""
+            if name and name != this:
+                out.add(name)
+    return out
+
+
+def _graph() -> dict[str, set[str]]:
+    modules = _modules()
+    return {name: _imports(path, modules) for name, path in modules.items()}
+
+
+def test_models_import_nothing_from_synth_or_reports():
+    graph = _graph()
+    bad = {
+        (m, dep)
+        for m, deps in graph.items()
+        if m.startswith("usmc.models")
+        for dep in deps
+        if dep.startswith(("usmc.synth", "usmc.reports", "usmc.commands", "usmc.cli"))
+    }
+    assert not bad, f"the plant layer imports the controller or the front ends: {sorted(bad)}"
+
+
+def test_synth_does_not_import_reports_or_cli():
+    graph = _graph()
+    bad = {
+        (m, dep)
+        for m, deps in graph.items()
+        if m.startswith("usmc.synth")
+        for dep in deps
+        if dep.startswith(("usmc.reports", "usmc.commands", "usmc.cli"))
+    }
+    assert not bad, sorted(bad)
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+    counter = [0]
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycles():
+    graph = _graph()
+    # A package's __init__ re-exporting its own submodules is not a cycle of dependencies.
+    for name in list(graph):
+        if (ROOT.parent / name.replace(".", "/") / "__init__.py").exists():
+            graph[name] = {d for d in graph[name] if not d.startswith(name + ".")}
+    assert _cycles(graph) == []
