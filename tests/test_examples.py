@@ -81,3 +81,80 @@ def test_rolling_wheel_file_equals_the_builtin(rng):
         q, qd = rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)
         for name, args in (("M", (q, p)), ("C", (q, qd, p)), ("G", (q, p))):
             assert np.allclose(fn(file_model, name, *args), fn(builtin, name, *args), rtol=0, atol=1e-10), name
+
+
+def _body(path: Path) -> str:
+    """The file without its leading comment lines (what the docs quote)."""
+    lines = path.read_text().splitlines(keepends=True)
+    while lines and lines[0].startswith("#"):
+        lines.pop(0)
+    return "".join(lines)
+
+
+@pytest.mark.parametrize(
+    "doc,path",
+    [("model-file.md", p) for p in MODELS if p.stem == "ball-and-beam"] + [("design-file.md", p) for p in DESIGNS],
+    ids=lambda v: getattr(v, "name", v),
+)
+def test_the_docs_quote_each_example_file_as_it_is(doc, path):
+    assert f"```toml\n{_body(path)}```" in (ROOT / "docs" / doc).read_text()
+
+
+def test_one_design_example_per_kind():
+    from usmc.synth.design import load_design
+
+    designs = {p.stem: load_design(str(p)) for p in DESIGNS}
+    kinds = {
+        "explicit": [n for n, d in designs.items() if d.match is None and d.adaptive is None and d.navigation is None],
+        "match": [n for n, d in designs.items() if d.match is not None],
+        "adaptive": [n for n, d in designs.items() if d.adaptive is not None],
+        "navigation": [n for n, d in designs.items() if d.navigation is not None],
+        "sampled with actuator": [n for n, d in designs.items() if d.actuator is not None and d.simulation.get("rate")],
+    }
+    assert all(kinds.values()), kinds
+
+
+@pytest.mark.parametrize("path", DESIGNS, ids=lambda p: p.name)
+def test_every_design_example_synthesises(path):
+    from usmc.synth.design import load_design
+    from usmc.synth.pipeline import synthesize
+
+    design = load_design(str(path))
+    syn = synthesize(design)
+    n, m = design.model.n, design.model.m
+    assert syn.K_linearized.shape == (m, 2 * n) and np.all(np.isfinite(syn.K_linearized))
+    assert np.all(syn.Lambda > 0)
+    if design.match is not None:
+        assert syn.exact, f"residual {syn.residual}"
+
+
+def test_explicit_example_from_a_model_file_equals_the_builtin_model():
+    """examples/designs/cart-pole-explicit.toml names ../models/cart-pole.toml: the same law as the
+    built-in cart-pole with the same gains (two declarations agreeing)."""
+    from dataclasses import replace
+
+    from usmc.synth.design import load_design
+    from usmc.synth.pipeline import synthesize
+
+    from_file = load_design(str(ROOT / "examples" / "designs" / "cart-pole-explicit.toml"))
+    assert from_file.model.name == "cart-pole-file"
+    builtin = replace(from_file, model=get_model("cart-pole"))
+    assert np.allclose(synthesize(from_file).K_linearized, synthesize(builtin).K_linearized, rtol=0, atol=1e-12)
+
+
+def test_lqr_example_matches_an_independent_lqr():
+    """The target is python-control's LQR of the linearisation at theta = 0; the matched law's
+    linearised gain equals it (u = -K (x - x_d))."""
+    import control
+
+    from usmc.models.linearise import linearize
+    from usmc.synth.design import load_design
+    from usmc.synth.pipeline import synthesize
+
+    design = load_design(str(ROOT / "examples" / "designs" / "cart-pole-lqr.toml"))
+    lin = linearize(get_model("cart-pole"), {"theta": 0.0})
+    K, _, _ = control.lqr(lin.A, lin.B, np.diag([1.0, 10.0, 1.0, 1.0]), np.diag([0.1]))
+    syn = synthesize(design)
+    assert np.allclose(syn.K_lqr, K, rtol=1e-9, atol=1e-9)
+    assert syn.exact
+    assert np.allclose(syn.K_linearized, K, rtol=1e-5, atol=1e-5)
