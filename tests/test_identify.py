@@ -129,6 +129,21 @@ def test_table10_fit_of_J_on_the_printed_rows():
     assert right.estimate("J").value == pytest.approx(0.0019756, abs=1e-7)
 
 
+def test_table10_misfit_is_a_delay():
+    """The printed rows lag the model: with a dead time d fitted too (closed form, scipy), J drops to
+    0.00148 and the SSR by a factor of about 40 (docs/identify.md explains the difference with 0.00157)."""
+    data = read_csv(STEP)
+    t = np.r_[data.column("t"), data.column("t")]
+    y = np.r_[data.column("psi_right"), data.column("psi_left")]
+    K, Ra, V = MOTOR["K_t"], MOTOR["R_a"], MOTOR["V_s"]
+    delayed = least_squares(
+        lambda p: step_response(np.clip(t - p[1], 0, None), p[0], K, K, Ra, V) - y, [1.6e-3, 2e-3], x_scale=[1e-3, 1e-3]
+    )
+    plain = identify(dc_motor_model(), data, FitSpec(fit=("J",), parameters=MOTOR, outputs=BOTH_WHEELS))
+    assert delayed.x[0] == pytest.approx(0.00148, abs=1e-5) and delayed.x[1] == pytest.approx(0.0024, abs=1e-4)
+    assert plain.residual / (2 * delayed.cost) > 30
+
+
 # ----------------------------------------------------------------------------- synthetic data
 
 
