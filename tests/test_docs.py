@@ -83,7 +83,8 @@ def _registered_commands() -> set[str]:
 def test_every_command_in_the_readme_exists():
     text = README.read_text()
     blocks = "\n".join(re.findall(r"```(?:sh|console|bash)?\n(.*?)```", text, flags=re.S))
-    named = set(re.findall(r"(?:^|\s|/)usmc ([a-z][a-z-]+)", blocks, flags=re.M))
+    named = set(re.findall(r"(?m)^\s*(?:\.venv/bin/)?usmc ([a-z][a-z-]*)", blocks))
+    named |= set(re.findall(r"`(?:\.venv/bin/)?usmc ([a-z][a-z-]*)", text))
     registered = _registered_commands()
     assert named, "no usmc command in the README's code blocks"
     assert not sorted(named - registered), f"README names commands that do not exist: {sorted(named - registered)}"
