@@ -302,7 +302,7 @@ class Model:
         for key, value in zip(self.parameters, p):
             if not np.isfinite(value) or (key in self.positive and value <= 0):
                 need = "positive" if key in self.positive else "finite"
-                raise ModelError(f"parameter {key!r} of model {self.name!r} is {value!r} (expected a {need} number)")
+                raise ModelError(f"parameter {key!r} of model {self.name!r} is {float(value)!r} (expected a {need} number)")
         return replace(self, defaults=dict(zip(self.parameters, map(float, p))))
 
     def mass_matrix_problem(self, q: Sequence[float] | None = None, samples: int = 8, seed: int = 0) -> str | None:
