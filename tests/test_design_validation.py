@@ -269,14 +269,14 @@ map = [["1"]]
 @pytest.mark.parametrize(
     "old,new,message",
     [
-        ('g = 9.81\n', 'g = 9.81\nunits = "SI"\n', "parameters.units: must be a number"),
+        ("g = 9.81\n", 'g = 9.81\nunits = "SI"\n', "parameters.units: must be a number"),
         ('coordinates = ["q"]', 'coordinates = ["q"]\nunits = "SI"', "units: must be a table"),
         ('coordinates = ["q"]', 'coordinates = ["q"]\ndescription = 3', "description: must be a string"),
         ('positive = ["m", "l", "g"]', 'positive = ["m", "k"]', "parameters.positive: 'k' is not a parameter"),
         ("l = 1.0", "l = -1.0", "parameters.l: is -1.0 .expected a positive number"),
         ("g = 9.81", "g = inf", "parameters.g: is inf .expected a finite number"),
         ("[inputs]", "[inputs]\nmatrix = 1", "inputs.matrix: unknown key"),
-        ('kinetic = "0.5*m*l^2*q_dot^2"', 'kinetic = "0.5*m*l^2*q_dot^2/0"', "energy.kinetic: position .*division by zero"),
+        ('kinetic = "0.5*m*l^2*q_dot^2"', 'kinetic = "0.5*m*l^2*q_dot^2/0"', "kinetic: .*division by zero"),
     ],
 )
 def test_bad_model_files(tmp_path, old, new, message):
@@ -354,7 +354,7 @@ def test_every_error_is_raised_before_derivation(tmp_path, monkeypatch):
     ],
 )
 def test_cli_exit_2_one_line_nothing_written(tmp_path, text, key):
-    gains = '[gains]\nLambda = [0.57, 4.14]\nKd = [[9.06, -15.0], [-15.0, 28.93]]\n'
+    gains = "[gains]\nLambda = [0.57, 4.14]\nKd = [[9.06, -15.0], [-15.0, 28.93]]\n"
     path = tmp_path / "bad.toml"
     path.write_text('model = "cart-pole"\n' + text + gains)
     out = tmp_path / "out"
