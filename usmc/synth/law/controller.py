@@ -12,9 +12,23 @@ and is what is simulated at a rate and exported to C and Python:
 * t time [s]; x = (q, q_dot) measured; qe the eliminated coordinates (X, Y), empty if none;
   z the controller state (:attr:`Controller.z_names`); p the controller's parameters;
 * z_next = z + dt z_dot (forward Euler over the sample time);
-* status 0 ok, 1 the underactuation solve is singular (|den| < den_tol), 2 a non-finite
-  input or output.  When status != 0, u = 0 and z_next = z (or 0 if z is not finite), so
-  the outputs stay finite.
+* status 0 ok, 1 the underactuation solve is singular, 2 a non-finite input or output.
+  When status != 0, u = 0 and z_next = z (or 0 if z is not finite), so the outputs stay
+  finite.
+
+Singular (status 1) is a relative test on den = det(d(N^T tau)/dw), the denominator of the
+solve for the free coordinates' desired values w (thesis eq 37):
+
+    |den(x)| <= DEN_RTOL * S(x),   DEN_RTOL = 1e-6,
+
+where S(x) is the sum of the magnitudes of den's terms, evaluated along its expression graph
+(:func:`term_scale`: |a| + |b| for a +- b, S(a) S(b) for a b, S(a) / |b| for a / b, |f(a)|
+for any other function).  S(x) >= |den(x)| always and stays of the order of the terms where
+they cancel, so the test says that cancellation has eaten all but 6 of den's 16 significant
+digits, whatever den's units.  To first order it flags the band |d| < DEN_RTOL S / |grad den|
+around the singular surface den = 0 (d the distance along a state direction); outside it
+|u| <= |u den| / (DEN_RTOL S): bounded, where an absolute test (|den| < 1e-9) let |u| reach
+1e12 next to the rolling wheel's surface.
 """
 
 from __future__ import annotations
@@ -266,17 +280,70 @@ def _navigation_spec(design) -> NavigationSpec | None:
     return NavigationSpec.from_table(nav)
 
 
+#: Relative floor of the solve's denominator against the magnitude of its terms (module docstring).
+DEN_RTOL = 1e-6
+
+
+def term_scale(fn: ca.Function, args: list) -> ca.SX:
+    """S(x): the sum of the magnitudes of the terms of ``fn``'s scalar output, as an SX of ``args``.
+
+    Walks the instructions of the SX Function: inputs and constants give their magnitude,
+    a +- b gives S(a) + S(b), a b gives S(a) S(b), a / b gives S(a) / |b|, -a, 2a, a^2 and
+    |a| follow S(a), any other function f(a) gives |f(a)|.  Hence S >= |output| everywhere,
+    with equality when no terms cancel.
+    """
+    val: dict[int, ca.SX] = {}
+    mag: dict[int, ca.SX] = {}
+    out = ca.SX(0)
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        ins, outs = fn.instruction_input(k), fn.instruction_output(k)
+        if op == ca.OP_INPUT:
+            v = ca.SX(args[ins[0]])[ins[1]]
+            val[outs[0]], mag[outs[0]] = v, ca.fabs(v)
+            continue
+        if op == ca.OP_OUTPUT:
+            out = mag[ins[0]]
+            continue
+        if op == ca.OP_CONST:
+            c = float(fn.instruction_constant(k))
+            val[outs[0]], mag[outs[0]] = ca.SX(c), ca.SX(abs(c))
+            continue
+        a = [val[i] for i in ins]
+        sa = [mag[i] for i in ins]
+        v = ca.SX.binary(op, a[0], a[1]) if len(a) == 2 else ca.SX.unary(op, a[0])
+        if op in (ca.OP_ADD, ca.OP_SUB):
+            m = sa[0] + sa[1]
+        elif op == ca.OP_MUL:
+            m = sa[0] * sa[1]
+        elif op == ca.OP_DIV:
+            m = sa[0] / ca.fabs(a[1])
+        elif op in (ca.OP_NEG, ca.OP_FABS):
+            m = sa[0]
+        elif op == ca.OP_TWICE:
+            m = 2 * sa[0]
+        elif op == ca.OP_SQ:
+            m = sa[0] * sa[0]
+        else:
+            m = ca.fabs(v)
+        val[outs[0]], mag[outs[0]] = v, m
+    return out
+
+
 def step_function(
     syn,
     dt: float = 0.01,
     kind: str = "usmc",
     navigation: bool | None = None,
     adaptive_law=None,
-    den_tol: float = 1e-9,
+    den_rtol: float = DEN_RTOL,
     name: str = "usmc_step",
     controller: Controller | None = None,
 ) -> ca.Function:
-    """The sampled controller step (see module docstring); ``controller`` reuses a built one."""
+    """The sampled controller step (see module docstring); ``controller`` reuses a built one.
+
+    ``den_rtol`` is the relative floor of the singular test |den| <= den_rtol S(x).
+    """
     ctrl = controller or build_controller(syn, kind, navigation, adaptive_law)
     kind = ctrl.kind
     f = ctrl.function
@@ -286,7 +353,11 @@ def step_function(
     z_next = z + dt * zdot
     finite_in = _all_finite(ca.vertcat(t, x, qe, z, p))
     finite_out = _all_finite(ca.vertcat(u, z_next))
-    singular = ca.fabs(den) < den_tol if kind in USMC_KINDS else ca.SX(0)
+    if kind in USMC_KINDS:
+        scale = term_scale(ca.Function("den", [t, x, qe, z, p], [den]), [t, x, qe, z, p])
+        singular = ca.fabs(den) <= den_rtol * scale
+    else:
+        singular = ca.SX(0)
     status = ca.if_else(
         ca.logic_not(finite_in),
         STATUS_NOT_FINITE,
