@@ -27,7 +27,9 @@ def main() -> None:
     ap.add_argument("--designs", default="segbot-hw-figure8,segbot-hw-figure8-sampled")
     args = ap.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
-    print(f"{'design':28s} {'rate':>6s} {'rho':>9s} {'verdict':>9s} {'lap-2 err [m]':>13s} {'sat':>6s} {'wall [s]':>8s}")
+    print(
+        f"{'design':28s} {'rate':>6s} {'rho':>9s} {'verdict':>9s} {'lap-2 err [m]':>13s} {'sat':>6s} {'wall [s]':>8s}"
+    )
     for name in args.designs.split(","):
         d = load_design(name)
         syn = synthesize(d)

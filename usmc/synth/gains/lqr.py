@@ -135,9 +135,7 @@ def motor_loop(design, x0) -> MotorLoop | None:
     x = ca.SX.sym("x", 2 * model.n)
     Omega = np.array(ca.Function("dOmega", [x], [ca.jacobian(act.speed(x), x)])(np.asarray(x0, float)))
     m = model.m
-    return MotorLoop(
-        g=np.full(m, act.K_t * act.V_s / act.R_a), c=np.full(m, act.K_t * act.K_b / act.R_a), Omega=Omega
-    )
+    return MotorLoop(g=np.full(m, act.K_t * act.V_s / act.R_a), c=np.full(m, act.K_t * act.K_b / act.R_a), Omega=Omega)
 
 
 @dataclass(frozen=True)

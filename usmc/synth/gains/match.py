@@ -323,6 +323,7 @@ def match_gains(
             best = (res, lam_v, Kd_v, K_lin, stats, vv)
         if res <= opts.exact_tol * scale:
             break
+    assert best is not None  # at least one start
     res, lam_v, Kd_v, K_lin, stats, vv = best
     fit = None
     if sampled is not None:
@@ -499,7 +500,8 @@ def match_design(design, law, A, B, x0, z0, p, columns, options: MatchOptions | 
     rho_t = _rho(probe, K_target, keep) if not delay or K_u is None else None
     if delay and K_u is not None:
         # The optimal delayed loop, with its previous-input feedback K_u.
-        Ph, Ga = zoh(*(mk.plant(Ak, Bk) if mk is not None else (Ak, Bk)), 1.0 / float(rate))
+        Ah, Bh = mk.plant(Ak, Bk) if mk is not None else (Ak, Bk)
+        Ph, Ga = zoh(Ah, Bh, 1.0 / float(rate))
         Kv = mk.v_gain(K_target[:, keep]) if mk is not None else K_target[:, keep]
         m = Bk.shape[1]
         full = np.block([[Ph, Ga], [-Kv, -K_u]])

@@ -124,7 +124,7 @@ def min_stable_rate(rho, low: float = 1.0, high: float = 10000.0, points: int = 
     if not stable[-1]:
         return RateScan(None, stable_everywhere=False, reason=f"unstable at {high:g} Hz (rho {radii[-1]:.6g})", **out)
     if np.all(stable):
-        return RateScan(float(low), stable_everywhere=True, reason=f"stable at every rate of the bracket", **out)
+        return RateScan(float(low), stable_everywhere=True, reason="stable at every rate of the bracket", **out)
     i = int(np.nonzero(~stable)[0][-1])  # the last unstable grid rate; i + 1 is stable
     a, b = float(rates[i]), float(rates[i + 1])
     while b - a > rtol * b:
