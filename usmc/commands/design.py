@@ -63,6 +63,12 @@ def synthesize_cmd(
     dt: float = typer.Option(0.01, "--dt", min=1e-6, help="Sample time of the exported step function [s]."),
     with_report: bool = typer.Option(False, "--report", help="Also write DIR/report.pdf."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+    match_rate: float = typer.Option(
+        None, "--rate", help="Match the gains to the discrete LQR at this rate [Hz] (as [match] rate = HZ)."
+    ),
+    rate_scan: bool = typer.Option(
+        False, "--rate-scan", help="Also find the slowest stable sample rate [Hz] (sampled.min_stable_rate)."
+    ),
 ):
     """Build the USMC law, take or match its gains (LQR + IPOPT), judge its stability, export it.
 
@@ -74,15 +80,31 @@ def synthesize_cmd(
 
     Example: usmc synthesize segbot-matched --out build/segbot
     """
+    from usmc.commands.common import _number
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
-    from usmc.commands.common import _number
 
     dt = _number(dt, "--dt", low=0.0, low_open=True)
     d = load_design(design)
+    if match_rate is not None:
+        match_rate = _number(match_rate, "--rate", low=0.0, low_open=True)
+        if d.match is None:
+            from usmc.errors import DesignError
+
+            raise DesignError(f"--rate: design {d.name!r} has explicit gains (expected a [match] table)")
+        from dataclasses import replace
+
+        d = replace(d, match=replace(d.match, rate=float(match_rate)))
     with _progress(f"synthesising {d.name}" + (" (matching gains with IPOPT)" if d.match else "")):
         result = synthesize(d, rate=controller_rate(d, dt))
     data = result.gains_json()
+    if rate_scan:
+        from usmc.synth.gains.ratescan import rate_scan as scan_rates
+
+        with _progress(f"scanning the sample rate of {d.name}"):
+            scan = scan_rates(result)
+        data["sampled"] = {**(data.get("sampled") or {}), "min_stable_rate": scan.min_stable_rate}
+        data["rate_scan"] = scan.to_dict()
     for warning in result.warnings:
         typer.echo(f"usmc: warning: {warning}", err=True)
     code = _verdict_messages(d, result, data)
@@ -90,6 +112,8 @@ def synthesize_cmd(
         _emit_json(data)
     else:
         _print_synthesis(d, data, result)
+        if rate_scan:
+            typer.echo(f"  slowest stable sample rate: {data['sampled']['min_stable_rate']} Hz ({scan.reason})")
     if code:
         raise typer.Exit(code)
     files = _render(d, result, data, dt, with_report)
@@ -131,7 +155,7 @@ def _render(d, result, data, dt, with_report) -> dict:
     from usmc.jsonio import dumps
     from usmc.synth.export import render_all
 
-    files = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
+    files: dict = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
     if with_report:
         import tempfile
         from pathlib import Path

@@ -13,6 +13,7 @@ from usmc.commands.common import (
     PARAM_HELP,
     _at,
     _emit_json,
+    _finite_or_fail,
     _fmt_matrix,
     _load,
     _progress,
@@ -37,7 +38,7 @@ def verify_cmd(
     """
     from usmc.models.verify import verify
 
-    m = _load(model, param)
+    m = _load(model, param, regular=False)
     with _progress(f"verifying {m.name}"):
         report = verify(m)
     if json_out:
@@ -67,6 +68,7 @@ def dynamics_cmd(
     from usmc.models.evaluate import dynamics_at
 
     data = dynamics_at(_load(model, param), _at(at))
+    _finite_or_fail(data, "--at")
     if json_out:
         _emit_json(data)
         return
@@ -91,6 +93,7 @@ def linearize_cmd(
     from usmc.models.linearise import linearize
 
     lin = linearize(_load(model, param), _at(at))
+    _finite_or_fail(lin.to_dict(), "--at")
     if json_out:
         _emit_json(lin.to_dict())
         return
@@ -111,12 +114,21 @@ def linearize_cmd(
 def audit_cmd(
     model: str = typer.Argument(..., help=MODEL_HELP),
     at: Optional[str] = typer.Option(None, "--at", help=AT_HELP),
-    depth: int = typer.Option(3, "--depth", min=1, help="Maximum Lie-bracket depth."),
+    depth: Optional[int] = typer.Option(
+        None,
+        "--depth",
+        min=1,
+        help="Fix the Lie-bracket depth (default: deepen until the rank is full, or has not grown for two "
+        "depths, or depth 8).",
+    ),
     full: bool = typer.Option(False, "--full", help="Include the eliminated coordinates (X, Y) in the state."),
     param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Controllability audit: linear rank and PBH modes, Lie-bracket accessibility rank.
+
+    Without --depth the brackets deepen until the rank is full, or it has not grown for two
+    consecutive depths, or depth 8; the rank reached at each depth is printed.
 
     Example: usmc audit rolling-wheel --at psi_dot=2 --depth 3
     """
@@ -132,8 +144,10 @@ def audit_cmd(
     typer.echo(f"linear controllability rank {data['linear_rank']} of {n}")
     for mode in data["uncontrollable_modes"]:
         typer.echo(f"  uncontrollable mode {mode['eigenvalue']}: {mode['left_eigenvector']}")
+    for d, r in enumerate(data["rank_by_depth"], start=1):
+        typer.echo(f"  depth {d}: accessibility rank {r} of {n}")
     typer.echo(
-        f"accessibility rank {data['accessibility_rank']} of {n} (depth <= {data['depth']}), "
+        f"accessibility rank {data['accessibility_rank']} of {n} at depth {data['depth']} ({data['stopped']}), "
         f"generic rank {data['generic_rank']}"
     )
     typer.echo(f"spanning brackets: {', '.join(data['brackets'])}")

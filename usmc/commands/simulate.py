@@ -9,8 +9,10 @@ import typer
 from usmc.commands.common import (
     DESIGN_HELP,
     JSON_HELP,
+    _assignments,
     _emit_json,
     _progress,
+    _simulation_flags,
     _user_errors,
     app,
 )
@@ -38,42 +40,37 @@ def simulate_cmd(
 
     Example: usmc simulate rolling-wheel --window 12.57,25.13 --json
     """
-    from usmc.errors import InputError
-    from usmc.models.expr import parse_assignments
     from usmc.synth.design.loader import load_design
     from usmc.synth.sim.runner import simulate
     from usmc.writing import write_file
 
-    win = None
-    if window:
-        try:
-            win = tuple(float(v) for v in window.split(","))
-        except ValueError:
-            raise InputError(f"--window: {window!r} is not t0,t1") from None
-        if len(win) != 2 or win[1] < win[0]:
-            raise InputError(f"--window: {window!r} is not t0,t1 with t0 <= t1")
     d = load_design(design)
+    t_end, rate, win = _simulation_flags(d, t_end, rate, window)
     with _progress(f"simulating {d.name} with the {controller} controller"):
         res = simulate(
             d,
             controller,
             t_end=t_end,
-            initial=parse_assignments(initial or "", "--initial"),
+            initial=_assignments(initial, "--initial"),
             navigation=False if no_navigation else None,
             rate=rate,
             window=win,
         )
     if csv:
-        write_file(csv, res.to_csv())
+        write_file(csv, res.to_csv(), label="--csv")
     if plot:
         from usmc.reports.figures import simulation_png
 
-        write_file(plot, simulation_png(res))
+        write_file(plot, simulation_png(res), label="--plot")
     data = res.to_dict()
+    over = data["metrics"].get("inputs_over_limit") or {}
     if json_out:
         _emit_json(data)
-        return
-    tail = f" at t = {data['t_diverged']:.3f} s ({data['reason']})" if data["verdict"] != "ok" else ""
-    typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}")
-    for key, value in data["metrics"].items():
-        typer.echo(f"  {key}: {value}")
+    else:
+        tail = f" at t = {data['t_diverged']:.3f} s ({data['reason']})" if data["verdict"] != "ok" else ""
+        flag = f"; peak input over its limit: {'; '.join(f'{k} {v}' for k, v in over.items())}" if over else ""
+        typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}{flag}")
+        for key, value in data["metrics"].items():
+            typer.echo(f"  {key}: {value}")
+    if data["verdict"] != "ok":
+        raise typer.Exit(4)  # diverged: the JSON and CSV are still written

@@ -22,7 +22,7 @@ the Lie algebra rank condition (LARC; Lie{f, g} itself adds at most f(x0)):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Iterator, Mapping, Sequence
 
 import casadi as ca
@@ -43,6 +43,9 @@ ACCESS_RTOL = 1e-8
 GENERIC_SAMPLES = 8
 GENERIC_SIGMA = 0.1
 GENERIC_SEED = 0
+#: Without a fixed depth the search deepens to full rank, stops when the rank has not grown
+#: for two consecutive depths, and never goes beyond this depth.
+DEPTH_CAP = 8
 
 
 @dataclass(frozen=True)
@@ -345,7 +348,10 @@ def numerical_rank(columns: np.ndarray, rtol: float = ACCESS_RTOL) -> int:
 
 
 class _Brackets:
-    """Hall words of a system's fields, built lazily: SX fields, magnitude scales, Functions.
+    """Hall words of a system's fields, built lazily one degree at a time.
+
+    All words of one degree are evaluated by ONE CasADi Function (their values and magnitude
+    scales), since a Function per word costs about ten times more to build and call at degree 6.
 
     The magnitude scale of a word bounds the size of the terms it is computed from:
     mu(letter) = ||v||_inf and mu([a, b]) = ||db/dx||_inf mu(a) + ||da/dx||_inf mu(b)
@@ -365,37 +371,54 @@ class _Brackets:
             f"g{i + 1}": gi for i, gi in enumerate(system.g)
         }
         self._source = hall_words(letters, depth)
+        self._peeked: HallWord | None = None
         self.words: list[HallWord] = []
         self._fields: list[ca.SX] = []
         self._scales: list[ca.SX] = []
         self._jac_norms: dict[int, ca.SX] = {}
-        self._functions: list[ca.Function] = []
+        self._by_degree: dict[int, list[int]] = {}
+        self._functions: dict[int, ca.Function] = {}
+        self._cache: dict[int, tuple[bytes, dict]] = {}
 
-    def next(self) -> int | None:
-        """Build the next word; its index, or None when the basis up to the depth is exhausted."""
-        word = next(self._source, None)
-        if word is None:
-            return None
-        x = self.system.x
+    def degree(self, d: int) -> list[int] | None:
+        """Indices of the words of degree ``d`` (built with lower ones); None beyond the depth."""
+        while d not in self._by_degree:
+            nd = len(self._by_degree) + 1
+            batch = []
+            while (word := self._peek()) is not None and word.degree == nd:
+                self._peeked = None
+                batch.append(self._add(word))
+            if not batch:
+                return None
+            self._by_degree[nd] = batch
+            x = self.system.x
+            values = ca.horzcat(*[self._fields[k] for k in batch])
+            scales = ca.vertcat(*[self._scales[k] for k in batch])
+            self._functions[nd] = ca.Function(f"brackets_{nd}", [x, self.system.p], [values, scales])
+        return self._by_degree[d]
+
+    def complete(self, degree: int) -> bool:
+        """Build every word of up to ``degree`` letters; False when that exceeds the depth."""
+        return all(self.degree(d) is not None for d in range(1, degree + 1))
+
+    def _peek(self) -> HallWord | None:
+        if self._peeked is None:
+            self._peeked = next(self._source, None)
+        return self._peeked
+
+    def _add(self, word: HallWord) -> int:
         if word.left is None:
             value = self._letter_fields[word.name]
             scale = ca.norm_inf(value)
         else:
             a, b = word.left, word.right
-            value = lie_bracket(self._fields[a], self._fields[b], x)
+            assert b is not None  # a bracket has both factors
+            value = lie_bracket(self._fields[a], self._fields[b], self.system.x)
             scale = self._jac_norm(b) * self._scales[a] + self._jac_norm(a) * self._scales[b]
         self.words.append(word)
         self._fields.append(value)
         self._scales.append(scale)
-        self._functions.append(ca.Function("w", [x, self.system.p], [value, scale]))
         return len(self.words) - 1
-
-    def complete(self, degree: int) -> bool:
-        """Build every word of up to ``degree`` letters; False when that exceeds the depth."""
-        while not self.words or self.words[-1].degree <= degree:
-            if self.next() is None:
-                return bool(self.words) and self.words[-1].degree >= degree
-        return True
 
     def _jac_norm(self, k: int) -> ca.SX:
         if k not in self._jac_norms:
@@ -403,11 +426,26 @@ class _Brackets:
             self._jac_norms[k] = ca.mmax(ca.sum2(ca.fabs(jac)))
         return self._jac_norms[k]
 
+    def values(self, d: int, x: np.ndarray) -> dict:
+        """{word index: value at x, or None when it is zero} for the words of degree ``d``."""
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        cached = self._cache.get(d)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        V, S = self._functions[d](x, self.system.p_values)
+        V = np.array(V, dtype=float).reshape(self.system.n_states, -1)
+        S = np.array(S, dtype=float).ravel()
+        out = {}
+        for j, k in enumerate(self._by_degree[d]):
+            v = V[:, j]
+            out[k] = None if np.max(np.abs(v), initial=0.0) <= ZERO_RTOL * S[j] else v
+        self._cache[d] = (key, out)
+        return out
+
     def value(self, k: int, x: np.ndarray) -> np.ndarray | None:
         """The word's value at x, or None when it is zero (see the class docstring)."""
-        v, scale = self._functions[k](x, self.system.p_values)
-        v = np.array(v, dtype=float).ravel()
-        return None if np.max(np.abs(v), initial=0.0) <= ZERO_RTOL * float(scale) else v
+        return self.values(self.words[k].degree, x)[k]
 
 
 def _is_bad(word: HallWord) -> bool:
@@ -436,7 +474,12 @@ class AuditResult:
     generic_rank : int
         Maximum of the same rank over seeded states near x0.
     depth : int
-        Maximum number of letters of a bracket.
+        Maximum number of letters of a bracket searched.
+    rank_by_depth : list of int
+        Accessibility rank reached with brackets of up to 1, 2, ... letters.
+    stopped : str
+        Why the search stopped: ``"full rank"``, ``"rank did not grow for two depths"``,
+        ``"depth cap"`` (:data:`DEPTH_CAP`) or ``"fixed depth"``.
     verdict : str
         What the ranks prove (see :func:`audit_system`).
     tolerance : dict
@@ -453,6 +496,8 @@ class AuditResult:
     depth: int
     verdict: str
     tolerance: dict
+    rank_by_depth: list = field(default_factory=list)
+    stopped: str = "fixed depth"
 
     def to_dict(self) -> dict:
         """Plain JSON-ready data with the documented keys."""
@@ -466,6 +511,8 @@ class AuditResult:
             "brackets": list(self.brackets),
             "generic_rank": int(self.generic_rank),
             "depth": int(self.depth),
+            "rank_by_depth": [int(r) for r in self.rank_by_depth],
+            "stopped": self.stopped,
             "verdict": self.verdict,
             "tolerance": dict(self.tolerance),
         }
@@ -474,7 +521,7 @@ class AuditResult:
 def audit(
     model,
     at: Mapping[str, float] | None = None,
-    depth: int = 3,
+    depth: int | None = None,
     full: bool = False,
     parameters: Mapping[str, float] | None = None,
 ) -> AuditResult:
@@ -486,8 +533,10 @@ def audit(
     at : mapping, optional
         Values of states (``theta``, ``psi_dot``) and inputs at the point; others are 0.  With
         ``full=True`` the eliminated coordinates (``X``, ``Y``) may be named too.
-    depth : int
-        Maximum number of letters of a Lie bracket (g_i: 1, [f, g_i]: 2, ...).
+    depth : int, optional
+        Maximum number of letters of a Lie bracket (g_i: 1, [f, g_i]: 2, ...); default: deepen
+        until the rank is full, or has not grown for two consecutive depths, or reaches
+        :data:`DEPTH_CAP`.
     full : bool
         Include the eliminated coordinates of a non-holonomic model in the state.
     parameters : mapping, optional
@@ -507,13 +556,15 @@ def audit(
     return audit_system(system, x0, depth=depth, u0=u)
 
 
-def audit_system(system: ControlAffine, x0, depth: int = 3, u0=None) -> AuditResult:
+def audit_system(system: ControlAffine, x0, depth: int | None = None, u0=None) -> AuditResult:
     """Controllability audit of a control-affine system at x0 (with inputs u0, default 0).
 
     1. Linear: (A, B) = (d(f + G u0)/dx, G) at x0; staircase rank and PBH modes.
     2. Accessibility: Hall words over {f, g1, ..., gm} (f omitted when driftless; f stands
        for the drift at the operating input, f + G u0, which generates the same ideal) are
-       built breadth-first up to ``depth`` letters; every word containing a g is evaluated at
+       built breadth-first, one degree at a time, up to ``depth`` letters (default: until the
+       rank is full, or it has not grown for two consecutive depths, or :data:`DEPTH_CAP`);
+       every word containing a g is evaluated at
        x0 and kept iff it raises the rank (:func:`numerical_rank`, zero test ``ZERO_RTOL``),
        so a dependent bracket is never counted; generation stops at full rank.
     3. Generic rank: the maximum rank of all generated words over ``GENERIC_SAMPLES`` seeded
@@ -539,12 +590,12 @@ def audit_system(system: ControlAffine, x0, depth: int = 3, u0=None) -> AuditRes
     ----------
     system : ControlAffine
     x0 : array or mapping of state names
-    depth : int
-        Maximum number of letters of a bracket (>= 1).
+    depth : int, optional
+        Maximum number of letters of a bracket (>= 1); default adaptive (step 2).
     u0 : array, optional
         Inputs at the operating point.
     """
-    if depth < 1:
+    if depth is not None and depth < 1:
         raise InputError(f"depth must be at least 1, got {depth}")
     x0 = system.state_vector(x0)
     N = system.n_states
@@ -555,29 +606,24 @@ def audit_system(system: ControlAffine, x0, depth: int = 3, u0=None) -> AuditRes
     linear_rank = controllability_rank(A, B)
     modes = [mode.describe(system.names) for mode in uncontrollable_modes(A, B)]
 
-    table = _Brackets(system, drift, depth)
-    selected: list[np.ndarray] = []
-    names: list[str] = []
-    generated: list[int] = []
-    while len(selected) < N and (k := table.next()) is not None:
-        if table.words[k].letters == ("f",):
-            continue
-        generated.append(k)
-        v = table.value(k, x0)
-        if v is not None and numerical_rank(np.column_stack(selected + [v])) > len(selected):
-            selected.append(v)
-            names.append(table.words[k].name)
+    limit = DEPTH_CAP if depth is None else depth
+    table = _Brackets(system, drift, limit)
+    selected, names, generated, by_depth, generic = _search(table, x0, N, limit, adaptive=depth is None)
     rank = len(selected)
-
-    rng = np.random.default_rng(GENERIC_SEED)
-    generic = 0
-    for _ in range(GENERIC_SAMPLES):
-        xs = x0 + rng.normal(0.0, GENERIC_SIGMA, N)
-        cols = [v for k in generated if (v := table.value(k, xs)) is not None]
-        generic = max(generic, numerical_rank(np.column_stack(cols)) if cols else 0)
+    reached = len(by_depth)
+    if rank == N:
+        stopped = "full rank"
+    elif depth is not None:
+        stopped = "fixed depth"
+    elif reached >= limit:
+        stopped = "depth cap"
+    else:
+        stopped = "rank did not grow for two depths"
 
     f0 = system.evaluate(drift, x0).ravel()
-    verdict = _verdict(system, table, x0, f0, A, B, u0, selected, linear_rank, depth)
+    # Sussmann's condition may need good brackets a little deeper than the rank did.
+    sussmann_limit = limit if depth is not None else min(reached + 2, DEPTH_CAP)
+    verdict = _verdict(system, table, x0, f0, A, B, u0, selected, linear_rank, reached, stopped, sussmann_limit)
     return AuditResult(
         model=system.name,
         state=list(system.names),
@@ -586,21 +632,79 @@ def audit_system(system: ControlAffine, x0, depth: int = 3, u0=None) -> AuditRes
         accessibility_rank=rank,
         brackets=names,
         generic_rank=generic,
-        depth=depth,
+        depth=reached,
         verdict=verdict,
         tolerance={"zero_rtol": ZERO_RTOL, "rank_rtol": ACCESS_RTOL, "linear_rtol": RANK_RTOL},
+        rank_by_depth=by_depth,
+        stopped=stopped,
     )
 
 
-def _verdict(system, table, x0, f0, A, B, u0, selected, linear_rank, depth) -> str:
+def _search(table: _Brackets, x0: np.ndarray, N: int, limit: int, adaptive: bool):
+    """Degree by degree, keep the words that raise the rank at x0.
+
+    Returns (selected values, their names, every generated word, rank by depth, generic rank).
+    The generic rank is the maximum rank of the generated words over seeded states near x0.  An
+    adaptive search stops at full rank, at ``limit``, or when the rank has not grown for two
+    consecutive depths while the generic rank is no higher (when it is higher, the brackets are
+    degenerate at x0 only and deeper ones may still complete the rank: the rolling wheel's
+    contact point at psi_dot = 2 reaches rank 8 only at depth 7 after rank 7 at depths 4 to 6).
+    """
+    rng = np.random.default_rng(GENERIC_SEED)
+    samples = [x0 + rng.normal(0.0, GENERIC_SIGMA, N) for _ in range(GENERIC_SAMPLES)]
+    nearby: list[list[np.ndarray]] = [[] for _ in samples]
+    selected: list[np.ndarray] = []
+    names: list[str] = []
+    generated: list[int] = []
+    by_depth: list[int] = []
+    generic = 0
+    for d in range(1, limit + 1):
+        batch = table.degree(d)
+        if batch is None:
+            break
+        values = table.values(d, x0)
+        words = [k for k in batch if table.words[k].letters != ("f",)]
+        generated += words
+        for k in words:
+            v = values[k]
+            if len(selected) < N and v is not None:
+                if numerical_rank(np.column_stack(selected + [v])) > len(selected):
+                    selected.append(v)
+                    names.append(table.words[k].name)
+        for cols, xs in zip(nearby, samples):
+            near = table.values(d, xs)
+            cols += [v for k in words if (v := near[k]) is not None]
+            if cols and generic < N:
+                generic = max(generic, numerical_rank(np.column_stack(cols)))
+        by_depth.append(len(selected))
+        if len(selected) == N:
+            break
+        if adaptive and len(by_depth) >= 3 and by_depth[-1] == by_depth[-3] and generic <= by_depth[-1]:
+            break
+    return selected, names, generated, by_depth, generic
+
+
+_CUT_OFF = {
+    "fixed depth": "the depth was fixed at {depth}",
+    "depth cap": f"the depth cap {DEPTH_CAP} was reached",
+    "rank did not grow for two depths": "the rank did not grow at depths {prev} and {depth}, nor at nearby states",
+}
+
+
+def _verdict(
+    system, table, x0, f0, A, B, u0, selected, linear_rank, depth, stopped="fixed depth", sussmann_limit=None
+) -> str:
     """The verdict of :func:`audit_system` (cases in its docstring)."""
     N = system.n_states
     rank = len(selected)
     counted = f"accessibility rank {rank} of {N} with brackets of depth <= {depth}"
+    if rank < N:
+        why = _CUT_OFF[stopped].format(depth=depth, prev=depth - 1)
+        counted += f" (search cut off: {why}; deeper brackets may add rank)"
     if system.driftless:
         if rank == N:
             return f"small-time locally controllable (Chow-Rashevskii): {counted}"
-        return f"LARC not met: {counted}; higher brackets may add rank"
+        return f"LARC not met: {counted}"
     # f(x0) + G u0 counts as zero at the rounding level of its first-order terms.
     norm = lambda v: np.linalg.norm(v, np.inf)
     first_order = norm(A) * norm(x0) + norm(B) * norm(u0)
@@ -610,7 +714,7 @@ def _verdict(system, table, x0, f0, A, B, u0, selected, linear_rank, depth) -> s
     if rank < N:
         if not equilibrium and numerical_rank(np.column_stack(selected + [f0])) == N:
             return f"locally accessible (f(x0) completes the rank) but not strongly accessible: {counted}"
-        return f"LARC not met: {counted}; higher brackets may add rank"
+        return f"LARC not met: {counted}"
     if not equilibrium:
         if numerical_rank(np.column_stack([B, f0])) > numerical_rank(B):
             return (
@@ -621,7 +725,7 @@ def _verdict(system, table, x0, f0, A, B, u0, selected, linear_rank, depth) -> s
             f"locally accessible (LARC): {counted}; small-time local controllability not assessed: x0 is "
             f"not an equilibrium at the given inputs"
         )
-    degree = _sussmann_degree(table, x0, N)
+    degree = _sussmann_degree(table, x0, N, depth if sussmann_limit is None else sussmann_limit)
     if degree is not None:
         return (
             f"small-time locally controllable (Sussmann's condition with theta = 1: bad brackets are "
@@ -629,11 +733,12 @@ def _verdict(system, table, x0, f0, A, B, u0, selected, linear_rank, depth) -> s
         )
     return (
         f"locally accessible (LARC): {counted}; small-time local controllability not established "
-        f"(linear rank {linear_rank} < {N}; Sussmann's theta = 1 condition not verified to depth {depth})"
+        f"(linear rank {linear_rank} < {N}; Sussmann's theta = 1 condition not verified to depth "
+        f"{depth if sussmann_limit is None else sussmann_limit})"
     )
 
 
-def _sussmann_degree(table: _Brackets, x0: np.ndarray, N: int) -> int | None:
+def _sussmann_degree(table: _Brackets, x0: np.ndarray, N: int, limit: int) -> int | None:
     """Smallest degree D (up to the table's depth) verifying Sussmann's theta = 1 condition, else None.
 
     Good brackets of degree <= D must span R^N, and every bad bracket of degree <= D must lie,
@@ -644,7 +749,7 @@ def _sussmann_degree(table: _Brackets, x0: np.ndarray, N: int) -> int | None:
     """
     good: list[np.ndarray] = []
     degree = 0
-    while table.complete(degree := degree + 1):
+    while (degree := degree + 1) <= limit and table.complete(degree):
         lower = numerical_rank(np.column_stack(good)) if good else 0
         batch = [k for k, w in enumerate(table.words) if w.degree == degree and w.letters != ("f",)]
         values = {k: v for k in batch if (v := table.value(k, x0)) is not None}

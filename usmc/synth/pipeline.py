@@ -12,6 +12,7 @@ plain data plus the Functions; a law that is singular at the operating point is 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -58,8 +59,8 @@ class Synthesis:
         The state where both loops were judged (:func:`loop_operating_point`).
     """
 
-    design: object
-    law: object
+    design: Any
+    law: Any
     Lambda: np.ndarray
     Kd: np.ndarray
     k: np.ndarray
@@ -177,7 +178,8 @@ def loop_columns(design, columns) -> tuple:
     measured positions (thesis after eq 98), so the inner loop has no gain on them.
     """
     nav = design.navigation
-    if nav is None or not bool(nav.get("enabled", True)):
+    enabled = nav.get("enabled", True) if isinstance(nav, dict) else getattr(nav, "enabled", True)
+    if nav is None or not bool(enabled):
         return tuple(columns)
     return tuple(c for c in columns if c not in design.tracked)
 
@@ -278,7 +280,8 @@ def loop_operating_point(design, at: dict) -> dict:
     if design.match is not None:
         return dict(at)
     model = design.model
-    rates = {k: float(v) for k, v in (design.simulation or {}).get("initial", {}).items() if k in model.state[model.n :]}
+    initial = (design.simulation or {}).get("initial", {})
+    rates = {k: float(v) for k, v in initial.items() if k in model.state[model.n :]}
     if not any(rates.values()):
         return {}
     lin = linearize(model, rates)
@@ -335,9 +338,7 @@ def _singular_message(design, law, x0, z0, k, p) -> str:
     out = law.function(x=x0, r=operating_reference(law, x0), z=z0, k=k, p=p)
     den = float(out["den"])
     point = ", ".join(f"{name}={v:g}" for name, v in zip(model.state, x0))
-    unknowns = ", ".join(
-        f"{c}_d{'_dot' if law.underactuation.levels[c] == 'velocity' else '_ddot'}" for c in law.free
-    )
+    unknowns = ", ".join(f"{c}_d{'_dot' if law.underactuation.levels[c] == 'velocity' else '_ddot'}" for c in law.free)
     text = str(_with_gains(law.underactuation.denominator, k))
     expr = text if len(text) <= 160 else text[:157] + "..."
     return (
@@ -367,7 +368,7 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
             z[j] = p[model.parameters.index(name[2:])]
     dens = np.array([float(f(x=x, r=r, z=z, k=k, p=p)["den"]) for x in xs])
     med = float(np.median(np.abs(dens))) or 1.0
-    out = {"denominator_min_relative": float(np.min(np.abs(dens)) / med), "singular_states": []}
+    out: dict = {"denominator_min_relative": float(np.min(np.abs(dens)) / med), "singular_states": []}
     pos, neg = np.where(dens > 0)[0], np.where(dens < 0)[0]
     for a_i, b_i in list(zip(pos, neg))[:3]:
         a, b = xs[a_i], xs[b_i]

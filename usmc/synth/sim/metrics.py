@@ -39,27 +39,36 @@ def angle_path_metrics(res: SimulationResult, model, coordinate: str, amplitude:
 
 
 def metrics(res: SimulationResult, model, design, window=None) -> dict:
-    """Scalar figures of a run (keys of docs/design-file.md, plus planar errors)."""
+    """Scalar figures of a run (keys of docs/design-file.md, plus planar errors).
+
+    No figure that is zero by construction: with an enabled navigational loop the tracked
+    coordinates' desired positions are their measured positions (thesis after eq 98), so their
+    ``rms_error`` is left out; the free coordinates have no reference.  Navigation designs get
+    ``position_error`` (planar distance to the path point at the same time: mean, max, rms over
+    the window and the mean of each lap of the path's period 2 pi / omega) and
+    ``heading_error`` (heading minus the path's heading, wrapped to (-pi, pi]).
+    ``peak_input`` is compared with the input limits the design gives (a DC motor's stall
+    torque K_t V_s / R_a); ``inputs_over_limit`` names the inputs whose peak exceeds them.
+    """
     n = model.n
     q = res.x[:, :n]
     err = q - res.desired
-    out = {
-        "max_abs": {c: float(np.max(np.abs(q[:, i]))) for i, c in enumerate(model.coordinates)},
-        "rms_error": {
-            c: float(np.sqrt(np.mean(err[:, i] ** 2))) for i, c in enumerate(model.coordinates) if c in design.tracked
-        },
-        "peak_input": {c: float(np.max(np.abs(res.u[:, j]))) for j, c in enumerate(model.inputs)},
-        "t_end": float(res.t[-1]),
+    nav = design.navigation
+    nav_owns = nav is not None and bool(_nav(nav, "enabled", True)) and res.path.size > 0
+    out: dict = {"max_abs": {c: float(np.max(np.abs(q[:, i]))) for i, c in enumerate(model.coordinates)}}
+    rms = {
+        c: float(np.sqrt(np.mean(err[:, i] ** 2)))
+        for i, c in enumerate(model.coordinates)
+        if c in design.tracked and not nav_owns and np.any(err[:, i] != 0)
     }
+    if rms:
+        out["rms_error"] = rms
+    out.update(input_metrics(res, model, design))
+    out["t_end"] = float(res.t[-1])
     if res.duty.size:
         out["saturated_fraction"] = float(np.mean(np.any(np.abs(res.duty) >= 1.0 - 1e-12, axis=1)))
     if res.path.size:
-        d = res.position_error()
-        t0, t1 = window if window is not None else (0.0, float(res.t[-1]))
-        sel = (res.t >= t0 - 1e-9) & (res.t <= t1 + 1e-9)
-        out["mean_position_error"] = float(np.mean(d[sel])) if np.any(sel) else None
-        out["max_position_error"] = float(np.max(d[sel])) if np.any(sel) else None
-        out["window"] = [float(t0), float(t1)]
+        out.update(planar_metrics(res, model, design, window))
     V = res.V
     if np.all(np.isfinite(V)) and len(V) > 1:
         dV = np.diff(V)
@@ -68,6 +77,101 @@ def metrics(res: SimulationResult, model, design, window=None) -> dict:
     else:
         out["V_final"] = None
         out["V_decreasing_fraction"] = None
+        out["V_reason"] = "no Lyapunov function for this controller" if not np.any(np.isfinite(V)) else "not finite"
     if res.z.shape[1]:
         out["controller_state_final"] = {name: float(res.z[-1, j]) for j, name in enumerate(res.z_names)}
     return out
+
+
+def input_limits(model, design) -> dict:
+    """{input: limit} from the design's DC motors (stall torque K_t V_s / R_a) or the model's limits."""
+    limits = dict(getattr(model, "input_limits", None) or {})
+    act = getattr(design, "actuator", None)
+    if isinstance(act, dict) and act.get("type", "dc-motor") == "dc-motor":
+        par = dict(zip(model.parameters, model.p_vector()))
+        raw = {k: act.get(k, par.get(k)) for k in ("K_t", "V_s", "R_a")}
+        const = {k: float(v) for k, v in raw.items() if v is not None}
+        if len(const) == 3 and const["R_a"] > 0:
+            stall = const["K_t"] * const["V_s"] / const["R_a"]
+            limits.update({name: stall for name in model.inputs})
+    return limits
+
+
+def input_metrics(res: SimulationResult, model, design) -> dict:
+    """``peak_input`` with the time of each peak, and the limits it exceeds."""
+    peaks, when = {}, {}
+    for j, c in enumerate(model.inputs):
+        k = int(np.argmax(np.abs(res.u[:, j])))
+        peaks[c], when[c] = float(res.u[k, j]), float(res.t[k])
+    out: dict = {"peak_input": {c: abs(v) for c, v in peaks.items()}, "peak_input_time": when}
+    limits = input_limits(model, design)
+    if limits:
+        out["input_limits"] = limits
+        over = {c: peaks[c] for c in peaks if c in limits and abs(peaks[c]) > limits[c]}
+        if over:
+            out["inputs_over_limit"] = {
+                c: f"{v:.4g} at t = {when[c]:.3g} s exceeds the limit {limits[c]:.4g}" for c, v in over.items()
+            }
+    return out
+
+
+def planar_metrics(res: SimulationResult, model, design, window=None) -> dict:
+    """Position error to the path point at the same time (window and per lap), heading error."""
+    d = res.position_error()
+    t = res.t
+    t0, t1 = window if window is not None else (0.0, float(t[-1]))
+    sel = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    out: dict = {"window": [float(t0), float(t1)]}
+    if not np.any(sel):
+        out["position_error"] = None
+        out["position_error_reason"] = "no sample in the window"
+        return out
+    ds = d[sel]
+    pos: dict = {"mean": float(np.mean(ds)), "max": float(np.max(ds)), "rms": float(np.sqrt(np.mean(ds**2)))}
+    omega = _nav(design.navigation, "omega", None)
+    laps = []
+    if omega:
+        period = 2 * np.pi / abs(float(omega))
+        k = 0
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        while (k + 1) * period <= t[-1] + dt:
+            lap = (t >= k * period - 1e-9) & (t <= (k + 1) * period + 1e-9)
+            laps.append(float(np.mean(d[lap])))
+            k += 1
+        pos["period"] = float(period)
+    pos["laps"] = laps
+    out["position_error"] = pos
+    out["mean_position_error"] = pos["mean"]
+    out["max_position_error"] = pos["max"]
+    heading = _heading_error(res, model, design)
+    if heading is not None:
+        h = np.abs(heading[sel])
+        rms = float(np.sqrt(np.mean(h**2)))
+        out["heading_error"] = {"mean": float(np.mean(h)), "max": float(np.max(h)), "rms": rms}
+    return out
+
+
+def _heading_error(res: SimulationResult, model, design):
+    """Heading h(q) minus the path's heading (the controller state nav:phi_d), wrapped; None without them."""
+    if "nav:phi_d" not in res.z_names or not design.navigation:
+        return None
+    import casadi as ca
+
+    name = _nav(design.navigation, "heading", "phi")
+    s = model.symbols
+    if name not in s:
+        return None
+    f = ca.Function("h", [s.q, s.p], [s[name]])
+    p = model.p_vector()
+    h = np.array([float(f(qi, p)) for qi in res.x[:, : model.n]])
+    phid = res.z[:, res.z_names.index("nav:phi_d")]
+    return (h - phid + np.pi) % (2 * np.pi) - np.pi
+
+
+def _nav(nav, key: str, default):
+    """A navigation setting from a NavigationSpec or its table."""
+    if nav is None:
+        return default
+    if isinstance(nav, dict):
+        return nav.get(key, default)
+    return getattr(nav, key, default)
