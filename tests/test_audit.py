@@ -233,8 +233,7 @@ def test_rounding_residue_of_a_zero_bracket_is_zero(wheel):
     raw = system.evaluate(system.vector_field("[g2,[f,g2]]"), x)
     assert 0 < np.max(np.abs(raw)) < 1e-15
     table = _Brackets(system, system.f, 3)
-    while table.next() is not None:
-        pass
+    assert table.complete(3)  # every word of up to 3 letters, one Function per degree
     index = [w.name for w in table.words].index("[g2,[f,g2]]")
     assert table.value(index, x) is None
     assert table.value([w.name for w in table.words].index("[g1,[f,g2]]"), x) is not None
@@ -287,7 +286,7 @@ def test_to_dict_keys_and_json(wheel):
         "depth",
         "verdict",
     }
-    assert required <= set(data) <= required | {"model", "n_states", "tolerance"}
+    assert required <= set(data) <= required | {"model", "n_states", "tolerance", "rank_by_depth", "stopped"}
     assert json.loads(json.dumps(data)) == data
     assert data["uncontrollable_modes"][0]["eigenvalue"] == 0.0
 
