@@ -104,6 +104,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         sig = model_signature(model_ref)
     except (InputError, ModelError) as err:
         top.fail("model", str(err))
+    top.model = sig.name
     description, thesis = top.string("description", ""), top.string("thesis", "")
     plant_params = parameter_values(top.table("parameters", {}), sig)
     control = ControlSpec.parse(top.table("control"), sig)

@@ -209,7 +209,10 @@ class GainsSpec(_Spec):
     @classmethod
     def parse(cls, t: Table, sig) -> "GainsSpec":
         t.only(("Lambda", "Kd"))
-        Lambda = t.vector("Lambda", sig.n, positive=True) if "Lambda" in t else None
+        Lambda = t.vector("Lambda", sig.n) if "Lambda" in t else None
+        if Lambda is not None and np.any(Lambda <= 0):
+            i = int(np.argmax(Lambda <= 0))
+            t.fail("Lambda", f"entry {i} ({sig.coordinates[i]}) is {Lambda[i]:g} (expected positive entries)")
         Kd = t.matrix("Kd", (sig.n, sig.n), "coordinates x coordinates") if "Kd" in t else None
         return cls(Lambda, Kd)
 

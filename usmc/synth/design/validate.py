@@ -110,6 +110,8 @@ class Table:
 
     def __init__(self, data, where: str, label: str):
         self.where, self.label = where, label
+        #: The model's name, for "model 'x' has no coordinate 'y'" (set once the model is known).
+        self.model = ""
         if not isinstance(data, dict):
             self.fail_here(f"is {_type_name(data)} (expected a table)")
         self.data: dict = data
@@ -141,13 +143,16 @@ class Table:
         if key in self.data:
             return self.data[key]
         if default is _MISSING:
-            raise DesignError(f"{self.path(key)}: missing (expected this key)")
+            dotted = f"{self.where}.{key}" if self.where else key
+            raise DesignError(f"{self.path(key)}: missing key '{dotted}' (expected this key)")
         return default
 
     def table(self, key: str, default=_MISSING) -> "Table":
         """A sub-table (``default`` is used when the key is absent, e.g. ``{}``)."""
         where = f"{self.where}.{key}" if self.where else key
-        return Table(self.raw(key, default), where, self.label)
+        sub = Table(self.raw(key, default), where, self.label)
+        sub.model = self.model
+        return sub
 
     # ------------------------------------------------------------------ scalars
     def number(self, key: str, default=_MISSING, **ranges) -> float:
@@ -254,18 +259,21 @@ class Table:
         allowed = list(allowed)
         for v in value:
             if v not in allowed:
-                self.fail(key, f"{v!r} is not a {what} of the model (expected one of: {', '.join(allowed)})")
+                self.fail(key, f"{self._owner()} has no {what} {v!r} (expected one of: {', '.join(allowed)})")
         if unique and len(set(value)) != len(value):
             dup = next(v for v in value if value.count(v) > 1)
             self.fail(key, f"names {dup!r} twice (expected each {what} once)")
         return tuple(value)
+
+    def _owner(self) -> str:
+        return f"model {self.model!r}" if self.model else "the model"
 
     def keys_in(self, allowed: Iterable[str], what: str) -> None:
         """Every key of this table is one of ``allowed``."""
         allowed = list(allowed)
         for key in self.data:
             if key not in allowed:
-                self.fail(key, f"is not a {what} of the model (expected one of: {', '.join(allowed)})")
+                self.fail(key, f"{self._owner()} has no {what} {key!r} (expected one of: {', '.join(allowed)})")
 
     def numbers(self, allowed: Iterable[str], what: str, **ranges) -> dict[str, float]:
         """A table ``name = number`` over ``allowed`` names."""
