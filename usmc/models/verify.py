@@ -30,7 +30,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from usmc import interrupt
 from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
+from usmc.models.integrator import REFERENCE, cvodes
 
 SEED = 20261212
 SAMPLES = 200
@@ -188,14 +190,7 @@ def _integrate(x, p, ode, x0, pv, t_end, extra=0):
     sym = ca.MX if isinstance(x, ca.MX) else ca.SX
     z = sym.sym("z", ode.shape[0])
     body = ca.Function("f", [x, p], [ode])(z[: x.shape[0]], p)
-    F = ca.integrator(
-        "free",
-        "cvodes",
-        {"x": z, "p": p, "ode": body},
-        0.0,
-        [t_end],
-        {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000},
-    )
+    F = cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], REFERENCE)
     return np.array(F(x0=np.r_[x0, np.zeros(extra)], p=pv)["xf"]).ravel()
 
 
@@ -210,6 +205,7 @@ def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
         try:
             xf = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
         except RuntimeError:
+            interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
             return Check("energy_drift", False, float("inf"), 1e-6, "the free motion could not be integrated")
         e0 = float(fE(q0, qd0, p))
         e1 = float(fE(xf[: model.n], xf[model.n : 2 * model.n], p))
@@ -228,14 +224,7 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     w = ca.SX.sym("w", 2 * (n + ne))
     Pw = ca.SX.sym("p", len(model.parameters))
     ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
-    F = ca.integrator(
-        "full",
-        "cvodes",
-        {"x": w, "p": Pw, "ode": ode_full},
-        0.0,
-        [t_end],
-        {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000},
-    )
+    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], REFERENCE)
     worst = 0.0
     for _ in range(2):
         q0 = rng.uniform(-0.5, 0.5, n)
@@ -245,6 +234,7 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
             red = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
             wf = np.array(F(x0=np.r_[q0, np.zeros(ne), qd0, rate0], p=p)["xf"]).ravel()
         except RuntimeError:
+            interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
             return Check("constraint", False, float("inf"), 1e-6, "the motion could not be integrated")
         worst = max(
             worst, float(np.max(np.abs(red[2 * n :] - wf[n : n + ne]))), float(np.max(np.abs(red[:n] - wf[:n])))

@@ -1,0 +1,50 @@
+"""One factory for CVODES integrators, with usmc's two accuracy profiles.
+
+Every ODE usmc integrates (free motion in verification, the closed loop in simulation) is set
+up here, so the tolerances and the solver options live in one place.
+
+* :data:`REFERENCE`: abstol = reltol = 1e-12, for verification, where the integration error
+  must stay far below the checked tolerances (energy drift 1e-6, constraint 1e-6 m).
+* :data:`SIMULATION`: abstol 1e-9, reltol 1e-8, functional iteration (the plants are not stiff:
+  3x cheaper than Newton), solver warnings silenced (a divergence is reported as a verdict).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import casadi as ca
+
+REFERENCE: Mapping[str, object] = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000}
+SIMULATION: Mapping[str, object] = {
+    "abstol": 1e-9,
+    "reltol": 1e-8,
+    "max_num_steps": 20000,
+    "disable_internal_warnings": True,
+    "nonlinear_solver_iteration": "functional",
+    "show_eval_warnings": False,
+}
+
+
+def cvodes(
+    name: str,
+    dae: Mapping[str, ca.SX | ca.MX],
+    grid: Sequence[float],
+    profile: Mapping[str, object] = SIMULATION,
+    **options,
+) -> ca.Function:
+    """A CVODES integrator of ``dae`` ({"x", "p", "ode"} and optionally "t") from t = 0 to ``grid``.
+
+    Parameters
+    ----------
+    name : str
+    dae : dict
+        CasADi's ODE dictionary.
+    grid : sequence of float
+        Output times after t0 = 0 [s].
+    profile : dict
+        :data:`SIMULATION` (default) or :data:`REFERENCE`.
+    **options
+        Overrides of single options.
+    """
+    return ca.integrator(name, "cvodes", dict(dae), 0.0, list(grid), {**profile, **options})
