@@ -1,40 +1,46 @@
 """Closed-loop simulation of a design: continuous or sampled (ZOH), motors, noise, verdicts.
 
 The plant is the design's model with its own parameters; the controller
-(:mod:`usmc.synth.law.controller`) uses what it believes (``[control.parameters]``).  Plant,
-eliminated coordinates (X, Y, reconstructed by integrating their rolling constraints) and
-controller state are integrated by CVODES in chunks, so that a divergence (integration
-failure, NaN, a coordinate past its limit, by default |theta| > pi/2) ends the run with a
-verdict and a time instead of a crash.
+(:mod:`usmc.synth.law.controller`) uses what it believes (``[control.parameters]``).  A
+divergence (integration failure, NaN, a coordinate past its limit, by default
+|theta| > pi/2) ends the run with a verdict and a time instead of a crash.
 
-* Continuous: the controller Function inside the ODE.
-* Sampled at ``rate`` Hz: the exported step Function is called at each sample on the
-  (optionally noisy) measured state, its output held (zero-order hold) while the plant is
-  integrated; the spectral radius of the sampled linearised loop is reported.
-* DC motors (``[actuator] type = "dc-motor"``, thesis eq 110-113): the controller's torque
-  becomes a duty cycle D = (R_a tau / K_t + K_b omega_m) / V_s, saturated at +-1 and held; the
-  motor then gives tau = K_t (V_s D - K_b omega_m) / R_a with omega_m the motor's speed relative
-  to the body it is fixed to (an expression per input, e.g. ``psi_r_dot - theta_dot``).
-  ``duty = "eq119"`` uses the printed eq 119, D = R_a (tau + K_b omega) / (K_t V_s), which is
-  dimensionally wrong (the back-emf term is scaled by R_a / K_t).
+Two integrators, chosen by ``method``:
+
+* ``"compiled"`` (the default for sampled runs): the whole loop (controller step, held duty,
+  fixed-step RK4 substeps of the plant) generated as C and looped in C
+  (:mod:`usmc.synth.sim.compiled`); hundreds of times faster than real time.
+* ``"cvodes"`` (the default for continuous runs, and the reference): plant, eliminated
+  coordinates (X, Y, reconstructed by integrating their rolling constraints) and controller
+  state integrated by CVODES (abstol 1e-9, reltol 1e-8) with a compiled right-hand side.
+  Continuous: the controller inside the ODE, integrated in chunks of ``chunk`` seconds.
+  Sampled at ``rate`` Hz: the exported step Function is called at each sample on the
+  (optionally noisy) measured state and its output held (zero-order hold) over the sample.
+
+DC motors (``[actuator] type = "dc-motor"``, thesis eq 110-113): the controller's torque
+becomes a duty cycle D = (R_a tau / K_t + K_b omega_m) / V_s, saturated at +-1 and held; the
+motor then gives tau = K_t (V_s D - K_b omega_m) / R_a with omega_m the motor's speed relative
+to the body it is fixed to (an expression per input, e.g. ``psi_r_dot - theta_dot``).
+``duty = "eq119"`` uses the printed eq 119, D = R_a (tau + K_b omega) / (K_t V_s), which is
+dimensionally wrong (the back-emf term is scaled by R_a / K_t).  Sampled runs report the
+spectral radius of the sampled linearised loop.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import casadi as ca
 import numpy as np
 
+from usmc import interrupt
 from usmc.errors import DesignError
-from usmc.synth.gains.stability import spectral_radius
-from usmc.synth.law.controller import KINDS, build_controller, step_function
-from usmc.synth.sim.actuator import Actuator
-from usmc.synth.sim.metrics import angle_path_metrics, metrics
+from usmc.synth.law.controller import KINDS, step_function
+from usmc.synth.sim.cbuild import compiled
 from usmc.synth.sim.result import SimulationResult
+from usmc.synth.sim.setup import LOOP_ARGS, RunSetup, finish, loop_parameters, prepare, rhs_function, state_check
 
 CONTROLLERS = KINDS
-_CVODES = {
+METHODS = ("auto", "compiled", "cvodes")
+_CVODES: dict = {
     "abstol": 1e-9,
     "reltol": 1e-8,
     "max_num_steps": 20000,
@@ -42,8 +48,6 @@ _CVODES = {
     "nonlinear_solver_iteration": "functional",  # non-stiff plants: 3x cheaper than Newton here
     "show_eval_warnings": False,
 }
-#: Any |state| beyond this ends a run as diverged (a run-away baseline stops at once).
-BLOW_UP = 1e6
 
 
 def simulate(
@@ -60,6 +64,8 @@ def simulate(
     dt: float = 0.01,
     chunk: float = 0.5,
     limits: dict | None = None,
+    parameters: dict | None = None,
+    method: str = "auto",
 ) -> SimulationResult:
     """Simulate a design in closed loop (see module docstring).
 
@@ -86,191 +92,154 @@ def simulate(
         Output sample time [s] (the control period when sampled).
     limits : dict, optional
         |coordinate| limits that end the run; default {"theta": pi/2} if the model has theta.
+    parameters : dict, optional
+        Plant parameter overrides (the controller keeps what it believes).
+    method : "auto" | "compiled" | "cvodes"
+        Integrator; "auto" is "compiled" for sampled runs and "cvodes" for continuous ones.
     """
-    from usmc.synth.pipeline import build_design_law, synthesize
+    if method not in METHODS:
+        raise DesignError(f"unknown simulation method {method!r} (choose from {', '.join(METHODS)})")
+    setup = prepare(
+        design,
+        controller,
+        t_end=t_end,
+        initial=initial,
+        synthesis=synthesis,
+        navigation=navigation,
+        rate=rate,
+        noise=noise,
+        seed=seed,
+        window=window,
+        dt=dt,
+        limits=limits,
+        parameters=parameters,
+    )
+    if method == "compiled" or (method == "auto" and setup.rate is not None):
+        from usmc.synth.sim.compiled import CompiledRunner
 
-    if controller not in CONTROLLERS:
-        raise DesignError(f"unknown controller {controller!r} (choose from {', '.join(CONTROLLERS)})")
-    if controller == "adaptive" and design.adaptive is None:
-        raise DesignError(f"design {design.name!r} has no [adaptive] table")
-    sim = design.simulation
-    syn = synthesis or synthesize(replace(design, adaptive=None))
-    adaptive_law = build_design_law(design) if controller == "adaptive" else None
-    model = design.model
-    n, m, ne = model.n, model.m, len(model.eliminated)
-    t_end = float(t_end if t_end is not None else sim.get("t_end", 10.0))
-    rate = rate if rate is not None else sim.get("rate")
-    window = window if window is not None else (tuple(sim["window"]) if "window" in sim else None)
-    noise = dict(noise if noise is not None else sim.get("noise", {}))
-    seed = seed if seed is not None else int(sim.get("seed", 0))
-    init = dict(sim.get("initial", {}))
-    init.update(initial or {})
-    for key in init:
-        if key not in model.state and key not in model.eliminated:
-            raise DesignError(f"initial state {key!r} is not a state of model {model.name!r}")
-    for key in noise:
-        if key not in model.state:
-            raise DesignError(f"noise: {key!r} is not a state of model {model.name!r}")
-    x0 = np.array([init.get(s, 0.0) for s in model.state], dtype=float)
-    qe0 = np.array([init.get(c, 0.0) for c in model.eliminated], dtype=float)
-    p_plant, p_ctrl = model.p_vector(), syn.p
-    ctrl = build_controller(syn, controller, navigation, adaptive_law)
-    act = Actuator.from_table(design.actuator, model, p_plant) if getattr(design, "actuator", None) else None
-    z0 = ctrl.initial_state(x0, p_ctrl, design.free_value)
-    lim = dict(limits) if limits is not None else ({"theta": np.pi / 2} if "theta" in model.coordinates else {})
-    f = model.dynamics.functions["f"]
-    rates_fn = model.dynamics.functions["qe_dot"]
-    nz = len(ctrl.z_names)
-    w = ca.SX.sym("w", 2 * n + ne + nz)
-    x, qe, z = w[: 2 * n], w[2 * n : 2 * n + ne], w[2 * n + ne :]
-    t = ca.SX.sym("t")
-    hold = ca.SX.sym("hold", m)  # held controller output when sampled (torque or duty)
-    t0 = ca.SX.sym("t0")
-    qe_dot = rates_fn(x[:n], x[n:], p_plant) if ne else ca.SX(0, 1)
-
-    def plant_input(cmd, held_is_duty):
-        if act is None:
-            return cmd, cmd
-        omega = act.speed(x)
-        D = cmd if held_is_duty else act.duty_cycle(cmd, omega)
-        return act.torque(D, omega), D
-
-    out_u, out_zdot, out_V, _, out_q, out_p = ctrl.function(t + t0, x, qe, z, p_ctrl)
-    sampled = rate is not None
-    if sampled:
-        dt = 1.0 / float(rate)
-        tau, D = plant_input(hold, True)
-        ode = ca.vertcat(f(x, tau, p_plant), qe_dot, ca.SX.zeros(nz))
-        F = ca.integrator("zoh", "cvodes", {"x": w, "t": t, "p": ca.vertcat(t0, hold), "ode": ode}, 0.0, [dt], _CVODES)
-        step = step_function(syn, dt, controller, navigation, adaptive_law)
-    else:
-        tau, D = plant_input(out_u, False)
-        ode = ca.vertcat(f(x, tau, p_plant), qe_dot, out_zdot)
-        grid = np.arange(0.0, chunk + 1e-12, dt)
-        F = ca.integrator(
-            "sim", "cvodes", {"x": w, "t": t, "p": ca.vertcat(t0, hold), "ode": ode}, 0.0, grid[1:], _CVODES
+        runner = CompiledRunner.build(
+            design, controller, navigation, rate=setup.rate, continuous=setup.rate is None, synthesis=setup.syn, dt=dt
         )
-        F1 = ca.integrator(
-            "step", "cvodes", {"x": w, "t": t, "p": ca.vertcat(t0, hold), "ode": ode}, 0.0, [dt], _CVODES
-        )
-    outputs = ca.Function("out", [t, t0, w, hold], [tau, D, out_V, out_q, out_p])
-    rng = np.random.default_rng(seed)
-    sigma = np.array([noise.get(s_, 0.0) for s_ in model.state])
-    state = np.r_[x0, qe0, z0]
-    ts, ws, holds = [0.0], [state], []
+        return runner.run_setup(setup)
+    dae = _dae(setup)
+    if setup.rate is not None:
+        return _sampled(setup, dae)
+    return _continuous(setup, dae, chunk)
+
+
+def _dae(setup: RunSetup) -> ca.Function:
+    """w_dot = rhs(t0 + t, w, hold, ...) as a compiled CVODES right-hand side, p = (t0, hold, parameters).
+
+    The library holds the forward derivative too, from which CasADi forms the Jacobian it
+    asks for at initialisation (functional iteration never evaluates it).
+    """
+    rhs = rhs_function(setup)
+    t, w = ca.SX.sym("t"), ca.SX.sym("x", setup.nw)
+    sizes = [1] + [rhs.size1_in(i) for i in range(2, rhs.n_in())]
+    p = ca.SX.sym("p", sum(sizes))
+    parts = ca.vertsplit(p, list(np.cumsum([0, *sizes])))
+    none = ca.SX(0, 1)
+    fn = ca.Function(
+        "usmc_dae",
+        [t, w, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
+        [rhs(parts[0] + t, w, *parts[1:]), none, none, none],
+        ["t", "x", "z", "p", "u"],
+        ["ode", "alg", "quad", "zero"],
+    )
+    return compiled([fn, fn.forward(1)], "usmc_dae")["usmc_dae"]
+
+
+def _p(setup: RunSetup, t0: float, hold) -> np.ndarray:
+    pars = loop_parameters(setup)
+    return np.r_[t0, hold, *(pars[k] for k in LOOP_ARGS[3:])]
+
+
+def _sampled(setup: RunSetup, dae: ca.Function) -> SimulationResult:
+    """The sampled loop with CVODES between samples (the reference of the compiled runner)."""
+    model, n, m = setup.model, setup.model.n, setup.model.m
+    ne = len(model.eliminated)
+    F = ca.integrator("zoh", "cvodes", dae, 0.0, [setup.dt], _CVODES)
+    step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law)
+    act = setup.act_ctrl
+    grid = setup.time_grid()
+    noise = setup.noise()
+    state = setup.w0()
+    ws, holds = [state], []
+    verdict, t_div, reason = "ok", None, ""
+    for k, t_now in enumerate(grid[:-1]):
+        xm = state[: 2 * n] + noise[k]
+        out = step(t=t_now, x=xm, qe=state[2 * n : 2 * n + ne], z=state[2 * n + ne :], p=setup.p_ctrl)
+        u_k = out["u"].full().ravel()
+        if act is not None:
+            u_k = np.array(act.duty_cycle(u_k, act.speed(xm))).ravel()
+        status = int(out["status"])
+        if status != 0:
+            verdict, t_div, reason = "diverged", float(t_now), f"controller status {status}"
+            break
+        state = np.r_[state[: 2 * n + ne], out["z_next"].full().ravel()]
+        try:
+            new = F(x0=state, p=_p(setup, t_now, u_k))["xf"].full().ravel()
+        except RuntimeError:
+            interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
+            verdict, t_div, reason = "diverged", float(t_now), "integration failed"
+            break
+        holds.append(u_k)
+        ws.append(new)
+        state = new
+        why = state_check(setup, new)
+        if why:
+            verdict, t_div, reason = "diverged", float(grid[k + 1]), why
+            break
+    holds.append(holds[-1] if holds else np.zeros(m))
+    W = np.array(ws)
+    return finish(setup, grid[: len(W)], W, np.array(holds), verdict, t_div, reason)
+
+
+def _continuous(setup: RunSetup, dae: ca.Function, chunk: float) -> SimulationResult:
+    """Plant and controller in one ODE, integrated by CVODES in chunks with a check per sample."""
+    m, dt = setup.model.m, setup.dt
+    local = np.arange(0.0, chunk + 1e-12, dt)
+    F = ca.integrator("sim", "cvodes", dae, 0.0, local[1:], _CVODES)
+    F1 = ca.integrator("step", "cvodes", dae, 0.0, [dt], _CVODES)
+    zero = np.zeros(m)
+    state = setup.w0()
+    ts, ws = [0.0], [state]
     verdict, t_div, reason = "ok", None, ""
     t_now = 0.0
-
-    def check(row):
-        if not np.all(np.isfinite(row)):
-            return "non-finite state"
-        if np.max(np.abs(row[: 2 * n])) > BLOW_UP:
-            return f"|state| exceeded {BLOW_UP:g}"
-        for c, v in lim.items():
-            if abs(row[model.coordinates.index(c)]) > v:
-                return f"|{c}| exceeded {v:.4g}"
-        return ""
-
-    if sampled:
-        zk = z0
-        while t_now < t_end - 1e-12:
-            xm = state[: 2 * n] + sigma * rng.standard_normal(2 * n)
-            u_k, z_next, status = step(t_now, xm, state[2 * n : 2 * n + ne], zk, p_ctrl)
-            u_k = np.array(u_k).ravel()
-            if act is not None:
-                omega = np.array(act.speed(xm)).ravel()
-                u_k = np.array(act.duty_cycle(u_k, omega)).ravel()
-            if int(status) != 0:
-                verdict, t_div, reason = "diverged", t_now, f"controller status {int(status)}"
-                break
-            zk = np.array(z_next).ravel()
-            state = np.r_[state[: 2 * n + ne], zk]
-            try:
-                new = np.array(F(x0=state, p=np.r_[t_now, u_k])["xf"]).ravel()
-            except RuntimeError:
-                verdict, t_div, reason = "diverged", t_now, "integration failed"
-                break
-            holds.append(u_k)
-            t_now += dt
-            ts.append(t_now)
-            ws.append(new)
-            state = new
-            why = check(new)
-            if why:
-                verdict, t_div, reason = "diverged", t_now, why
-                break
-        holds.append(holds[-1] if holds else np.zeros(m))
-    else:
-        while t_now < t_end - 1e-12:
-            try:
-                res = np.array(F(x0=state, p=np.r_[t_now, np.zeros(m)])["xf"]).T
-            except RuntimeError:
-                res = []
-                for j in range(len(grid) - 1):
-                    try:
-                        prev = res[-1] if res else state
-                        res.append(np.array(F1(x0=prev, p=np.r_[t_now + j * dt, np.zeros(m)])["xf"]).ravel())
-                    except RuntimeError:
-                        break
-                res = np.array(res).reshape(-1, len(state))
-                ts += list(t_now + grid[1 : 1 + len(res)])
-                ws += list(res)
-                verdict, t_div, reason = "diverged", float(t_now + len(res) * dt), "integration failed"
-                break
-            bad = None
-            for i_row, row in enumerate(res):
-                why = check(row)
-                if why:
-                    bad, reason = i_row, why
+    while t_now < setup.t_end - 1e-12:
+        try:
+            res = F(x0=state, p=_p(setup, t_now, zero))["xf"].full().T
+        except RuntimeError:
+            interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
+            res = []
+            for j in range(len(local) - 1):
+                try:
+                    prev = res[-1] if res else state
+                    res.append(F1(x0=prev, p=_p(setup, t_now + j * dt, zero))["xf"].full().ravel())
+                except RuntimeError:
+                    interrupt.check()
                     break
-            keep = res if bad is None else res[: bad + 1]
-            tk = t_now + grid[1 : 1 + len(keep)]
-            ts += list(tk)
-            ws += list(keep)
-            if bad is not None:
-                verdict, t_div = "diverged", float(tk[-1])
+            res = np.array(res).reshape(-1, len(state))
+            ts += list(t_now + local[1 : 1 + len(res)])
+            ws += list(res)
+            verdict, t_div, reason = "diverged", float(t_now + len(res) * dt), "integration failed"
+            break
+        bad = None
+        for i_row, row in enumerate(res):
+            why = state_check(setup, row)
+            if why:
+                bad, reason = i_row, why
                 break
-            state = res[-1]
-            t_now += chunk
-        holds = [np.zeros(m)] * len(ts)
+        keep = res if bad is None else res[: bad + 1]
+        tk = t_now + local[1 : 1 + len(keep)]
+        ts += list(tk)
+        ws += list(keep)
+        if bad is not None:
+            verdict, t_div = "diverged", float(tk[-1])
+            break
+        state = res[-1]
+        t_now += chunk
     T, W = np.array(ts), np.array(ws)
-    mask = T <= t_end + 1e-9
+    mask = T <= setup.t_end + 1e-9
     T, W = T[mask], W[mask]
-    holds = np.array(holds)[: len(T)]
-    us, Ds, Vs, qs, ps = [], [], [], [], []
-    for ti, wi, hi in zip(T, W, holds):
-        uu, dd, vv, qq, pp = outputs(ti, 0.0, wi, hi)
-        us.append(np.array(uu).ravel())
-        Ds.append(np.array(dd).ravel())
-        Vs.append(float(vv))
-        qs.append(np.array(qq).ravel())
-        ps.append(np.array(pp).ravel())
-    result = SimulationResult(
-        design=design.name,
-        controller=controller,
-        t=T,
-        x=W[:, : 2 * n],
-        qe=W[:, 2 * n : 2 * n + ne],
-        z=W[:, 2 * n + ne :],
-        u=np.array(us),
-        duty=np.array(Ds) if act is not None else np.zeros((len(T), 0)),
-        V=np.array(Vs),
-        desired=np.array(qs),
-        path=np.array(ps).reshape(len(T), -1),
-        z_names=ctrl.z_names,
-        state=model.state,
-        verdict=verdict,
-        t_diverged=t_div,
-        reason=reason,
-        eliminated=list(model.eliminated),
-        inputs=list(model.inputs),
-    )
-    extra = {}
-    if sampled:
-        K = design.linear_K if controller == "linear" and design.linear_K is not None else syn.K_linearized
-        if controller in ("usmc", "adaptive", "linear") and np.all(np.isfinite(K)):
-            extra["spectral_radius"] = spectral_radius(syn.A, syn.B, K, dt)
-        extra["rate"] = float(rate)
-    if "angle_path" in sim:
-        extra.update(angle_path_metrics(result, model, **sim["angle_path"]))
-    return replace(result, metrics={**metrics(result, model, design, window), **extra})
+    return finish(setup, T, W, np.zeros((len(T), m)), verdict, t_div, reason)

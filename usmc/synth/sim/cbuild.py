@@ -1,0 +1,87 @@
+"""CasADi Functions generated as C, compiled once and cached on disk by content hash.
+
+The cache key is the SHA-256 of the Functions (their CasADi serialisation, which fixes the
+generated C source), the compiler command and the CasADi version, so the same Function on
+another process or machine (a Dask worker) finds the shared library already built or builds it
+once; a changed design changes the Functions and the key.
+
+Cache folder: ``$USMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/usmc``, else ``~/.cache/usmc``
+(``compiled/<key>.so``).  A library is compiled to a temporary name and renamed into place, so
+concurrent builders never load a half-written file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+CFLAGS = ("-O2", "-shared", "-fPIC")
+#: Compiler invocations made by this process (a cache hit makes none).
+COMPILER_CALLS = {"count": 0}
+_LOADED: dict[str, ca.Function] = {}
+
+
+class CompileError(RuntimeError):
+    """No C compiler, or the generated code did not compile (an environment fault, not bad input)."""
+
+
+def cache_dir() -> Path:
+    """The folder of compiled libraries (see module docstring)."""
+    root = os.environ.get("USMC_CACHE_DIR")
+    if root:
+        return Path(root) / "compiled"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "usmc" / "compiled"
+
+
+def compiler() -> str:
+    cc = os.environ.get("CC", "gcc")
+    if shutil.which(cc) is None:
+        raise CompileError(f"C compiler: {cc!r} not found (expected gcc on PATH, or CC set)")
+    return cc
+
+
+def generate(functions: list[ca.Function], name: str) -> str:
+    """C source of ``functions`` (CasADi codegen, no main, no header)."""
+    cg = ca.CodeGenerator(name + ".c", {"with_header": False, "casadi_real": "double"})
+    for fn in functions:
+        cg.add(fn)
+    return cg.dump()
+
+
+def compiled(functions: list[ca.Function], name: str = "usmc_sim") -> dict[str, ca.Function]:
+    """The ``functions`` as compiled external Functions, by name (built or taken from the cache)."""
+    cc = compiler()
+    digest = hashlib.sha256("\0".join([name, cc, *CFLAGS, getattr(ca, "__version__", "")]).encode())
+    for fn in functions:
+        digest.update(fn.serialize().encode())
+    key = digest.hexdigest()[:32]
+    folder = cache_dir()
+    lib = folder / f"{key}.so"
+    if not lib.exists():
+        source = generate(functions, name)
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / f"{name}.c"
+            src.write_text(source)
+            out = Path(tmp) / f"{key}.so"
+            COMPILER_CALLS["count"] += 1
+            proc = subprocess.run([cc, *CFLAGS, "-o", str(out), str(src), "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise CompileError(f"{name}.c: compilation failed ({proc.stderr.strip().splitlines()[-1:]})")
+            os.replace(out, lib)
+    return {fn.name(): _load(fn.name(), lib) for fn in functions}
+
+
+def _load(fname: str, lib: Path) -> ca.Function:
+    key = f"{lib}:{fname}"
+    if key not in _LOADED:
+        _LOADED[key] = ca.external(fname, str(lib))
+    return _LOADED[key]
