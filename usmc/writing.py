@@ -18,7 +18,8 @@ Folders
 
 Files
     Written to a hidden temporary sibling and put in place by ``os.replace``.  A symlink at
-    the path is replaced by the file (its target is left alone).
+    the path is replaced by the file (its target is left alone); a device or a pipe at the
+    path (``/dev/full``) is refused, since the rename would replace it.
 
 Every ``OSError`` (read-only file system, disk full, a folder where a file should go) becomes
 an :class:`~usmc.errors.InputError` of one line naming the path, and nothing is left behind.
@@ -91,6 +92,8 @@ def _replaceable(folder: Path, names: Iterable[str], label: str | None) -> None:
     allowed = set(names) | set(_KNOWN)
     try:
         entries = list(os.scandir(folder))
+    except FileNotFoundError:
+        raise  # moved away by a racing run: the caller retries
     except OSError as err:
         raise _oserror(folder, label, err, "read the existing folder") from None
     for e in entries:
@@ -118,7 +121,10 @@ def _commit_folder(tmp: Path, folder: Path, names: Iterable[str], label: str | N
             continue  # removed meanwhile by a racing run: try the plain rename again
         if not stat.S_ISDIR(st.st_mode):
             raise InputError(f"{_where(folder, label)}: exists and is not a folder")
-        _replaceable(folder, names, label)
+        try:
+            _replaceable(folder, names, label)
+        except FileNotFoundError:
+            continue
         if _EXCHANGE is not None:
             try:
                 _EXCHANGE(str(tmp), str(folder))
@@ -223,6 +229,16 @@ def write_file(path, content: str | bytes, label: str | None = None) -> Path:
         raise InputError(f"{_where(path, label)}: the folder {parent} does not exist")
     if path.is_dir():
         raise InputError(f"{_where(path, label)}: is a folder (expected a file name)")
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        pass
+    except OSError as err:
+        raise _oserror(path, label, err, "write the file") from None
+    else:
+        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+            # a device or a pipe (/dev/full, /dev/stdout): a rename would replace it
+            raise InputError(f"{_where(path, label)}: exists and is not a regular file (expected a file name)")
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
     except OSError as err:

@@ -291,7 +291,7 @@ def _finite_or_fail(data, where: str, what: str = "the result") -> None:
         except (TypeError, ValueError):
             return False
 
-    for key, value in (data.items() if isinstance(data, dict) else [(what, data)]):
+    for key, value in data.items() if isinstance(data, dict) else [(what, data)]:
         if bad(value):
             raise InputError(f"{where}: {key} is not finite at this point (the numbers overflow)")
 

@@ -18,12 +18,15 @@ Model sharing the same symbolic derivation (:meth:`Model.with_parameters`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import casadi as ca
 import numpy as np
 
 from usmc.errors import ModelError
+
+if TYPE_CHECKING:
+    from usmc.models.dynamics import Dynamics
 
 _RESERVED = {"t", "pi"}
 #: M is singular when its smallest eigenvalue is at most this times its largest (double precision).
@@ -302,7 +305,9 @@ class Model:
         for key, value in zip(self.parameters, p):
             if not np.isfinite(value) or (key in self.positive and value <= 0):
                 need = "positive" if key in self.positive else "finite"
-                raise ModelError(f"parameter {key!r} of model {self.name!r} is {float(value)!r} (expected a {need} number)")
+                raise ModelError(
+                    f"parameter {key!r} of model {self.name!r} is {float(value)!r} (expected a {need} number)"
+                )
         return replace(self, defaults=dict(zip(self.parameters, map(float, p))))
 
     def mass_matrix_problem(self, q: Sequence[float] | None = None, samples: int = 8, seed: int = 0) -> str | None:
@@ -322,14 +327,15 @@ class Model:
         str or None
             One sentence naming the coordinate or the state and what is wrong.
         """
-        M = self.dynamics.M
+        dyn: Dynamics = self.dynamics  # type: ignore[assignment]
+        M = dyn.M
         for i, c in enumerate(self.coordinates):
             if all(M[i, j].is_zero() for j in range(self.n)):
                 return (
                     f"coordinate {c!r} does not appear in the kinetic energy, so the mass matrix has a zero row "
                     "and is singular (expected every coordinate's rate in the kinetic energy)"
                 )
-        fM = self.dynamics.functions["M"]
+        fM = dyn.functions["M"]
         p = self.p_vector()
         if q is not None:
             points = [np.asarray(q, dtype=float)]
