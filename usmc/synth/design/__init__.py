@@ -1,6 +1,7 @@
 """The design: what to synthesise for a model, parsed and validated at load (see docs/design-file.md)."""
 
 from usmc.synth.design.design import Design
+from usmc.synth.design.estimation import EstimationSpec, SensorNoiseSpec
 from usmc.synth.design.loader import builtin_designs, design_from_dict, load_design
 from usmc.synth.design.spec import (
     ActuatorSpec,
@@ -23,6 +24,7 @@ __all__ = [
     "AdaptiveSpec",
     "ControlSpec",
     "Design",
+    "EstimationSpec",
     "DutyLaw",
     "FreeAcceleration",
     "FreeReference",
@@ -31,6 +33,7 @@ __all__ = [
     "NavigationAcceleration",
     "NavigationLaw",
     "NavigationSpec",
+    "SensorNoiseSpec",
     "SimulationSpec",
     "STEPS_MAX",
     "T_END_MAX",

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from usmc.models.model import Model
+from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
     AdaptiveSpec,
@@ -58,6 +59,8 @@ class Design:
         The ``model`` key as resolved (built-in name or model file path).
     plant_parameters : dict
         The ``[parameters]`` overrides of the plant.
+    estimation : EstimationSpec or None
+        ``[estimation]``: the estimators of the exported sensor-to-duty loop.
 
     Assigning plain tables through :func:`dataclasses.replace` (``navigation={...}``) parses them.
     """
@@ -85,6 +88,7 @@ class Design:
     accept_unstable: bool = False
     model_ref: str = ""
     plant_parameters: dict = field(default_factory=dict)
+    estimation: EstimationSpec | None = None
 
     def __post_init__(self):
         # Tables given as plain data (replace(design, navigation={...})) are parsed here.
@@ -95,6 +99,8 @@ class Design:
             put("navigation", NavigationSpec.parse(Table(dict(self.navigation), "navigation", self.source)))
         if self.actuator is not None and not isinstance(self.actuator, ActuatorSpec):
             put("actuator", ActuatorSpec.parse(Table(dict(self.actuator), "actuator", self.source), self.model))
+        if self.estimation is not None and not isinstance(self.estimation, EstimationSpec):
+            put("estimation", EstimationSpec.parse(Table(dict(self.estimation), "estimation", self.source), self.model))
         if not isinstance(self.simulation, SimulationSpec):
             put("simulation", SimulationSpec.parse(Table(dict(self.simulation), "simulation", self.source), self.model))
         if not self.model_ref:
@@ -134,7 +140,7 @@ class Design:
         d["control"] = self.control.to_dict()
         if self.Lambda is not None or self.Kd is not None:
             d["gains"] = self.gains.to_dict()
-        for key in ("match", "adaptive", "navigation", "actuator"):
+        for key in ("match", "adaptive", "navigation", "actuator", "estimation"):
             spec = getattr(self, key)
             if spec is not None:
                 d[key] = spec.to_dict()

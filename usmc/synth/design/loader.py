@@ -24,6 +24,7 @@ from usmc.errors import DesignError, InputError, ModelError
 from usmc.models import get_model
 from usmc.models.library import model_signature
 from usmc.synth.design.design import Design
+from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
     AdaptiveSpec,
@@ -51,6 +52,7 @@ TOP_KEYS = (
     "simulation",
     "actuator",
     "baselines",
+    "estimation",
 )
 
 
@@ -123,6 +125,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
             nav_t.fail_here(f"maps (v, omega) to two tracked coordinates (expected 2, got {len(control.tracked)})")
     simulation = SimulationSpec.parse(top.table("simulation", {}), sig)
     actuator = ActuatorSpec.parse(top.table("actuator"), sig) if "actuator" in top else None
+    estimation = EstimationSpec.parse(top.table("estimation"), sig) if "estimation" in top else None
     linear_K = None
     if "baselines" in top:
         b = top.table("baselines").only(("K",))
@@ -157,6 +160,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         accept_unstable=control.accept_unstable,
         model_ref=model_ref,
         plant_parameters=plant_params,
+        estimation=estimation,
     )
 
 
