@@ -87,25 +87,35 @@ def figure8():
 
 
 def test_segbot_hw_figure8_is_unstable_continuous_and_at_100hz(figure8):
-    """The inner loop as it runs (the navigation owns the wheels' positions): an 86 rad/s mode
-    with Re > 0, and ZOH at 100 Hz spectral radius 1.178 (scipy's cont2discrete agrees)."""
+    """The inner loop as it runs (the navigation owns the wheels' positions, left out as passive
+    states): an 86 rad/s mode with Re > 0, and ZOH at 100 Hz through the duty-cycle motors
+    spectral radius 1.137 (scipy's cont2discrete of the plant seen by the held duty agrees).
+    Without the motors (torque held) the radius would be 1.178."""
     import scipy.signal
+
+    from usmc.synth.gains.lqr import motor_loop
 
     syn = figure8
     cont, samp = syn.continuous, syn.sampled
     assert cont.verdict is Verdict.UNSTABLE and samp.verdict is Verdict.UNSTABLE and syn.rate == 100.0
+    assert cont.passive == ("psi_r", "psi_l") and samp.passive == ("psi_r", "psi_l")
     worst = cont.worst_mode.eigenvalue
     assert worst.real == pytest.approx(0.1002, abs=2e-4) and worst.imag == pytest.approx(86.355, abs=0.01)
     assert set(cont.worst_mode.vector) >= {"psi_r_dot", "psi_l_dot", "theta_dot"}
-    # independent: the static gain without the wheel-position columns, discretised by scipy
+    # independent: the static gain without the wheel-position columns on the active states
     K = syn.K_linearized.copy()
     K[:, :2] = 0.0
-    assert np.allclose(np.sort_complex(np.linalg.eigvals(syn.A - syn.B @ K)), np.sort_complex(cont.eigenvalues))
-    Phi, Gam, *_ = scipy.signal.cont2discrete((syn.A, syn.B, np.eye(6), np.zeros((6, 2))), 0.01, method="zoh")
-    rho = float(np.max(np.abs(np.linalg.eigvals(Phi - Gam @ K))))
+    keep = [2, 3, 4, 5]
+    A_cl = (syn.A - syn.B @ K)[np.ix_(keep, keep)]
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(A_cl)), np.sort_complex(cont.eigenvalues))
+    motor = motor_loop(syn.design, syn.x0)
+    A_v = syn.A - syn.B @ (motor.c[:, None] * motor.Omega)
+    K_v = K - motor.c[:, None] * motor.Omega
+    Phi, Gam, *_ = scipy.signal.cont2discrete((A_v, syn.B, np.eye(6), np.zeros((6, 2))), 0.01, method="zoh")
+    rho = float(np.max(np.abs(np.linalg.eigvals((Phi - Gam @ K_v)[np.ix_(keep, keep)]))))
     assert samp.spectral_radius == pytest.approx(rho, rel=1e-10)
-    assert samp.spectral_radius == pytest.approx(1.1784, abs=5e-4)
-    assert spectral_radius(syn.A, syn.B, K, 0.01) == pytest.approx(rho, rel=1e-10)
+    assert samp.spectral_radius == pytest.approx(1.137, abs=5e-4)
+    assert spectral_radius(syn.A, syn.B, K, 0.01) == pytest.approx(1.1784, abs=5e-4)
     data = loads_strict(dumps(syn.gains_json()))
     assert data["closed_loop"]["verdict"] == "unstable" and data["sampled"]["verdict"] == "unstable"
     assert data["sampled"]["rate"] == 100.0 and data["sampled"]["spectral_radius"] > 1
@@ -118,7 +128,7 @@ def test_unstable_design_exits_4_and_writes_nothing(tmp_path):
     out = tmp_path / "out"
     result = cli("synthesize", design, "--out", out)
     assert result.exit_code == 4, result.output
-    assert "continuous closed loop: unstable" in result.output and "spectral radius 1.178" in result.output
+    assert "continuous closed loop: unstable" in result.output and "spectral radius 1.137" in result.output
     assert "wrote" not in result.output and not out.exists()
 
 

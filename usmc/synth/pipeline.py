@@ -18,6 +18,7 @@ import numpy as np
 
 from usmc.errors import SingularLawError
 from usmc.models.linearise import linearize, operating_point
+from usmc.synth.gains.lqr import motor_loop
 from usmc.synth.gains.match import MatchOptions, SampledFit, linearized_gain_function, match_design
 from usmc.synth.gains.stability import LoopStability, Verdict, linearize_law, loops
 from usmc.synth.law.usmc import build_law, pack_gains
@@ -131,6 +132,47 @@ class Synthesis:
             "controller_state": law.z_names,
             "warnings": list(self.warnings) + self.stability_warnings(),
         }
+
+    # Python API (usmc.synth.api): repr, notebook table, plot, python-control systems.
+    def __post_init__(self) -> None:
+        # closed_loop stays the dict of eigenvalues and is also callable: closed_loop() -> StateSpace
+        from usmc.synth.api import ClosedLoop
+
+        object.__setattr__(self, "closed_loop", ClosedLoop(self.closed_loop, self))
+
+    def __repr__(self) -> str:
+        from usmc.synth.api import synthesis_repr
+
+        return synthesis_repr(self)
+
+    def _repr_html_(self) -> str:
+        from usmc.synth.api import synthesis_html
+
+        return synthesis_html(self)
+
+    def plot(self):
+        """The closed-loop eigenvalues in the complex plane (a matplotlib Figure)."""
+        from usmc.synth.api import synthesis_plot
+
+        return synthesis_plot(self)
+
+    def linear_plant(self):
+        """The plant linearised where the loops are judged, as ``control.StateSpace``."""
+        from usmc.synth.api import linear_plant
+
+        return linear_plant(self)
+
+    def controller(self):
+        """The linearised controller (input x, output u) as ``control.StateSpace``."""
+        from usmc.synth.api import controller
+
+        return controller(self)
+
+    def nonlinear_plant(self):
+        """The design's plant x_dot = f(x, u, p) as ``control.NonlinearIOSystem``."""
+        from usmc.synth.api import nonlinear_plant
+
+        return nonlinear_plant(self)
 
 
 #: The former name of :class:`Synthesis`.
@@ -304,7 +346,9 @@ def _judge(design, law, columns, k, p, x0, at, rate):
     lin_ctrl = linearize_law(law, x_loop, z_loop, p, k, loop_columns(design, columns))
     if not lin_ctrl.finite:
         raise SingularLawError(_singular_message(design, law, x_loop, z_loop, k, p))
-    continuous, sampled = loops(plant.A, plant.B, lin_ctrl, rate, design.model.state)
+    motor = motor_loop(design, x_loop) if rate is not None else None
+    delay = int(design.match.delay or 0) if design.match is not None and rate is not None else 0
+    continuous, sampled = loops(plant.A, plant.B, lin_ctrl, rate, design.model.state, motor, delay)
     return continuous, sampled, dict(zip(plant.state, plant.x0.tolist()))
 
 

@@ -49,6 +49,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usmc.synth.gains.stability import ControllerLinearization, sampled_closed_loop, zoh
+
 
 def bryson_weights(bryson) -> tuple[np.ndarray, np.ndarray]:
     """Bryson's rule (thesis eq 120): Q = diag(1 / x_max^2), R = diag(1 / u_max^2)."""
@@ -72,22 +74,6 @@ def lqr_target(A, B, Q=None, R=None, bryson=None) -> np.ndarray:
         Q, R = bryson_weights(bryson)
     K, _, _ = control.lqr(A, B, Q, R)
     return np.asarray(K, float)
-
-
-def zoh(A, B, dt) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH discretisation: expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]."""
-    from usmc.synth.gains import stability
-
-    if hasattr(stability, "zoh"):
-        return stability.zoh(A, B, dt)
-    import scipy.linalg
-
-    A, B = np.asarray(A, float), np.asarray(B, float)
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * dt)
-    return E[:n, :n], E[:n, n:]
 
 
 @dataclass(frozen=True)
@@ -190,19 +176,13 @@ def discrete_lqr_target(A, B, Q=None, R=None, bryson=None, *, rate, delay=0, mot
 
 
 def sampled_loop_matrix(A, B, K, rate, delay=0, motor=None) -> np.ndarray:
-    """The sampled closed loop that runs with the law's torque gain K (module docstring).
+    """The sampled closed loop that runs with the law's torque gain K (no controller state).
 
     Without delay x_{k+1} = (Phi - Gamma K_v) x_k; with ``delay = 1`` the state is
     [x_k; u_{k-1}] and the matrix is [[Phi, Gamma], [-K_v, 0]].  K_v = K - c Omega with
-    motors, K otherwise.
+    motors, K otherwise (:func:`usmc.synth.gains.stability.sampled_closed_loop`).
     """
-    Ah, Bh = motor.plant(A, B) if motor is not None else (np.asarray(A, float), np.asarray(B, float))
-    Kv = motor.v_gain(K) if motor is not None else np.asarray(K, float)
-    Phi, Gam = zoh(Ah, Bh, 1.0 / float(rate))
-    if not delay:
-        return Phi - Gam @ Kv
-    n, m = Gam.shape
-    return np.block([[Phi, Gam], [-Kv, np.zeros((m, m))]])
+    return sampled_closed_loop(A, B, ControllerLinearization.static(K), 1.0 / float(rate), delay, motor)
 
 
 def loop_states(A, K, state, columns, tol: float = 0.0) -> list[int]:

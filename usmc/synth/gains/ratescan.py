@@ -22,49 +22,12 @@ stable (rho < 1), to a relative tolerance of the bisection.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from usmc.synth.gains.lqr import MotorLoop, motor_loop
-from usmc.synth.gains.stability import ControllerLinearization, sampled_closed_loop, zoh
-
-
-def loop_matrix(A, B, ctrl: ControllerLinearization, rate: float, delay: int = 0, motor: MotorLoop | None = None):
-    """The sampled closed loop at ``rate`` Hz (module docstring)."""
-    A, B = np.asarray(A, float), np.asarray(B, float)
-    if motor is not None:
-        A, B = motor.plant(A, B)
-        ctrl = replace(ctrl, K_x=motor.v_gain(ctrl.K_x))
-    dt = 1.0 / float(rate)
-    if not delay:
-        return sampled_closed_loop(A, B, ctrl, dt)
-    Phi, Gam = zoh(A, B, dt)
-    n, m = Gam.shape
-    nz = ctrl.Z_z.shape[0]
-    return np.block(
-        [
-            [Phi, np.zeros((n, nz)), Gam],
-            [dt * ctrl.Z_x, np.eye(nz) + dt * ctrl.Z_z, np.zeros((nz, m))],
-            [-ctrl.K_x, -ctrl.K_z, np.zeros((m, m))],
-        ]
-    )
-
-
-def fed_back_states(A, ctrl: ControllerLinearization, motor: MotorLoop | None = None, delay: int = 0) -> list:
-    """Indices of the loop's states that count in rho (module docstring: passive ones dropped)."""
-    A = np.asarray(A, float)
-    n, nz, m = A.shape[0], ctrl.Z_z.shape[0], ctrl.K_x.shape[0]
-    cols = [A, ctrl.K_x, ctrl.Z_x] + ([motor.Omega] if motor is not None else [])
-    keep = [j for j in range(n) if any(np.any(M[:, j]) for M in cols)]
-    return keep + list(range(n, n + nz)) + (list(range(n + nz, n + nz + m)) if delay else [])
-
-
-def loop_spectral_radius(A, B, ctrl, rate, delay=0, motor=None) -> float:
-    """rho of :func:`loop_matrix` on :func:`fed_back_states`."""
-    keep = fed_back_states(A, ctrl, motor, delay)
-    M = loop_matrix(A, B, ctrl, rate, delay, motor)[np.ix_(keep, keep)]
-    return float(np.max(np.abs(np.linalg.eigvals(M)))) if keep else 0.0
+from usmc.synth.gains.lqr import motor_loop
+from usmc.synth.gains.stability import active_states, loop_spectral_radius, sampled_closed_loop
 
 
 @dataclass(frozen=True)
@@ -162,3 +125,8 @@ def rate_scan(syn, low: float = 1.0, high: float = 10000.0, points: int = 80) ->
     """:func:`min_stable_rate` of a synthesis' loop (motors and delay of its design)."""
     A, B, ctrl, motor, delay = synthesis_loop(syn)
     return min_stable_rate(lambda f: loop_spectral_radius(A, B, ctrl, f, delay, motor), low, high, points)
+
+
+#: The loop matrix and the states counted in rho, under the names this module had.
+loop_matrix = sampled_closed_loop
+fed_back_states = active_states

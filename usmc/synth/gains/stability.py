@@ -27,9 +27,9 @@ reported as marginal although a Jordan block of it grows linearly.
 from __future__ import annotations
 
 import cmath
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 
@@ -109,6 +109,8 @@ class LoopStability:
         max |z| (sampled loops only).
     rate : float or None
         Sample rate [Hz] (sampled loops only).
+    passive : tuple of str
+        States left out because nothing depends on them (positions set by an outer loop).
     """
 
     eigenvalues: np.ndarray
@@ -117,6 +119,7 @@ class LoopStability:
     names: tuple
     spectral_radius: float | None = None
     rate: float | None = None
+    passive: tuple = ()
 
     @property
     def sampled(self) -> bool:
@@ -132,6 +135,7 @@ class LoopStability:
             out["spectral_radius"] = self.spectral_radius
         out["verdict"] = self.verdict.value
         out["worst_mode"] = None if self.worst_mode is None else self.worst_mode.to_dict()
+        out["passive_states"] = list(self.passive)
         return out
 
     def describe(self) -> str:
@@ -141,9 +145,11 @@ class LoopStability:
             head = f"sampled loop at {self.rate:g} Hz: {self.verdict.value} (spectral radius {rho:.6g})"
         else:
             head = f"continuous closed loop: {self.verdict.value}"
-        if self.worst_mode is None:
-            return head
-        return head + "; worst mode " + self.worst_mode.describe()
+        if self.worst_mode is not None:
+            head += "; worst mode " + self.worst_mode.describe()
+        if self.passive:
+            head += f" ({', '.join(self.passive)} left to the outer loop)"
+        return head
 
 
 @dataclass(frozen=True)
@@ -209,11 +215,68 @@ def continuous_closed_loop(A, B, ctrl: ControllerLinearization) -> np.ndarray:
     return np.block([[A - B @ ctrl.K_x, -B @ ctrl.K_z], [ctrl.Z_x, ctrl.Z_z]])
 
 
-def sampled_closed_loop(A, B, ctrl: ControllerLinearization, dt: float) -> np.ndarray:
-    """[[Phi - Gamma K_x, -Gamma K_z], [dt Z_x, I + dt Z_z]] (ZOH plant, forward-Euler controller)."""
+class HeldInput(Protocol):
+    """An actuator between the held controller output and the plant (duty-cycle motors, eq 110-113).
+
+    ``plant(A, B)`` is the plant seen by the held input, ``v_gain(K)`` the feedback of the held
+    input that the law's torque gain K implies, ``Omega`` the speed map d omega_m / dx.
+    """
+
+    Omega: np.ndarray
+
+    def plant(self, A, B) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def v_gain(self, K) -> np.ndarray: ...
+
+
+def sampled_closed_loop(
+    A, B, ctrl: ControllerLinearization, dt: float, delay: int = 0, motor: HeldInput | None = None
+) -> np.ndarray:
+    """The sampled closed loop (module docstring), through held-input motors and a delay if given.
+
+    Without delay::
+
+        [x; z]+ = [[Phi - Gamma K_x, -Gamma K_z], [dt Z_x, I + dt Z_z]] [x; z]
+
+    With a one-sample computation delay (``delay = 1``) the input computed at k is applied at
+    k + 1, and the state is [x; z; u_{k-1}]::
+
+        x+ = Phi x + Gamma u_{k-1},  z+ = z + dt (Z_x x + Z_z z),  u_k = -(K_x x + K_z z).
+
+    With ``motor`` the held quantity is the motors' input and the plant and gain are those
+    :class:`HeldInput` gives.
+    """
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    if motor is not None:
+        A, B = motor.plant(A, B)
+        ctrl = replace(ctrl, K_x=motor.v_gain(ctrl.K_x))
     Phi, Gam = zoh(A, B, dt)
+    n, m = Gam.shape
     nz = ctrl.Z_z.shape[0]
-    return np.block([[Phi - Gam @ ctrl.K_x, -Gam @ ctrl.K_z], [dt * ctrl.Z_x, np.eye(nz) + dt * ctrl.Z_z]])
+    if not delay:
+        return np.block([[Phi - Gam @ ctrl.K_x, -Gam @ ctrl.K_z], [dt * ctrl.Z_x, np.eye(nz) + dt * ctrl.Z_z]])
+    return np.block(
+        [
+            [Phi, np.zeros((n, nz)), Gam],
+            [dt * ctrl.Z_x, np.eye(nz) + dt * ctrl.Z_z, np.zeros((nz, m))],
+            [-ctrl.K_x, -ctrl.K_z, np.zeros((m, m))],
+        ]
+    )
+
+
+def active_states(A, ctrl: ControllerLinearization, motor: HeldInput | None = None, delay: int = 0) -> list[int]:
+    """Indices of the loop's states whose modes the loop owns.
+
+    A plant state that nothing depends on (a zero column of A, K_x, Z_x and of the motors'
+    speed map, such as a tracked position that a navigational loop sets) only integrates the
+    others: the loop is block triangular, that state adds an eigenvalue 0 (1 when sampled) that
+    belongs to the outer loop, and the other eigenvalues are those of the remaining states.
+    """
+    A = np.asarray(A, float)
+    n, nz, m = A.shape[0], ctrl.Z_z.shape[0], ctrl.K_x.shape[0]
+    cols = [A, ctrl.K_x, ctrl.Z_x] + ([motor.Omega] if motor is not None else [])
+    keep = [j for j in range(n) if any(np.any(M[:, j]) for M in cols)]
+    return keep + list(range(n, n + nz)) + (list(range(n + nz, n + nz + m)) if delay else [])
 
 
 def continuous_loop(A_cl, names: Sequence[str]) -> LoopStability:
@@ -244,12 +307,41 @@ def sampled_loop(Phi_cl, rate: float, names: Sequence[str]) -> LoopStability:
     return LoopStability(w, verdict, _mode(z, s, V[:, worst], names), tuple(names), rho, float(rate))
 
 
-def loops(A, B, ctrl: ControllerLinearization, rate: float | None, state: Sequence[str]):
-    """(continuous LoopStability, sampled LoopStability or None) of a plant closed by a controller."""
-    names = tuple(state) + tuple(ctrl.z_names)
-    cont = continuous_loop(continuous_closed_loop(A, B, ctrl), names)
-    samp = None if rate is None else sampled_loop(sampled_closed_loop(A, B, ctrl, 1.0 / rate), rate, names)
+def loops(
+    A,
+    B,
+    ctrl: ControllerLinearization,
+    rate: float | None,
+    state: Sequence[str],
+    motor: HeldInput | None = None,
+    delay: int = 0,
+):
+    """(continuous LoopStability, sampled LoopStability or None) of a plant closed by a controller.
+
+    Both on :func:`active_states`; the states left out are named in ``LoopStability.passive``.
+    The continuous loop has no motors: with exact back-emf compensation the duty map cancels
+    the motors in continuous time.  The sampled loop runs through them and the delay.
+    """
+    m = ctrl.K_x.shape[0]
+    names = tuple(state) + tuple(ctrl.z_names) + (tuple(f"u_prev[{j}]" for j in range(m)) if delay else ())
+    keep_c = active_states(A, ctrl)
+    passive_c = tuple(names[j] for j in range(len(state)) if j not in keep_c)
+    A_cl = continuous_closed_loop(A, B, ctrl)[np.ix_(keep_c, keep_c)]
+    cont = replace(continuous_loop(A_cl, [names[j] for j in keep_c]), passive=passive_c)
+    if rate is None:
+        return cont, None
+    keep_s = active_states(A, ctrl, motor, delay)
+    passive_s = tuple(names[j] for j in range(len(state)) if j not in keep_s)
+    Phi_cl = sampled_closed_loop(A, B, ctrl, 1.0 / rate, delay, motor)[np.ix_(keep_s, keep_s)]
+    samp = replace(sampled_loop(Phi_cl, rate, [names[j] for j in keep_s]), passive=passive_s)
     return cont, samp
+
+
+def loop_spectral_radius(A, B, ctrl: ControllerLinearization, rate: float, delay: int = 0, motor=None) -> float:
+    """rho of :func:`sampled_closed_loop` on :func:`active_states` at ``rate`` [Hz]."""
+    keep = active_states(A, ctrl, motor, delay)
+    M = sampled_closed_loop(A, B, ctrl, 1.0 / float(rate), delay, motor)[np.ix_(keep, keep)]
+    return float(np.max(np.abs(np.linalg.eigvals(M)))) if keep else 0.0
 
 
 def linearize_law(law, x0, z0, p, k, columns: Sequence[str]) -> ControllerLinearization:
@@ -336,6 +428,8 @@ __all__ = [
     "continuous_loop",
     "linearize_law",
     "loops",
+    "loop_spectral_radius",
+    "active_states",
     "sampled_closed_loop",
     "sampled_loop",
     "spectral_radius",
