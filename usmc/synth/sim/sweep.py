@@ -1,0 +1,412 @@
+"""Sweeps of closed-loop runs on Dask: regions of attraction (grids of initial values) and
+robustness (Monte-Carlo over plant parameters), or both.
+
+A sweep is planned in full before anything runs: every run has an index, a controller, its
+grid values (initial values; absolute unless ``relative``, the design's ``[simulation]
+initial`` giving the other coordinates) and its plant parameters (drawn once from
+``numpy.random.default_rng(seed)``, the same draws for every grid point and controller, so
+that controllers are compared on common random numbers).  The controller keeps the design's
+parameters; only the plant varies.
+
+Runs go to Dask in chunks (:func:`run_chunk`, hundreds of runs each): a
+``distributed.LocalCluster`` started in this process (``workers`` processes), or an existing
+scheduler (``scheduler="tcp://host:8786"``), by the same code path; ``workers=0`` runs the
+chunks in this process without Dask.  Each worker builds the compiled runner of the design
+once (:class:`usmc.synth.sim.compiled.CompiledRunner`; the on-disk cache makes that a load
+on a machine that compiled it before).
+
+Output folder: ``runs.csv`` gets each chunk's rows appended as the chunk finishes, so an
+interrupted sweep resumes (``resume=True``) with the finished runs skipped; when all runs are
+done it is rewritten sorted by run index (so a resumed sweep gives the same file as an
+unbroken one).  ``summary.json`` and ``roa.png`` are written atomically at the end
+(:mod:`usmc.synth.sim.sweep_summary`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from usmc.errors import InputError
+
+CHUNK_RUNS = 200
+FIXED_COLUMNS = ("run", "controller")
+RESULT_COLUMNS = ("verdict", "t_diverged", "reason")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """A grid axis ``name=a:b:n``: n values from a to b (``numpy.linspace``)."""
+
+    name: str
+    lo: float
+    hi: float
+    n: int
+
+    def values(self) -> np.ndarray:
+        return np.linspace(self.lo, self.hi, self.n)
+
+    @classmethod
+    def parse(cls, text: str) -> "Axis":
+        name, _, rng = text.partition("=")
+        parts = rng.split(":")
+        try:
+            if not name or len(parts) != 3:
+                raise ValueError
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+        except ValueError:
+            raise InputError(f"grid {text!r}: expected NAME=a:b:n (two numbers and a count)") from None
+        if n < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or (n > 1 and hi <= lo):
+            raise InputError(f"grid {text!r}: expected finite a < b and n >= 1")
+        return cls(name.strip(), lo, hi, n)
+
+
+@dataclass(frozen=True)
+class Vary:
+    """A varied plant parameter ``name=uniform:a:b`` or ``name=normal:mu:sd``."""
+
+    name: str
+    kind: str
+    a: float
+    b: float
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return rng.uniform(self.a, self.b, n) if self.kind == "uniform" else rng.normal(self.a, self.b, n)
+
+    @classmethod
+    def parse(cls, text: str) -> "Vary":
+        name, _, dist = text.partition("=")
+        parts = dist.split(":")
+        try:
+            if not name or len(parts) != 3 or parts[0] not in ("uniform", "normal"):
+                raise ValueError
+            a, b = float(parts[1]), float(parts[2])
+        except ValueError:
+            raise InputError(f"vary {text!r}: expected NAME=uniform:a:b or NAME=normal:mu:sd") from None
+        if parts[0] == "uniform" and not b > a or parts[0] == "normal" and not b >= 0:
+            raise InputError(f"vary {text!r}: expected a < b (uniform) or sd >= 0 (normal)")
+        return cls(name.strip(), parts[0], a, b)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to sweep (see module docstring).
+
+    Attributes
+    ----------
+    design : built-in design name or path of a design file (workers load it themselves)
+    grid : axes over initial values; vary : distributions of plant parameters
+    samples : Monte-Carlo draws per grid point (0 without ``vary``)
+    controllers : controller kinds, each swept over the same runs
+    t_end : horizon [s] (default: the design's); relative : grid values are offsets
+    method : "compiled" (fixed-step RK4 in C) or "cvodes"
+    """
+
+    design: str
+    grid: tuple = ()
+    vary: tuple = ()
+    samples: int = 0
+    controllers: tuple = ("usmc",)
+    t_end: float | None = None
+    relative: bool = False
+    seed: int = 0
+    method: str = "compiled"
+    options: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "design": self.design,
+            "grid": [f"{a.name}={a.lo!r}:{a.hi!r}:{a.n}" for a in self.grid],
+            "vary": [f"{v.name}={v.kind}:{v.a!r}:{v.b!r}" for v in self.vary],
+            "samples": self.samples,
+            "controllers": list(self.controllers),
+            "t_end": self.t_end,
+            "relative": self.relative,
+            "seed": self.seed,
+            "method": self.method,
+        }
+
+
+def validate(spec: SweepSpec, design) -> None:
+    """Names and sizes of a sweep against its design (one-line errors naming the entry)."""
+    from usmc.synth.law.controller import KINDS
+
+    model = design.model
+    names = list(model.state) + list(model.eliminated)
+    for a in spec.grid:
+        if a.name not in names:
+            raise InputError(f"grid {a.name!r}: not a state of model {model.name!r} (expected one of {', '.join(names)})")
+    for v in spec.vary:
+        if v.name not in model.parameters:
+            raise InputError(
+                f"vary {v.name!r}: not a parameter of model {model.name!r} (expected one of {', '.join(model.parameters)})"
+            )
+    if spec.vary and spec.samples < 1:
+        raise InputError("samples: varied parameters need samples >= 1")
+    if not spec.grid and not spec.vary:
+        raise InputError("sweep: nothing to sweep (expected a grid axis or a varied parameter)")
+    for c in spec.controllers:
+        if c not in KINDS:
+            raise InputError(f"controller {c!r}: unknown (expected one of {', '.join(KINDS)})")
+    if spec.method not in ("compiled", "cvodes"):
+        raise InputError(f"method {spec.method!r}: expected compiled or cvodes")
+
+
+def nominal_initial(design) -> dict:
+    """The design's initial values of every state and eliminated coordinate."""
+    from usmc.synth.sim.setup import sim_option
+
+    init = dict(sim_option(design.simulation, "initial", {}))
+    return {k: float(init.get(k, 0.0)) for k in list(design.model.state) + list(design.model.eliminated)}
+
+
+def plan(spec: SweepSpec, design) -> list[dict]:
+    """Every run of the sweep, in index order: run, controller, grid values, varied parameters."""
+    validate(spec, design)
+    rng = np.random.default_rng(spec.seed)
+    n_samples = spec.samples if spec.vary else 1
+    draws = {v.name: v.draw(rng, n_samples) for v in spec.vary}
+    points = list(itertools.product(*(a.values() for a in spec.grid))) if spec.grid else [()]
+    runs, i = [], 0
+    for c in spec.controllers:
+        for point in points:
+            for k in range(n_samples):
+                row: dict[str, Any] = {"run": i, "controller": c}
+                row.update({a.name: float(v) for a, v in zip(spec.grid, point)})
+                row.update({name: float(d[k]) for name, d in draws.items()})
+                runs.append(row)
+                i += 1
+    return runs
+
+
+# --- one process's simulators (a Dask worker keeps them between chunks) ---------------------
+
+_SIMULATORS: dict = {}
+
+
+class Simulator:
+    """One design and controller, ready for many runs (compiled runner or CVODES)."""
+
+    def __init__(self, design_ref: str, controller: str, method: str = "compiled"):
+        from usmc.synth.design.loader import load_design
+        from usmc.synth.pipeline import synthesize
+
+        self.design = load_design(design_ref)
+        self.kind, self.method = controller, method
+        from dataclasses import replace
+
+        self.syn = synthesize(replace(self.design, adaptive=None))
+        self.nominal = nominal_initial(self.design)
+        self.runner = None
+        if method == "compiled":
+            from usmc.synth.sim.compiled import CompiledRunner
+            from usmc.synth.sim.setup import sim_option
+
+            rate = sim_option(self.design.simulation, "rate")
+            self.runner = CompiledRunner.build(
+                self.design, controller, rate=rate, continuous=rate is None, synthesis=self.syn
+            )
+
+    def run(self, values: dict, parameters: dict, t_end: float | None, relative: bool):
+        """One run: ``values`` initial values (offsets if relative), ``parameters`` of the plant."""
+        initial = {k: (self.nominal[k] + v if relative else v) for k, v in values.items()}
+        if self.runner is not None:
+            return self.runner.run(initial=initial, parameters=parameters, t_end=t_end)
+        from usmc.synth.sim.runner import simulate
+
+        return simulate(
+            self.design, self.kind, t_end=t_end, initial=initial, synthesis=self.syn, parameters=parameters, method="cvodes"
+        )
+
+
+def simulator(design_ref: str, controller: str, method: str = "compiled") -> Simulator:
+    key = (design_ref, controller, method)
+    if key not in _SIMULATORS:
+        _SIMULATORS[key] = Simulator(design_ref, controller, method)
+    return _SIMULATORS[key]
+
+
+def run_one(spec: SweepSpec, run: dict) -> dict:
+    """The result row of one planned run (the planned columns, verdict, t_diverged, reason, metrics)."""
+    from usmc.synth.sim.compiled import flatten
+
+    sim = simulator(spec.design, run["controller"], spec.method)
+    values = {a.name: run[a.name] for a in spec.grid}
+    params = {v.name: run[v.name] for v in spec.vary}
+    res = sim.run(values, params, spec.t_end, spec.relative)
+    row = dict(run)
+    row.update(verdict=res.verdict, t_diverged=res.t_diverged, reason=res.reason)
+    row.update({f"metric.{k}": v for k, v in flatten(res.metrics).items()})
+    return row
+
+
+def run_chunk(spec: SweepSpec, runs: list[dict]) -> list[dict]:
+    """Rows of a chunk of runs (the Dask task)."""
+    return [run_one(spec, r) for r in runs]
+
+
+# --- runs.csv ---------------------------------------------------------------------------------
+
+
+def columns(spec: SweepSpec, metric_names: list[str]) -> list[str]:
+    return [*FIXED_COLUMNS, *(a.name for a in spec.grid), *(v.name for v in spec.vary), *RESULT_COLUMNS, *metric_names]
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    return str(value)
+
+
+def csv_lines(cols: list[str], rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in cols])
+    return buf.getvalue()
+
+
+def read_runs(path: Path) -> tuple[list[str], list[dict]]:
+    """Header and rows (strings) of a runs.csv."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, [])
+        rows = [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+    return header, rows
+
+
+# --- the driver -------------------------------------------------------------------------------
+
+
+def _client(workers: int | None, scheduler: str | None):
+    """A Dask client: an existing scheduler, or a LocalCluster of worker processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def execute(
+    spec: SweepSpec,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    chunk_runs: int | None = None,
+    progress: bool = False,
+    on_chunk: Callable[[int], None] | None = None,
+) -> dict:
+    """Run a sweep into the folder ``out`` and return its summary (see module docstring).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes of the local cluster (default: the number of cores); 0 runs in this
+        process without Dask.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (then ``workers`` is ignored).
+    resume : bool
+        Keep the runs already in ``out/runs.csv`` and do the others.
+    chunk_runs : int, optional
+        Runs per task (default: up to 200, at least two tasks per worker).
+    on_chunk : callable, optional
+        Called with the number of chunks written after each (progress hooks, tests).
+    """
+    from usmc.synth.design.loader import load_design
+    from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
+
+    design = load_design(spec.design)
+    runs = plan(spec, design)
+    folder = Path(out)
+    path = folder / "runs.csv"
+    done: set[int] = set()
+    if path.exists():
+        if not resume:
+            raise InputError(f"{path}: exists (expected a new folder, or resume)")
+        header, old = read_runs(path)
+        done = {int(r["run"]) for r in old}
+        cols = header
+    else:
+        cols = columns(spec, nominal_metric_names(spec))
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(csv_lines(cols, [dict(zip(cols, cols))]))
+    todo = [r for r in runs if r["run"] not in done]
+    n_workers = 1 if workers == 0 else (workers or os.cpu_count() or 1)
+    size = chunk_runs or max(1, min(CHUNK_RUNS, math.ceil(len(todo) / (2 * n_workers))))
+    chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+    with _Progress(len(runs), len(done), progress) as bar:
+        for n_written, rows in enumerate(_results(spec, chunks, workers, scheduler), start=1):
+            with open(path, "a", newline="") as fh:
+                fh.write(csv_lines(cols, rows))
+            bar.advance(len(rows))
+            if on_chunk is not None:
+                on_chunk(n_written)
+    return write_results(spec, design, folder, cols)
+
+
+def _results(spec: SweepSpec, chunks: list, workers: int | None, scheduler: str | None):
+    """Rows of each chunk as it finishes (in this process if workers == 0, else on Dask)."""
+    if not chunks:
+        return
+    if workers == 0 and not scheduler:
+        for c in chunks:
+            yield run_chunk(spec, c)
+        return
+    from distributed import as_completed
+
+    client, cluster = _client(workers, scheduler)
+    try:
+        futures = [client.submit(run_chunk, spec, c, pure=False) for c in chunks]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+class _Progress:
+    """A rich progress bar on stderr (runs done / total, ETA), or nothing."""
+
+    def __init__(self, total: int, done: int, enabled: bool):
+        self.total, self.done, self.enabled = total, done, enabled
+        self.bar: Any = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("runs, ETA"),
+                TimeRemainingColumn(),
+                console=Console(stderr=True),
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("sweep", total=self.total, completed=self.done)
+        return self
+
+    def advance(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.advance(self.task, n)
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+        return False
