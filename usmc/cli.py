@@ -16,6 +16,7 @@ from usmc.commands import (
     plant,  # noqa: E402, F401, I001
     report,  # noqa: E402, F401, I001
     simulate,  # noqa: E402, F401, I001
+    sweep,  # noqa: E402, F401, I001
 )
 from usmc.commands.common import app
 
