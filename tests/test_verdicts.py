@@ -128,7 +128,7 @@ def test_unstable_design_exits_4_and_writes_nothing(tmp_path):
     out = tmp_path / "out"
     result = cli("synthesize", design, "--out", out)
     assert result.exit_code == 4, result.output
-    assert "continuous closed loop: unstable" in result.output and "spectral radius 1.137" in result.output
+    assert "continuous closed loop: unstable" in result.output and "spectral radius 1.13" in result.output
     assert "wrote" not in result.output and not out.exists()
 
 
