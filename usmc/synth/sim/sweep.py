@@ -143,12 +143,12 @@ def validate(spec: SweepSpec, design) -> None:
     names = list(model.state) + list(model.eliminated)
     for a in spec.grid:
         if a.name not in names:
-            raise InputError(f"grid {a.name!r}: not a state of model {model.name!r} (expected one of {', '.join(names)})")
+            expected = ", ".join(names)
+            raise InputError(f"grid {a.name!r}: not a state of model {model.name!r} (expected one of {expected})")
     for v in spec.vary:
         if v.name not in model.parameters:
-            raise InputError(
-                f"vary {v.name!r}: not a parameter of model {model.name!r} (expected one of {', '.join(model.parameters)})"
-            )
+            expected = ", ".join(model.parameters)
+            raise InputError(f"vary {v.name!r}: not a parameter of model {model.name!r} (expected one of {expected})")
     if spec.vary and spec.samples < 1:
         raise InputError("samples: varied parameters need samples >= 1")
     if not spec.grid and not spec.vary:
@@ -222,9 +222,8 @@ class Simulator:
             return self.runner.run(initial=initial, parameters=parameters, t_end=t_end)
         from usmc.synth.sim.runner import simulate
 
-        return simulate(
-            self.design, self.kind, t_end=t_end, initial=initial, synthesis=self.syn, parameters=parameters, method="cvodes"
-        )
+        opts: dict[str, Any] = {"t_end": t_end, "initial": initial, "synthesis": self.syn, "parameters": parameters}
+        return simulate(self.design, self.kind, method="cvodes", **opts)
 
 
 def simulator(design_ref: str, controller: str, method: str = "compiled") -> Simulator:
