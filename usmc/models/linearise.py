@@ -85,7 +85,7 @@ def operating_point(model, values: Mapping[str, float]) -> tuple[np.ndarray, np.
             u[model.inputs.index(key)] = value
         else:
             valid = ", ".join(model.state + list(model.inputs))
-            raise InputError(f"--at: model {model.name!r} has no state or input {key!r} (valid: {valid})")
+            raise InputError(f"operating point: model {model.name!r} has no state or input {key!r} (valid: {valid})")
     return x, u
 
 
