@@ -80,6 +80,29 @@ class SimulationResult:
         rows += [",".join(f"{v:.10g}" for v in row) for row in data]
         return "\n".join(rows) + "\n"
 
+    # Python API (usmc.synth.api): repr, notebook table, plot, data frame.
+    def __repr__(self) -> str:
+        from usmc.synth.api import simulation_repr
+
+        return simulation_repr(self)
+
+    def _repr_html_(self) -> str:
+        from usmc.synth.api import simulation_html
+
+        return simulation_html(self)
+
+    def plot(self, units: dict | None = None):
+        """Coordinates against their desired values and the inputs (a matplotlib Figure)."""
+        from usmc.synth.api import simulation_plot
+
+        return simulation_plot(self, units)
+
+    def to_dataframe(self):
+        """The time series as a pandas DataFrame indexed by t [s] (needs pandas)."""
+        from usmc.synth.api import simulation_dataframe
+
+        return simulation_dataframe(self)
+
     def position_error(self) -> np.ndarray:
         """|(X, Y) - (X_d, Y_d)| over time (planar designs)."""
         return np.hypot(*(self.qe[:, :2] - self.path).T) if self.path.size else np.zeros(0)
