@@ -6,8 +6,6 @@ registers its commands on it.  User errors print one line on stderr and exit wit
 
 from __future__ import annotations
 
-import sys
-
 # Importing a command module registers its commands, in this order in --help.
 import usmc.commands.models  # noqa: F401  (first: imports sort before from-imports)
 from usmc.commands import (
@@ -28,4 +26,4 @@ def main() -> None:  # pragma: no cover - console entry point
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

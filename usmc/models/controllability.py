@@ -88,7 +88,7 @@ def controllable_subspace(A, B, rtol: float = RANK_RTOL):
     Ab, Bb, _ = _balance(A, B)
     norms = np.linalg.norm(Bb, axis=0)
     Bb = Bb[:, norms > 0] / norms[norms > 0] if np.any(norms > 0) else Bb[:, :0]
-    scale = max(np.linalg.norm(Ab, 2), np.linalg.norm(Bb, 2), 1e-300)
+    scale = max(float(np.linalg.norm(Ab, 2)), float(np.linalg.norm(Bb, 2)), 1e-300)
     tol = rtol * scale
     Q = np.eye(n)
     Aw, Bw = Ab.copy(), Bb.copy()
@@ -134,7 +134,7 @@ def uncontrollable_modes(A, B, rtol: float = RANK_RTOL) -> list[UncontrollableMo
     eigs = np.linalg.eigvals(Au)
     modes: list[UncontrollableMode] = []
     seen: list[complex] = []
-    scale = max(np.linalg.norm(A, 2), 1.0)
+    scale = max(float(np.linalg.norm(A, 2)), 1.0)
     for lam in eigs:
         if any(abs(lam - s) <= 1e-7 * scale for s in seen):
             continue

@@ -11,12 +11,12 @@ up here, so the tolerances and the solver options live in one place.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import casadi as ca
 
-REFERENCE: Mapping[str, object] = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000}
-SIMULATION: Mapping[str, object] = {
+REFERENCE: Mapping[str, Any] = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000}
+SIMULATION: Mapping[str, Any] = {
     "abstol": 1e-9,
     "reltol": 1e-8,
     "max_num_steps": 20000,
@@ -28,9 +28,9 @@ SIMULATION: Mapping[str, object] = {
 
 def cvodes(
     name: str,
-    dae: Mapping[str, ca.SX | ca.MX],
+    dae: Mapping[str, Any],
     grid: Sequence[float],
-    profile: Mapping[str, object] = SIMULATION,
+    profile: Mapping[str, Any] = SIMULATION,
     **options,
 ) -> ca.Function:
     """A CVODES integrator of ``dae`` ({"x", "p", "ode"} and optionally "t") from t = 0 to ``grid``.
