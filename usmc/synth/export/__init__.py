@@ -38,7 +38,8 @@ def render_all(syn, dt: float = 0.01) -> dict[str, str]:
     Returns
     -------
     dict
-        ``controller.c``, ``controller.h``, ``controller_main.c``, ``controller.py`` -> content.
+        ``controller.c``, ``controller.h``, ``controller_main.c``, ``controller.py`` -> content, and
+        ``update.h``, ``update.c``, ``update.py`` for a design with ``[estimation]``.
     """
     function = step_function(syn, dt)
     info = export_info(syn, dt)
@@ -49,4 +50,8 @@ def render_all(syn, dt: float = 0.01) -> dict[str, str]:
         if clash:
             raise ExportError(f"exporter {name!r} renders {', '.join(clash)}, already rendered by another exporter")
         files.update(rendered)
+    if getattr(syn.design, "estimation", None) is not None:
+        from usmc.synth.export.update import render_update
+
+        files.update(render_update(syn, dt))  # usmc_update: sensors to duty cycles
     return files
