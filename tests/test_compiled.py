@@ -18,7 +18,7 @@ from usmc.synth.sim import cbuild
 from usmc.synth.sim.compiled import CompiledRunner, flatten, step_halving
 from usmc.synth.sim.runner import simulate
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+pytestmark = [pytest.mark.compiler, pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")]
 
 SHORT = {"t_end": 4.0, "window": (0.0, 4.0)}
 
