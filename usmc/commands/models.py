@@ -145,6 +145,9 @@ def models_cmd(
         hidden = list(m.eliminated) + [k for k, v in m.symbols.definitions.items() if _is_coordinate_like(m, v)]
         coords = ", ".join(m.coordinates) + (f" ({', '.join(hidden)})" if hidden else "")
         rows.append({"name": key, "coordinates": coords, "inputs": ", ".join(m.inputs), "reference": m.reference})
+    rows.append(  # the chain family: one row, derived only when a chain-N is used
+        {"name": "chain-N", "coordinates": "x, theta1, ..., thetaN", "inputs": "F", "reference": "N = 1..20"}
+    )
     if json_out:
         _emit_json(rows)
         return

@@ -8,7 +8,7 @@ from pathlib import Path
 from usmc.errors import InputError
 from usmc.models.model import Model, Symbols
 
-__all__ = ["Model", "Symbols", "get_model", "builtin_names"]
+__all__ = ["Model", "Symbols", "get_model", "builtin_names", "is_builtin", "register"]
 
 
 def builtin_names() -> list[str]:
@@ -18,29 +18,68 @@ def builtin_names() -> list[str]:
     return list(BUILTIN)
 
 
+#: How ``usmc models`` lists the chain family (one row, not 20 derivations).
+CHAIN_FAMILY = "chain-N"
+
+
+#: Models declared in Python and registered by name (:func:`register`).
+_REGISTERED: dict[str, Model] = {}
+
+
+def register(model: Model) -> Model:
+    """Make a model declared in Python resolvable by its name (in designs, :func:`get_model`).
+
+    A registered name shadows a built-in model of the same name; returns the model.
+    """
+    _REGISTERED[model.name] = model
+    return model
+
+
+def registered(name: str) -> Model | None:
+    """The model registered under ``name``, or None."""
+    return _REGISTERED.get(str(name))
+
+
+def is_builtin(name: str) -> bool:
+    """A built-in model name: one of :func:`builtin_names`, or ``chain-N`` with N in 1..20."""
+    from usmc.models.chain import chain_links
+
+    return name in builtin_names() or chain_links(name) is not None
+
+
 @lru_cache(maxsize=None)
 def _builtin(name: str) -> Model:
+    from usmc.models.chain import cart_pendulum_chain, chain_links
     from usmc.models.library import BUILTIN
 
+    n = chain_links(name)
+    if n is not None:
+        return cart_pendulum_chain(n, name=name)
     return BUILTIN[name]()
 
 
 def get_model(name_or_path: str, parameters: dict | None = None) -> Model:
     """A built-in model by name, or a model TOML file by path, with optional parameter overrides.
 
+    ``chain-N`` (N = 1..20) is the N-link pendulum on a cart (:mod:`usmc.models.chain`), derived
+    on first use.
+
     Raises
     ------
     InputError
         When the name is neither a built-in model nor an existing ``.toml`` file.
     """
-    if name_or_path in builtin_names():
-        model = _builtin(name_or_path)
+    if str(name_or_path) in _REGISTERED:
+        model = _REGISTERED[str(name_or_path)]
+    elif is_builtin(str(name_or_path)):
+        model = _builtin(str(name_or_path))
     elif str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
         from usmc.models.toml_model import load_model_toml
 
         model = load_model_toml(name_or_path)
     else:
         raise InputError(
-            f"unknown model {name_or_path!r}: not a built-in ({', '.join(builtin_names())}) nor a .toml file"
+            f"unknown model {name_or_path!r}: not a built-in ({', '.join(builtin_names())}, {CHAIN_FAMILY} for "
+            "N = 1..20) nor a .toml file"
         )
     return model.with_parameters(parameters) if parameters else model

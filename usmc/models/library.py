@@ -443,8 +443,17 @@ def model_signature(name_or_path: str) -> ModelSignature:
 
     from usmc.errors import InputError
 
+    from usmc.models import registered
+    from usmc.models.chain import POSITIVE, chain_links, chain_symbols
+
+    declared = registered(name_or_path)
+    if declared is not None:
+        return ModelSignature.of(declared.name, declared.symbols, declared.positive)
     if name_or_path in BUILTIN:
         return builtin_signature(name_or_path)
+    links = chain_links(name_or_path)
+    if links is not None:
+        return ModelSignature.of(name_or_path, chain_symbols(links), POSITIVE)
     if str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
         from usmc.models.toml_model import toml_signature
 

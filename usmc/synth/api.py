@@ -52,6 +52,18 @@ def _figure(rows: int, cols: int = 1, height: float = 2.4, width: float = 7.0):
     return fig, axes
 
 
+def figure_png(fig, dpi: int = 110) -> bytes:
+    """A Figure rendered to PNG bytes with the Agg canvas (no pyplot state)."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
 def _g(value: Any, digits: int = 4) -> str:
     """A number rounded for people: 4 significant digits, None as an em dash."""
     if value is None:
@@ -154,13 +166,14 @@ def simulation_plot(res, units: dict | None = None):
     matplotlib.figure.Figure
     """
     units = dict(units or {})
-    n = res.desired.shape[1]
+    n = len(res.state) // 2
     planar = res.path.size > 0
     fig, axes = _figure(n + 1 + planar)
     for i in range(n):
         ax, name = axes[i], res.state[i]
         ax.plot(res.t, res.x[:, i], label=name)
-        ax.plot(res.t, res.desired[:, i], "--", label=f"{name} desired")
+        if i < res.desired.shape[1]:
+            ax.plot(res.t, res.desired[:, i], "--", label=f"{name} desired")
         ax.set_ylabel(_label(name, units))
         ax.legend(fontsize=7, loc="best")
     ax = axes[n]
@@ -472,7 +485,7 @@ def run_plot(r):
         return fig
     fig = simulation_plot(main, units)
     axes = fig.axes
-    n = main.desired.shape[1]
+    n = len(main.state) // 2
     for name, res in r.simulations.items():
         if res is main:
             continue
