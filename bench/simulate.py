@@ -1,7 +1,11 @@
 """Simulation benchmark and the Table 12 sweep (not a test).
 
-1. Simulated seconds per wall second for the planar Segbot figure-8 (design ``segbot``),
-   continuous and sampled at 100 Hz, measured in the same run.
+1. Speed, simulated seconds per wall second, all measured in one run (and per CPU second,
+   since the machine may be shared): the Segbot hardware figure-8 (design
+   ``segbot-hw-figure8``, 62.8 s at 100 Hz with DC motors) with the compiled runner and with
+   the CVODES reference in process, and as a whole ``usmc simulate`` process (start-up
+   included); the planar Segbot (design ``segbot``) continuous with CVODES.  Accuracy: the
+   compiled runner's position metric against the CVODES reference.
 2. Thesis Table 12: the Segbot hardware on the figure-8 of eq 124 at 100 Hz with DC-motor
    saturation (design ``segbot-hw-figure8``), mean position error over the second lap for
    each row of navigational gains, USMC and linear inner loops, beside the thesis's measured
@@ -13,12 +17,16 @@ Run: ``python bench/simulate.py [--quick]``.
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
 import time
 from dataclasses import replace
 
 import numpy as np
 
 from usmc.synth.design.loader import load_design
+from usmc.synth.pipeline import synthesize
 from usmc.synth.sim.runner import simulate
 
 TABLE12 = [  # k1, k2, k3, k4, k5, thesis USMC [m], thesis linear [m]
@@ -32,20 +40,47 @@ TABLE12 = [  # k1, k2, k3, k4, k5, thesis USMC [m], thesis linear [m]
 ]
 
 
+def _timed(fn):
+    fn()  # warm: compiled libraries built or loaded, synthesis cached
+    w0, c0 = time.perf_counter(), time.process_time()
+    res = fn()
+    return res, time.perf_counter() - w0, time.process_time() - c0
+
+
 def throughput():
-    design = load_design("segbot")
-    rows = []
-    # At 100 Hz this design (7 m/s commanded from rest, ~100 N m peaks) loses the body in 0.05 s;
-    # 200 Hz is the slowest rate that completes, so both are shown.
-    for label, rate in (("continuous", None), ("100 Hz ZOH", 100.0), ("200 Hz ZOH", 200.0)):
-        t0 = time.perf_counter()
-        res = simulate(design, rate=rate)
-        wall = time.perf_counter() - t0
-        rows.append((label, float(res.t[-1]), wall, float(res.t[-1]) / wall, res.verdict))
-    print("segbot figure-8 (two laps)")
-    print(f"{'mode':<12} {'simulated [s]':>14} {'wall [s]':>9} {'sim s / wall s':>15}  verdict")
-    for label, sim_t, wall, ratio, verdict in rows:
-        print(f"{label:<12} {sim_t:14.2f} {wall:9.2f} {ratio:15.1f}  {verdict}")
+    hw, seg = load_design("segbot-hw-figure8"), load_design("segbot")
+    syn_hw, syn_seg = synthesize(hw), synthesize(seg)
+    from usmc.synth.sim.compiled import CompiledRunner
+
+    runner = CompiledRunner.build(hw, synthesis=syn_hw)
+    rows = [("segbot-hw-figure8 CompiledRunner.run", *_timed(runner.run))]
+    for label, d, syn, method in (
+        ("segbot-hw-figure8 compiled", hw, syn_hw, "compiled"),
+        ("segbot-hw-figure8 CVODES", hw, syn_hw, "cvodes"),
+        ("segbot continuous CVODES", seg, syn_seg, "cvodes"),
+    ):
+        res, wall, cpu = _timed(lambda: simulate(d, synthesis=syn, method=method))
+        rows.append((label, res, wall, cpu))
+    rows[0], rows[1] = rows[1], rows[0]
+    usmc = os.path.join(os.path.dirname(sys.executable), "usmc")
+    w0 = time.perf_counter()
+    t0 = os.times()
+    subprocess.run([usmc, "simulate", "segbot-hw-figure8", "--json"], check=True, capture_output=True)
+    t1 = os.times()
+    wall = time.perf_counter() - w0
+    cpu = (t1.children_user - t0.children_user) + (t1.children_system - t0.children_system)
+    print("speed (simulated s per wall s, and per CPU s of this process)")
+    print(f"{'run':<40} {'sim [s]':>8} {'wall [s]':>9} {'x real':>8} {'x CPU':>8}  verdict")
+    for label, res, wall_i, cpu_i in rows:
+        T = float(res.t[-1])
+        print(f"{label:<40} {T:8.2f} {wall_i:9.3f} {T / wall_i:8.0f} {T / cpu_i:8.0f}  {res.verdict}")
+    T = float(rows[0][1].t[-1])
+    print(f"{'usmc simulate segbot-hw-figure8 (process)':<40} {T:8.2f} {wall:9.3f} {T / wall:8.0f} {T / cpu:8.0f}")
+    a, b = rows[2][1].metrics, rows[0][1].metrics  # CVODES, compiled
+    print(
+        f"accuracy: mean position error over the second lap, CVODES {a['mean_position_error']:.6f} m, compiled "
+        f"{b['mean_position_error']:.6f} m, difference {abs(a['mean_position_error'] - b['mean_position_error']):.2e} m"
+    )
     print()
 
 

@@ -40,6 +40,8 @@ from usmc.synth.sim.setup import LOOP_ARGS, RunSetup, finish, loop_parameters, p
 
 CONTROLLERS = KINDS
 METHODS = ("auto", "compiled", "cvodes")
+#: Compiled runners of this process by (design, controller, options, synthesis), newest last.
+_RUNNERS: dict = {}
 _CVODES: dict = {
     "abstol": 1e-9,
     "reltol": 1e-8,
@@ -117,10 +119,15 @@ def simulate(
     if method == "compiled" or (method == "auto" and setup.rate is not None):
         from usmc.synth.sim.compiled import CompiledRunner
 
-        runner = CompiledRunner.build(
-            design, controller, navigation, rate=setup.rate, continuous=setup.rate is None, synthesis=setup.syn, dt=dt
-        )
-        return runner.run_setup(setup)
+        key = (id(design), controller, navigation, setup.rate, dt, id(setup.syn))
+        hit = _RUNNERS.get(key)
+        if hit is None or hit[0] is not design or hit[1] is not setup.syn:
+            opts = {"rate": setup.rate, "continuous": setup.rate is None, "synthesis": setup.syn, "dt": dt}
+            runner = CompiledRunner.build(design, controller, navigation, **opts)
+            if len(_RUNNERS) >= 8:
+                _RUNNERS.pop(next(iter(_RUNNERS)))
+            hit = _RUNNERS[key] = (design, setup.syn, runner)
+        return hit[2].run_setup(setup)
     dae = _dae(setup)
     if setup.rate is not None:
         return _sampled(setup, dae)
