@@ -39,14 +39,17 @@ def main():
     for workers in (0, 1, 2):
         wall, s = timed_sweep(spec, workers)
         label = "in process (no Dask)" if workers == 0 else f"LocalCluster, {workers} worker(s)"
-        print(f"{label:<44} {s['runs']:6d} {wall:9.2f} {s['runs'] / wall:8.1f}  {s['success_fraction']:.3f}", flush=True)
+        rate = s["runs"] / wall
+        print(f"{label:<44} {s['runs']:6d} {wall:9.2f} {rate:8.1f}  {s['success_fraction']:.3f}", flush=True)
     if not args.quick:
         big = SweepSpec(
             "segbot-holonomic", grid=(Axis("theta", -1.5, 1.5, 100), Axis("theta_dot", -3.0, 3.0, 100)), t_end=5.0
         )
         wall, s = timed_sweep(big, 2)
-        print(f"{'10,000 runs (theta x theta_dot), 2 workers':<44} {s['runs']:6d} {wall:9.2f} {s['runs'] / wall:8.1f}  "
-              f"{s['success_fraction']:.3f}")
+        print(
+            f"{'10,000 runs (theta x theta_dot), 2 workers':<44} {s['runs']:6d} {wall:9.2f} {s['runs'] / wall:8.1f}  "
+            f"{s['success_fraction']:.3f}"
+        )
 
 
 if __name__ == "__main__":
