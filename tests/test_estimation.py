@@ -140,7 +140,10 @@ def test_dead_reckoning_drift_over_the_figure8(design):
         ({"a": 1.5, "tau": None}, "estimation.a: is 1.5 (expected 0 < a < 1)"),
         ({"a": 0.9}, "estimation.tau: is given with a (expected a or tau, not both)"),
         ({"encoders": ["psi_r"]}, "estimation.encoders: leaves psi_l unmeasured"),
-        ({"poles": [0.5, 1.2], "acceleration_noise": None}, "estimation.poles: are [0.5, 1.2] (expected each in [0, 1))"),
+        (
+            {"poles": [0.5, 1.2], "acceleration_noise": None},
+            "estimation.poles: are [0.5, 1.2] (expected each in [0, 1))",
+        ),
         ({"relative_to": "psi_r"}, "estimation.relative_to: is 'psi_r' (expected the lean coordinate"),
         ({"counts_per_rev": -4}, "estimation.counts_per_rev: is -4 (expected a positive number)"),
         ({"speed": 1}, "estimation.speed: unknown key"),

@@ -32,6 +32,7 @@ import numpy as np
 from usmc import interrupt
 from usmc.errors import DesignError
 from usmc.models.expr import parse_expression
+from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.sim.result import SimulationResult
 
 #: The gravity used when the model has no parameter ``g`` [m/s^2].
@@ -42,7 +43,7 @@ G_DEFAULT = 9.81
 class SensorModel:
     """The true sensor values of a design's ``[estimation]`` and their seeded imperfections."""
 
-    spec: object
+    spec: EstimationSpec
     function: ca.Function = field(repr=False)
     y0: np.ndarray
 
