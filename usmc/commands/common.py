@@ -55,8 +55,28 @@ class _Group(TyperGroup):
         sys.exit(rv if isinstance(rv, int) else 0)
 
 
+def _flag_type(display):
+    """Flags show as flags (``--json``), not ``--json <bool>``: no type column for a boolean flag."""
+
+    @functools.wraps(display)
+    def wrapper(self, ctx):
+        return None if getattr(self, "is_flag", False) else display(self, ctx)
+
+    return wrapper
+
+
+try:
+    from typer.core import TyperOption as _TyperOption
+
+    _TyperOption.display_type_rich = _flag_type(_TyperOption.display_type_rich)  # type: ignore[method-assign]
+except (ImportError, AttributeError):  # pragma: no cover - other typer versions show no <bool>
+    pass
+
+# Markdown help: the lines of a docstring paragraph are joined and rewrapped, and [simulation]
+# or [s] stay text (rich markup would take them for style tags and drop them).
 app = typer.Typer(
     name="usmc",
+    rich_markup_mode="markdown",
     help="Underactuated sliding-mode control: derive, verify, linearise, audit, synthesise, simulate, "
     "export and report.",
     no_args_is_help=True,

@@ -15,7 +15,6 @@ import casadi as ca
 
 from usmc.models.model import Model, Symbols
 
-
 #: Parameters of the chain that must be positive.
 POSITIVE = ("M_c", "m", "l", "g")
 #: Links of the built-in models ``chain-1`` .. ``chain-20``.

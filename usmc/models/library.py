@@ -442,7 +442,6 @@ def model_signature(name_or_path: str) -> ModelSignature:
     from pathlib import Path
 
     from usmc.errors import InputError
-
     from usmc.models import registered
     from usmc.models.chain import POSITIVE, chain_links, chain_symbols
 

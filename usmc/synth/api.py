@@ -260,19 +260,24 @@ def synthesis_plot(s):
 
 
 def _loop_pieces(s):
-    """(plant Linearization, ControllerLinearization) where the synthesis judged its loops."""
+    """(plant Linearization, ControllerLinearization) where the synthesis judged its loops.
+
+    The point is ``s.loop_operating_point``; the controller feeds back the matched columns
+    except the tracked coordinates an enabled navigational loop sets (as
+    :func:`usmc.synth.pipeline.loop_columns`; not imported from there, which imports this module).
+    """
     from usmc.models.linearise import linearize
     from usmc.synth.gains.stability import linearize_law
-    from usmc.synth.pipeline import loop_columns, loop_operating_point
 
     design = s.design
-    at = dict(design.match.at) if design.match else {}
     columns = tuple(design.match.columns) if design.match else tuple(design.controller_model().state)
-    loop_at = loop_operating_point(design, at)
-    plant = linearize(design.model, loop_at)
-    x_loop = plant.x0 if loop_at != at else s.x0
-    z_loop = s.law.initial_state(x_loop, s.p, design.free_value)
-    ctrl = linearize_law(s.law, x_loop, z_loop, s.p, s.k, loop_columns(design, columns))
+    nav = design.navigation
+    enabled = nav.get("enabled", True) if isinstance(nav, dict) else getattr(nav, "enabled", True)
+    if nav is not None and bool(enabled):
+        columns = tuple(c for c in columns if c not in design.tracked)
+    plant = linearize(design.model, dict(s.loop_operating_point))
+    z_loop = s.law.initial_state(plant.x0, s.p, design.free_value)
+    ctrl = linearize_law(s.law, plant.x0, z_loop, s.p, s.k, columns)
     return plant, ctrl
 
 
@@ -309,7 +314,13 @@ def controller(s):
     nx, nz, m = len(plant.state), ctrl.Z_z.shape[0], len(plant.inputs)
     if nz == 0:
         return control.ss(
-            [], [], [], -ctrl.K_x, inputs=list(plant.state), outputs=list(plant.inputs), name=f"{s.design.name}_controller"
+            [],
+            [],
+            [],
+            -ctrl.K_x,
+            inputs=list(plant.state),
+            outputs=list(plant.inputs),
+            name=f"{s.design.name}_controller",
         )
     return control.ss(
         ctrl.Z_z,

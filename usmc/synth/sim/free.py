@@ -67,7 +67,7 @@ def free_motion(
     grid = np.linspace(0.0, t_end, steps + 1)
     verdict, t_div, reason = "ok", None, ""
     try:
-        F = cvodes("free", {"x": X, "t": T, "ode": xdot}, grid[1:], REFERENCE)
+        F = cvodes("free", {"x": X, "t": T, "ode": xdot}, grid[1:].tolist(), REFERENCE)
         xs = np.array(F(x0=x0)["xf"], float).T
     except RuntimeError as err:
         verdict, t_div, reason = "diverged", 0.0, f"the integrator failed ({' '.join(str(err).split())[:120]})"
