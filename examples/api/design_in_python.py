@@ -18,8 +18,8 @@ import control
 import numpy as np
 
 import usmc
-from usmc.models import register
 from usmc.jsonio import dumps
+from usmc.models import register
 from usmc.synth.api import figure_png, state_units
 from usmc.synth.design.loader import design_from_dict
 
