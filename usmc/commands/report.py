@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
 import typer
 
 from usmc.commands.common import (
@@ -10,22 +12,34 @@ from usmc.commands.common import (
     _user_errors,
     app,
 )
+from usmc.commands.human import PARAM_HELP_DESIGN, with_parameters
 
 
 @app.command("report")
 @_user_errors
 def report_cmd(
     design: str = typer.Argument(..., help=DESIGN_HELP),
-    out: str = typer.Option(..., "--out", help="The PDF file to write (atomically)."),
+    out: str = typer.Option(..., "--out", help="The PDF file to write (atomically); dynamics.json goes beside it."),
+    sweep: Optional[str] = typer.Option(
+        None, "--sweep", help="Output folder of `usmc sweep` (summary.json, runs.csv) to include."
+    ),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP_DESIGN),
 ):
     """Write the PDF report of a design: model, verification, controllability, synthesis, simulation.
 
+    The readable M, C, G, B are cached per model in the user cache folder, so a second report of
+    the same model is faster; the PDF is the same on every run.  Next to FILE.pdf goes
+    FILE.dynamics.json with every entry of M, C, G, B in full.
+
     Example: usmc report segbot --out segbot.pdf
     """
-    from usmc.reports import report
+    from usmc.reports.pdf import report
     from usmc.synth.design.loader import load_design
+    from usmc.synth.run import run
 
-    d = load_design(design)
+    d = with_parameters(load_design(design), param)
+    with _progress(f"verifying, synthesising and simulating {d.name}"):
+        result = run(d, sweep=sweep)
     with _progress(f"writing the report of {d.name}"):
-        path = report(d, out)
+        path = report(result, out)
     typer.echo(f"wrote {path}")

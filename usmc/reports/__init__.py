@@ -1,17 +1,27 @@
-"""PDF reports of a design: collect plain data once, then lay out and write the PDF.
+"""PDF reports of a :class:`~usmc.synth.run.Run`: they render it and compute nothing of their own.
 
->>> from usmc.reports import collect, write_pdf      # doctest: +SKIP
->>> data = collect("segbot")                          # verify, audit, synthesize, simulate
->>> write_pdf(data, "segbot.pdf")                     # A4, atomic
+>>> from usmc.synth.run import run                     # doctest: +SKIP
+>>> from usmc.reports import report
+>>> report(run("segbot"), "segbot.pdf")                # A4, atomic; dynamics.json beside it
 
-:func:`report` does both (``usmc report DESIGN --out FILE.pdf``).  Modules:
-:mod:`~usmc.reports.data` (collection), :mod:`~usmc.reports.expressions` (SX -> sympy,
-guarded simplification), :mod:`~usmc.reports.latex` (names and mathtext),
-:mod:`~usmc.reports.formatting` (numbers), :mod:`~usmc.reports.figures` (plots that take an
-``ax``), :mod:`~usmc.reports.layout` (pages), :mod:`~usmc.reports.pdf` (the report).
+Modules: :mod:`~usmc.reports.data` (the Run as plain report data),
+:mod:`~usmc.reports.dynamics` (readable M, C, G, B, cached per model; the dynamics.json
+appendix), :mod:`~usmc.reports.expressions` (SX -> sympy, bounded simplification),
+:mod:`~usmc.reports.latex` (names and mathtext), :mod:`~usmc.reports.formatting` (numbers),
+:mod:`~usmc.reports.figures` (plots that take an ``ax``), :mod:`~usmc.reports.layout`
+(pages), :mod:`~usmc.reports.pdf` (the report).
 """
 
-from usmc.reports.data import ReportData, collect
-from usmc.reports.pdf import render_pages, report, write_pdf
-
 __all__ = ["ReportData", "collect", "render_pages", "report", "write_pdf"]
+
+
+def __getattr__(name):
+    if name in ("ReportData", "collect"):
+        from usmc.reports import data
+
+        return getattr(data, name)
+    if name in ("render_pages", "report", "write_pdf"):
+        from usmc.reports import pdf
+
+        return getattr(pdf, name)
+    raise AttributeError(name)

@@ -1,33 +1,26 @@
-"""Collect everything a report shows, as plain data.
+"""The report's data: a :class:`~usmc.synth.run.Run` converted to plain data.
 
-:func:`collect` runs the pipeline once for a design: verification, linearisation and the
-controllability audit at the design's operating point, synthesis, and simulation of the USMC
-law and its baselines; it converts M, C, G, B (and Cd, the rolling constraints and the
-holonomic definitions) into readable expressions.  The result, :class:`ReportData`, holds
-numbers, strings, numpy arrays and small frozen dataclasses of those: no CasADi or sympy
-object, no Model or Design, so that figures and the PDF can be made (and tested) from it
-alone.
+:func:`collect` reads a Run (verification, linearisation, audit, synthesis, simulations, sweep:
+all computed by :func:`usmc.synth.run.run`) and the readable M, C, G, B of the model
+(:func:`usmc.reports.dynamics.readable_dynamics`, cached per model).  It runs nothing.  The
+result, :class:`ReportData`, holds numbers, strings, numpy arrays and small frozen dataclasses
+of those: no CasADi or sympy object, no Model or Design, so that figures and the PDF can be
+made (and tested) from it alone.
 """
 
 from __future__ import annotations
 
 import json
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
-from usmc.reports.expressions import Deadline, simplify_guarded, sx_to_sympy, tree_size
-from usmc.reports.latex import Expression, expression_latex, symbol_latex
+from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
+from usmc.reports.formatting import literal  # design text drawn as written (no mathtext)
+from usmc.reports.latex import symbol_latex
 
-#: Seconds for simplifying all expressions of one report (M and C take most of it).
-SIMPLIFY_SECONDS = 15.0
-#: Seconds for one entry.
-SIMPLIFY_PER_ENTRY = 4.0
-#: Largest number of states for which the audit goes to depth 4 when depth 3 is not enough.
-AUDIT_DEPTH4_MAX_STATES = 10
+__all__ = ["Equation", "MatrixData", "ReportData", "collect"]
 
 
 @dataclass(frozen=True)
@@ -39,38 +32,6 @@ class ParameterRow:
     value: float
     unit: str
     controller_value: float | None = None
-
-
-@dataclass(frozen=True)
-class MatrixData:
-    """A readable symbolic matrix.
-
-    Attributes
-    ----------
-    name : str
-        ``"M"``, ``"C"``, ...
-    entries : tuple of tuple of Expression
-        Row-major.
-    symmetric : bool
-        Whether entry (i, j) reads the same as (j, i) for every pair.
-    """
-
-    name: str
-    entries: tuple
-    symmetric: bool = False
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (len(self.entries), len(self.entries[0]) if self.entries else 0)
-
-
-@dataclass(frozen=True)
-class Equation:
-    """``lhs = rhs`` with a LaTeX left side and a readable right side."""
-
-    lhs: str
-    rhs: Expression
-    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -157,6 +118,54 @@ class SeriesData:
     t_diverged: float | None
     reason: str = ""
     initial: dict = field(default_factory=dict)
+    duty: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    heading_desired: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def position_error(self) -> np.ndarray:
+        """|p - p_d| (t) [m] of a planar run (empty when there is no planar path)."""
+        if self.path.size == 0 or "X" not in self.qe_names:
+            return np.zeros(0)
+        ix, iy = self.qe_names.index("X"), self.qe_names.index("Y")
+        return np.hypot(self.qe[:, ix] - self.path[:, 0], self.qe[:, iy] - self.path[:, 1])
+
+    @property
+    def heading_error(self) -> np.ndarray:
+        """phi - phi_d (t) wrapped to (-pi, pi] [rad] (empty when the model has no heading)."""
+        if self.heading.size == 0:
+            return np.zeros(0)
+        return np.angle(np.exp(1j * (self.heading - self.heading_desired)))
+
+
+@dataclass(frozen=True)
+class VerdictRow:
+    """One verdict of the first page: the question, the answer, and what it rests on."""
+
+    question: str
+    answer: str
+    good: bool
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class SweepData:
+    """A parameter sweep read with the Run (``usmc report --sweep DIR``).
+
+    Attributes
+    ----------
+    folder : str
+    summary : dict
+        ``summary.json``, JSON-plain.
+    columns : tuple of str
+    rows : tuple of dict
+        ``runs.csv``: column -> float or text.
+    """
+
+    folder: str
+    summary: dict
+    columns: tuple
+    rows: tuple
 
 
 @dataclass(frozen=True)
@@ -196,6 +205,8 @@ class ReportData:
         Rates of the eliminated coordinates (rolling constraints).
     matrices : dict name -> MatrixData
         ``M``, ``C``, ``G``, ``B`` and, when the model has damping, ``Cd``.
+    coriolis : MatrixData
+        C(q, q_dot) q_dot grouped by products of rates.
     checks : tuple of CheckRow
     linear : LinearData
     gains : dict
@@ -207,8 +218,21 @@ class ReportData:
         ('' for explicit gains).
     simulation : SeriesData or None
         The USMC run.
+    series : dict controller -> SeriesData
+        Every run (usmc, the baselines that apply, adaptive).
     comparison : tuple of ComparisonRow
+    verdicts : tuple of VerdictRow
+        Stable? At the rate? Tracks?  (first page)
+    sweep : SweepData or None
+    free_desired_given : bool
+        Whether the design gives the free coordinates a reference (else none is plotted).
+    version : str
+    appendix : dict
+        The ``dynamics.json`` data (:func:`usmc.reports.dynamics.appendix_json`).
+    appendix_name : str
+        File name of the appendix as the PDF names it ('' until :func:`usmc.reports.pdf.report` sets it).
     timings : dict step -> seconds
+        Informative; not printed (the report is the same on every run).
     """
 
     design: str
@@ -238,6 +262,14 @@ class ReportData:
     match_target: str
     simulation: SeriesData | None
     comparison: tuple
+    coriolis: MatrixData | None = None
+    series: dict = field(default_factory=dict)
+    verdicts: tuple = ()
+    sweep: SweepData | None = None
+    free_desired_given: bool = True
+    version: str = ""
+    appendix: dict = field(default_factory=dict)
+    appendix_name: str = ""
     timings: dict = field(default_factory=dict)
 
     @property
@@ -258,7 +290,7 @@ _LENGTH_COORDINATES = {"x", "y", "z", "X", "Y", "Z"}
 def coordinate_unit(model, name: str) -> str:
     """Unit of a coordinate: the model's ``units`` entry if any, else m for x/y/z, rad otherwise."""
     if name in model.units:
-        return model.units[name]
+        return literal(model.units[name])
     return "m" if name in _LENGTH_COORDINATES else "rad"
 
 
@@ -266,7 +298,7 @@ def input_unit(model, name: str) -> str:
     """Unit of an input: the model's ``units`` entry if any, else N for an input acting on a
     length coordinate alone (the cart's force), N m otherwise."""
     if name in model.units:
-        return model.units[name]
+        return literal(model.units[name])
     try:
         B = np.array(
             ca.Function("B", [model.symbols.q, model.symbols.p], [model.dynamics.B])(
@@ -291,94 +323,7 @@ def _units(model) -> dict:
     return out
 
 
-# --------------------------------------------------------------------------- expressions
-
-
-class _Readable:
-    """Converts and simplifies SX entries of one model within one time budget."""
-
-    def __init__(self, model, seconds: float, per_entry: float):
-        self.model = model
-        self.deadline = Deadline(seconds)
-        self.per_entry = per_entry
-        s = model.symbols
-        names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
-        names += list(model.parameters) + list(model.inputs) + list(s.definitions)
-        self.symbols = {n: sp.Symbol(n, real=True) for n in names}
-        self.kinematic = [self.symbols[n] for n in list(model.state) + list(s.definitions)]
-        self.latex = {sym: symbol_latex(n) for n, sym in self.symbols.items()}
-        self.definitions = []
-        for name, ex in s.definitions.items():
-            if not ca.depends_on(ex, ca.vertcat(s.q_dot, s.u)):
-                value = sx_to_sympy(ex, self.symbols)[0, 0]
-                self.definitions.append((name, value))
-        self._cache: dict = {}
-        self.timing = 0.0
-
-    def _fold(self, expr: sp.Expr) -> sp.Expr:
-        """Write the holonomic definitions (phi = R (psi_r - psi_l) / W) back as their symbol."""
-        for name, value in self.definitions:
-            sym = self.symbols[name]
-            for form in {value, sp.expand(value), sp.factor(value)}:
-                expr = expr.subs(form, sym)
-        return expr
-
-    def entry(self, sx, fold: bool = True) -> Expression:
-        start = time.monotonic()
-        raw = sx_to_sympy(sx, self.symbols)[0, 0]
-        if raw in self._cache:
-            return self._cache[raw]
-        result = simplify_guarded(raw, self.deadline, self.per_entry, ca.n_nodes(sx), self.kinematic)
-        expr = result.expr
-        if fold and self.definitions and tree_size(expr) < 4000:
-            expr = self._fold(expr)
-        out = expression_latex(expr, self.latex, result.status)
-        self._cache[raw] = out
-        self.timing += time.monotonic() - start
-        return out
-
-    def matrix(self, name: str, sx) -> MatrixData:
-        rows, cols = sx.shape
-        entries = tuple(tuple(self.entry(sx[i, j]) for j in range(cols)) for i in range(rows))
-        symmetric = (
-            rows == cols
-            and rows > 1
-            and all(entries[i][j].text == entries[j][i].text for i in range(rows) for j in range(i))
-        )
-        return MatrixData(name, entries, symmetric)
-
-
-def readable_matrices(model, seconds: float = SIMPLIFY_SECONDS, per_entry: float = SIMPLIFY_PER_ENTRY):
-    """Readable M, C, G, B (and Cd when present), definitions and constraint equations.
-
-    M, G, B and the small expressions first, C last: when the budget runs out, what is left
-    is shown as converted but unsimplified.
-
-    Returns
-    -------
-    matrices : dict name -> MatrixData
-    definitions, constraints : tuple of Equation
-    seconds : float
-    """
-    d = model.dynamics
-    r = _Readable(model, seconds, per_entry)
-    matrices = {"M": r.matrix("M", d.M), "G": r.matrix("G", d.G), "B": r.matrix("B", d.B)}
-    if not all(ca.SX(d.Cd)[i, j].is_zero() for i in range(model.n) for j in range(model.n)):
-        matrices["Cd"] = r.matrix("Cd", d.Cd)
-    definitions = tuple(
-        Equation(symbol_latex(name), r.entry(model.symbols.definitions[name], fold=False), "holonomic substitution")
-        for name, _ in r.definitions
-    )
-    constraints = tuple(
-        Equation(symbol_latex(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint")
-        for k, c in enumerate(model.eliminated)
-    )
-    matrices["C"] = r.matrix("C", d.C)
-    order = [k for k in ("M", "C", "G", "B", "Cd") if k in matrices]
-    return {k: matrices[k] for k in order}, definitions, constraints, r.timing
-
-
-# --------------------------------------------------------------------------- pipeline
+# --------------------------------------------------------------------------- conversion
 
 
 def _plain(value):
@@ -401,6 +346,17 @@ def _reference_path(model, result) -> np.ndarray:
     return path[:, [ix, iy]]
 
 
+def _heading(model, q: np.ndarray) -> np.ndarray:
+    """The heading phi along q(t): a coordinate, or the model's holonomic definition of phi."""
+    if "phi" in model.coordinates:
+        return q[:, model.coordinates.index("phi")]
+    ex = model.symbols.definitions.get("phi")
+    if ex is None or ca.depends_on(ex, ca.vertcat(model.symbols.q_dot, model.symbols.u)):
+        return np.zeros(0)
+    fn = ca.Function("phi", [model.symbols.q, model.symbols.p], [ex]).map(len(q))
+    return np.array(fn(q.T, np.tile(model.p_vector()[:, None], (1, len(q))))).ravel()
+
+
 def _series(model, result, initial) -> SeriesData:
     n = model.n
     path = getattr(result, "path", np.zeros((len(result.t), 0)))
@@ -408,12 +364,15 @@ def _series(model, result, initial) -> SeriesData:
     if path is None or np.size(path) == 0:
         path = _reference_path(model, result)
         label = "path of the reference (constraints integrated along q_d)"
+    q = np.asarray(result.x[:, :n], float)
+    desired = np.asarray(result.desired, float)
+    heading = _heading(model, q) if {"X", "Y"} <= set(model.eliminated) else np.zeros(0)
     return SeriesData(
         controller=result.controller,
         t=np.asarray(result.t, float),
-        q=np.asarray(result.x[:, :n], float),
+        q=q,
         q_dot=np.asarray(result.x[:, n:], float),
-        desired=np.asarray(result.desired, float),
+        desired=desired,
         u=np.asarray(result.u, float),
         V=np.asarray(result.V, float),
         qe=np.asarray(result.qe, float),
@@ -424,6 +383,9 @@ def _series(model, result, initial) -> SeriesData:
         t_diverged=result.t_diverged,
         reason=getattr(result, "reason", ""),
         initial={k: float(v) for k, v in initial.items()},
+        duty=np.asarray(getattr(result, "duty", np.zeros((0, 0))), float),
+        heading=heading,
+        heading_desired=_heading(model, desired) if heading.size else np.zeros(0),
     )
 
 
@@ -442,19 +404,12 @@ def _row(design, result) -> ComparisonRow:
     )
 
 
-def _linear(model, at: dict) -> LinearData:
-    from usmc.models.accessibility import audit
-    from usmc.models.linearise import linearize
-
-    lin = linearize(model, at)
-    aud = audit(model, at, depth=3)
-    if aud.accessibility_rank < len(aud.state) and len(aud.state) <= AUDIT_DEPTH4_MAX_STATES:
-        aud = audit(model, at, depth=4)
-    point = {k: float(v) for k, v in at.items()}
+def _linear(run) -> LinearData:
+    lin, aud = run.linearisation, run.audit
     return LinearData(
         state=tuple(lin.state),
         inputs=tuple(lin.inputs),
-        operating_point=point,
+        operating_point=dict(run.operating_point),
         A=np.array(lin.A, float),
         B=np.array(lin.B, float),
         open_loop_eigenvalues=np.linalg.eigvals(lin.A),
@@ -470,24 +425,6 @@ def _linear(model, at: dict) -> LinearData:
     )
 
 
-#: A baseline's run ends when a coordinate exceeds this many times the USMC run's largest value.
-BASELINE_LIMIT_FACTOR = 10.0
-
-
-def baseline_limits(model, usmc_result) -> dict | None:
-    """|coordinate| limits for the baselines: the simulator's |theta| < pi/2, and for every other
-    coordinate 10 x (1 + max |q| of the USMC run), so that a blown-up baseline ends as
-    "diverged" (and quickly) instead of integrating ever larger states.  None (the simulator's
-    defaults) when the USMC run itself diverged."""
-    if usmc_result.verdict != "ok":
-        return None
-    q = np.abs(np.asarray(usmc_result.x)[:, : model.n])
-    limits = {c: BASELINE_LIMIT_FACTOR * (1.0 + float(np.max(q[:, i]))) for i, c in enumerate(model.coordinates)}
-    if "theta" in limits:
-        limits["theta"] = np.pi / 2
-    return limits
-
-
 def _match_target(match) -> str:
     if match is None:
         return ""
@@ -496,127 +433,129 @@ def _match_target(match) -> str:
     return "LQR (Bryson's rule)" if match.bryson is not None else "LQR (Q, R)"
 
 
-def comparison_controllers(design) -> list[str]:
-    """Controllers compared in a report: usmc, linear, both PFLs, adaptive when the design has one."""
-    out = ["usmc", "linear", "pfl-collocated", "pfl-noncollocated"]
-    if design.adaptive is not None:
-        out.append("adaptive")
-    return out
+def _loop_verdict(question: str, loop) -> VerdictRow:
+    value = getattr(getattr(loop, "verdict", None), "value", "unknown")
+    return VerdictRow(question, value, value == "stable", loop.describe())
 
 
-def collect(
-    design, simplify_seconds: float = SIMPLIFY_SECONDS, controllers=None, t_end: float | None = None
-) -> ReportData:
-    """Run the pipeline for a design and gather the report's data.
+def verdict_rows(run, checks, series) -> tuple:
+    """Model verified? Controllable? Stable? Stable at the rate? Tracks?  From the Run only."""
+    syn = run.synthesis
+    failed = [c.name for c in checks if not c.passed]
+    rows = [
+        VerdictRow(
+            "model verified?",
+            "yes" if not failed else "no",
+            not failed,
+            f"{len(checks) - len(failed)} of {len(checks)} numerical checks passed",
+        ),
+        VerdictRow("controllable?", str(run.audit.verdict).split(" (")[0], True, str(run.audit.verdict)),
+    ]
+    if getattr(syn, "continuous", None) is not None:
+        rows.append(_loop_verdict("closed loop stable (linearised)?", syn.continuous))
+    if getattr(syn, "sampled", None) is not None:
+        rows.append(_loop_verdict(f"stable at {syn.sampled.rate:g} Hz (sampled)?", syn.sampled))
+    else:
+        rows.append(VerdictRow("stable at the rate?", "continuous control", True, "the design runs no sample rate"))
+    s = series.get("usmc")
+    if s is not None:
+        ok = s.verdict == "ok"
+        detail = f"{s.t[-1]:.4g} s simulated" if ok else f"diverged at t = {s.t_diverged:.4g} s ({s.reason})"
+        rows.append(VerdictRow("tracks (nonlinear simulation)?", "yes" if ok else "no", ok, detail))
+    return tuple(rows)
+
+
+def _sweep(run) -> SweepData | None:
+    sw = getattr(run, "sweep", None)
+    if sw is None:
+        return None
+    return SweepData(sw.folder, _plain(sw.summary), tuple(sw.columns), tuple(dict(r) for r in sw.rows))
+
+
+def _parameters(model, ctrl_model) -> tuple:
+    ctrl_values = dict(zip(ctrl_model.parameters, ctrl_model.p_vector()))
+    return tuple(
+        ParameterRow(
+            k,
+            symbol_latex(k),
+            float(v),
+            literal(model.units.get(k, "")),
+            float(ctrl_values[k]) if abs(ctrl_values[k] - v) > 1e-15 * max(1.0, abs(v)) else None,
+        )
+        for k, v in zip(model.parameters, model.p_vector())
+    )
+
+
+def _free_desired_given(design) -> bool:
+    ref = getattr(design.free_reference, "value", design.free_reference)
+    return ref != "constant" or bool(design.free_value)
+
+
+def collect(run, version: str = "") -> ReportData:
+    """The report's data of a Run (see the module docstring); runs nothing.
 
     Parameters
     ----------
-    design : str or Design
-        A built-in design name, a design TOML path, or a loaded design.
-    simplify_seconds : float
-        Budget for simplifying the symbolic matrices (:func:`readable_matrices`).
-    controllers : sequence of str, optional
-        Controllers to simulate (default :func:`comparison_controllers`); those that do not
-        apply to the model (PFL on a model that is not simply underactuated, DesignError) are
-        listed as skipped with the reason.
-    t_end : float, optional
-        Simulated time; default the design's.
+    run : usmc.synth.run.Run
+    version : str
+        usmc's version, printed on the first page.
 
     Returns
     -------
     ReportData
     """
-    from usmc.errors import DesignError
-    from usmc.models.verify import verify
-    from usmc.synth.design.loader import load_design
-    from usmc.synth.pipeline import synthesize
-    from usmc.synth.sim.runner import simulate
-
-    timings = {}
-    clock = time.monotonic()
-
-    def lap(name):
-        nonlocal clock
-        now = time.monotonic()
-        timings[name] = now - clock
-        clock = now
-
-    if isinstance(design, str):
-        design = load_design(design)
+    design = run.design
     model = design.model
-    ctrl_model = design.controller_model()
-    lap("load")
-
     checks = tuple(
-        CheckRow(c.name, bool(c.passed), float(c.value), float(c.tolerance), c.detail) for c in verify(model).checks
+        CheckRow(c.name, bool(c.passed), float(c.value), float(c.tolerance), c.detail) for c in run.verification.checks
     )
-    lap("verify")
-    at = dict(design.match.at) if design.match is not None else {}
-    linear = _linear(model, at)
-    lap("linearise and audit")
-    syn = synthesize(design if design.adaptive is None else replace(design, adaptive=None))
-    gains = _plain(syn.gains_json())
-    lap("synthesize")
-
-    series, rows = None, {}
-    names = list(controllers or comparison_controllers(design))
-    limits = None
-    for name in sorted(names, key=lambda c: c != "usmc"):
-        try:
-            res = simulate(design, name, t_end=t_end, synthesis=syn, limits=limits if name != "usmc" else None)
-        except DesignError as err:
-            rows[name] = ComparisonRow(controller=name, verdict="not applicable", skipped=str(err))
-            continue
-        rows[name] = _row(design, res)
-        if name == "usmc":
-            series = _series(model, res, design.simulation.get("initial", {}))
-            limits = baseline_limits(model, res)
-    rows = [rows[n] for n in names]
-    lap("simulate")
-
-    matrices, definitions, constraints, _ = readable_matrices(model, simplify_seconds)
-    lap("readable expressions")
-
-    ctrl_values = dict(zip(ctrl_model.parameters, ctrl_model.p_vector()))
-    parameters = tuple(
-        ParameterRow(
-            k,
-            symbol_latex(k),
-            float(v),
-            model.units.get(k, ""),
-            float(ctrl_values[k]) if abs(ctrl_values[k] - v) > 1e-15 * max(1.0, abs(v)) else None,
-        )
-        for k, v in zip(model.parameters, model.p_vector())
+    initial = dict(getattr(design.simulation, "initial", {}) or {})
+    series = {name: _series(model, res, initial) for name, res in run.simulations.items()}
+    rows = {name: _row(design, res) for name, res in run.simulations.items()}
+    rows.update(
+        {
+            name: ComparisonRow(controller=name, verdict="not applicable", skipped=why)
+            for name, why in run.skipped.items()
+        }
     )
+    readable = readable_dynamics(model)
     names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
     names += list(model.inputs) + list(model.parameters) + list(model.symbols.definitions)
+    gains = _plain(run.synthesis.gains_json())
     return ReportData(
-        design=design.name,
+        design=literal(design.name),
         design_source=str(design.source),
-        design_description=design.description,
-        thesis=design.thesis,
-        model=model.name,
-        model_description=model.description,
-        model_reference=model.reference,
+        design_description=literal(design.description),
+        thesis=literal(design.thesis),
+        model=literal(model.name),
+        model_description=literal(model.description),
+        model_reference=literal(model.reference),
         c_choice=model.c_choice,
         coordinates=tuple(model.coordinates),
         inputs=tuple(model.inputs),
         eliminated=tuple(model.eliminated),
         tracked=tuple(design.tracked),
         free=tuple(design.free),
-        free_reference=design.free_reference,
+        free_reference=str(getattr(design.free_reference, "value", design.free_reference)),
         units=_units(model),
         latex_names={k: symbol_latex(k) for k in names},
-        parameters=parameters,
-        definitions=definitions,
-        constraints=constraints,
-        matrices=matrices,
+        parameters=_parameters(model, design.controller_model()),
+        definitions=readable.definitions,
+        constraints=readable.constraints,
+        matrices=readable.matrices,
         checks=checks,
-        linear=linear,
+        linear=_linear(run),
         gains=gains,
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),
-        simulation=series,
-        comparison=tuple(rows),
-        timings=timings,
+        simulation=series.get("usmc"),
+        comparison=tuple(rows[n] for n in run.controllers),
+        coriolis=readable.coriolis,
+        series=series,
+        verdicts=verdict_rows(run, checks, series),
+        sweep=_sweep(run),
+        free_desired_given=_free_desired_given(design),
+        version=version,
+        appendix=appendix_json(model, readable),
+        timings=dict(run.timings),
     )

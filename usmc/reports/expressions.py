@@ -1,4 +1,4 @@
-"""CasADi SX expressions to sympy, and guarded simplification, for readable reports.
+"""CasADi SX expressions to sympy, and bounded simplification, for readable reports.
 
 The derivation stage builds M, C, G, B as SX graphs: correct, fast to evaluate, and
 unreadable (``@1 = ...`` dumps of shared subexpressions).  Here an SX matrix is turned into a
@@ -7,22 +7,19 @@ sympy operation on the results of earlier ones, so that shared subexpressions st
 the conversion is linear in the graph's size.  Numeric constants become exact rationals when
 they are one to within rounding (0.5 -> 1/2, 1/3.0 -> 1/3); parameters stay symbolic.
 
-Simplification (:func:`simplify_guarded`) tries ``expand`` -> ``trigsimp`` and then ``factor``
-and ``factor_terms`` of the result, keeps the smallest candidate, and is bounded twice: by the
-size of the graph (entries above :data:`MAX_SIMPLIFY_NODES` SX nodes are not simplified) and by
-wall time (a :class:`Deadline`; where ``SIGALRM`` is available in the main thread the sympy call is
-interrupted, elsewhere the remaining steps are skipped once the deadline has passed).  A
-failure or a timeout falls back to the best form found so far, at worst the unsimplified sympy
-form, never an SX dump.
+Simplification (:func:`simplify`) is deterministic: the same expression gives the same form on
+any machine under any load.  Its work is bounded by expression size, never by time: the
+holonomic definitions are written back into trigonometric arguments (``sin(R (psi_r - psi_l)
+/ W)`` -> ``sin(phi)``), the expression is expanded (unless its tree exceeds
+:data:`MAX_TREE_OPS`), powers of sines are reduced with sin^2 = 1 - cos^2 (at most
+:data:`TRIG_ROUNDS` rounds, each kept only while the expansion stays under
+:data:`MAX_EXPANDED_OPS`), and the terms are grouped by their kinematic monomials with
+factored parameter coefficients.  The smallest candidate wins.
 """
 
 from __future__ import annotations
 
 import math
-import signal
-import threading
-import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable, Mapping
 
@@ -36,9 +33,14 @@ except ImportError as err:  # pragma: no cover - sympy is a dependency of the re
 from usmc.errors import ConversionError
 
 #: SX nodes above which an entry is shown as converted, without trying to simplify it.
-MAX_SIMPLIFY_NODES = 4000
-#: Tree size (sympy operations) above which ``expand`` output is not simplified further.
-MAX_EXPANDED_OPS = 6000
+MAX_SIMPLIFY_NODES = 20000
+#: Tree size (sympy operations, shared subexpressions counted each time) above which an
+#: entry is not expanded.
+MAX_TREE_OPS = 40000
+#: Tree size above which an expanded form is not reduced further.
+MAX_EXPANDED_OPS = 20000
+#: Rounds of sin^2 = 1 - cos^2 reduction.
+TRIG_ROUNDS = 3
 #: Denominators tried when recognising a floating-point constant as a rational.
 MAX_DENOMINATOR = 1000
 
@@ -192,65 +194,9 @@ def tree_size(expr: sp.Basic) -> int:
     return memo[id(expr)]
 
 
-class TimeLimit(BaseException):
-    """Raised inside a guarded sympy call when its time is up (not an ``Exception``, so that
-    sympy's internal ``except Exception`` blocks do not swallow it)."""
-
-
-class Deadline:
-    """A wall-clock budget shared by several guarded calls.
-
-    Parameters
-    ----------
-    seconds : float
-        Total budget from now.
-    """
-
-    def __init__(self, seconds: float):
-        self.seconds = float(seconds)
-        self.end = time.monotonic() + self.seconds
-
-    def remaining(self) -> float:
-        return self.end - time.monotonic()
-
-    @property
-    def expired(self) -> bool:
-        return self.remaining() <= 0.0
-
-
-def _can_alarm() -> bool:
-    return hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
-
-
-@contextmanager
-def time_limit(seconds: float):
-    """Interrupt the body with :class:`TimeLimit` after ``seconds`` (SIGALRM, main thread only).
-
-    Elsewhere the body runs to completion; callers then rely on the size guards.
-    """
-    if seconds <= 0:
-        raise TimeLimit()
-    if not _can_alarm():
-        yield
-        return
-
-    def _raise(signum, frame):
-        raise TimeLimit()
-
-    previous = signal.signal(signal.SIGALRM, _raise)
-    old_timer = signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-        if old_timer[0] > 0:  # someone else's timer was running: give it back what is left
-            signal.setitimer(signal.ITIMER_REAL, max(old_timer[0] - seconds, 1e-3), old_timer[1])
-
-
 @dataclass(frozen=True)
 class Simplified:
-    """Outcome of :func:`simplify_guarded`.
+    """Outcome of :func:`simplify`.
 
     Attributes
     ----------
@@ -258,18 +204,11 @@ class Simplified:
         The simplest form found (mathematically equal to the input).
     status : str
         ``"simplified"``, ``"unchanged"`` (nothing smaller found), ``"too large"`` (not tried:
-        above the size guard), ``"time limit"`` (stopped early; best form so far).
-    seconds : float
-        Time spent.
+        above a size bound).
     """
 
     expr: sp.Expr
     status: str
-    seconds: float
-
-
-def _score(expr: sp.Expr) -> int:
-    return tree_size(expr)
 
 
 def collect_kinematic(expr: sp.Expr, kinematic) -> sp.Expr:
@@ -303,71 +242,99 @@ def collect_kinematic(expr: sp.Expr, kinematic) -> sp.Expr:
     return sp.Add(*[c * sp.factor(m) for c, m in by_coeff.items()])
 
 
-def simplify_guarded(
-    expr: sp.Expr, deadline: Deadline, per_entry: float = 3.0, nodes: int | None = None, kinematic=()
-) -> Simplified:
-    """Simplify an expression for display within a time budget.
+def fold_definitions(expr: sp.Expr, definitions) -> sp.Expr:
+    """Write holonomic definitions back inside trigonometric arguments.
 
-    Steps: ``expand`` (products of sums multiplied out, trig arguments untouched),
-    ``trigsimp`` (sin^2 + cos^2 = 1 and friends), then ``factor`` and ``factor_terms`` of that
-    and, given the kinematic symbols, :func:`collect_kinematic`; the candidate with the fewest
-    operations wins (the input included), a collected form when within 25 % of it.
+    ``sin(R (psi_r - psi_l) / W)`` becomes ``sin(phi)`` for the definition ``phi = R (psi_r -
+    psi_l) / W`` (an argument equal to the definition or to its negative, after expansion).
 
     Parameters
     ----------
     expr : sympy.Expr
-    deadline : Deadline
-        Shared budget; each step also gets at most ``per_entry`` seconds.
-    per_entry : float
-        Seconds allowed for this entry.
-    nodes : int, optional
-        Size of the source SX graph; above :data:`MAX_SIMPLIFY_NODES` nothing is tried.
+    definitions : sequence of (sympy.Symbol, sympy.Expr)
+    """
+    if not definitions:
+        return expr
+    forms = [(sym, sp.expand(value)) for sym, value in definitions]
+
+    def match(arg):
+        a = sp.expand(arg)
+        for sym, value in forms:
+            if a == value:
+                return sym
+            if a == -value:
+                return -sym
+        return None
+
+    trig = (sp.sin, sp.cos, sp.tan)
+    return expr.replace(
+        lambda e: isinstance(e, trig) and match(e.args[0]) is not None, lambda e: e.func(match(e.args[0]))
+    )
+
+
+def _is_sine_power(e) -> bool:
+    return bool(e.is_Pow and isinstance(e.base, sp.sin) and e.exp.is_Integer and e.exp >= 2)
+
+
+def reduce_sines(expr: sp.Expr, rounds: int = TRIG_ROUNDS, limit: int = MAX_EXPANDED_OPS) -> sp.Expr:
+    """Expand with sin(a)^k = (1 - cos(a)^2) sin(a)^(k-2) until nothing changes.
+
+    At most ``rounds`` rounds; a round whose expansion exceeds ``limit`` operations is
+    dropped (the previous form is returned).
+    """
+    for _ in range(rounds):
+        if not expr.has(sp.sin):
+            return expr
+        out = sp.expand(
+            expr.replace(_is_sine_power, lambda e: (1 - sp.cos(e.base.args[0]) ** 2) * e.base ** (e.exp - 2))
+        )
+        if out == expr or tree_size(out) > limit:
+            return expr
+        expr = out
+    return expr
+
+
+def simplify(expr: sp.Expr, kinematic=(), definitions=(), nodes: int | None = None) -> Simplified:
+    """Simplify an expression for display, deterministically and within size bounds.
+
+    Steps: :func:`fold_definitions`, ``expand`` (products of sums multiplied out, trig
+    arguments untouched), :func:`reduce_sines`, and :func:`collect_kinematic` of the result;
+    the candidate with the fewest operations wins (the input included), the collected form
+    when within 25 % of it.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
     kinematic : iterable of sympy.Symbol
         Coordinates and rates, for :func:`collect_kinematic`.
+    definitions : sequence of (sympy.Symbol, sympy.Expr)
+        Holonomic definitions to write back as their symbol.
+    nodes : int, optional
+        Size of the source SX graph; above :data:`MAX_SIMPLIFY_NODES` nothing is tried.
 
     Returns
     -------
     Simplified
     """
-    start = time.monotonic()
-    collected = None
     if expr.is_number or expr.is_Symbol:
-        return Simplified(expr, "unchanged", 0.0)
+        return Simplified(expr, "unchanged")
     if nodes is not None and nodes > MAX_SIMPLIFY_NODES:
-        return Simplified(expr, "too large", 0.0)
-    size = tree_size(expr)
-    candidates = [expr] if size <= MAX_EXPANDED_OPS else []
-    status = "simplified"
-    stop = min(start + per_entry, deadline.end)
+        return Simplified(expr, "too large")
+    folded = fold_definitions(expr, definitions)
+    if tree_size(folded) > MAX_TREE_OPS:
+        return Simplified(folded, "too large")
+    candidates = [folded]
     try:
-        with time_limit(stop - time.monotonic()):
-            expanded = sp.expand(expr)
-            if tree_size(expanded) > MAX_EXPANDED_OPS:
-                raise _TooLarge()
-            candidates.append(expanded)
-            trig = sp.trigsimp(expanded)
-            candidates.append(trig)
-            if time.monotonic() < stop:
-                candidates.append(sp.factor_terms(trig))
-            if time.monotonic() < stop:
-                candidates.append(sp.factor(trig))
-            if kinematic and time.monotonic() < stop:
-                collected = collect_kinematic(trig, kinematic)
-    except TimeLimit:
-        status = "time limit"
-    except _TooLarge:
-        status = "too large"
+        expanded = sp.expand(folded)
+        if tree_size(expanded) > MAX_EXPANDED_OPS:
+            return Simplified(folded, "too large")
+        reduced = reduce_sines(expanded)
+        candidates += [expanded, reduced]
+        best = min(candidates, key=tree_size)
+        if kinematic and not reduced.is_number:
+            collected = collect_kinematic(reduced, kinematic)
+            if tree_size(collected) <= 1.25 * tree_size(best):
+                best = collected
     except (sp.PolynomialError, ValueError, TypeError, RecursionError, NotImplementedError):
-        pass  # a step sympy cannot do on this expression: keep what we have
-    if not candidates:
-        return Simplified(expr, status if status != "simplified" else "too large", time.monotonic() - start)
-    best = min(candidates, key=_score)
-    if collected is not None and _score(collected) <= 1.25 * _score(best):
-        best = collected
-    if status == "simplified" and best is expr:
-        status = "unchanged"
-    return Simplified(best, status, time.monotonic() - start)
-
-
-class _TooLarge(Exception):
-    pass
+        best = min(candidates, key=tree_size)  # a step sympy cannot do on this expression
+    return Simplified(best, "unchanged" if best is folded and folded is expr else "simplified")

@@ -1,4 +1,4 @@
-"""Figures of a report.  Each takes plain data and an ``ax`` and returns the figure (STYLE 9).
+"""Figures of a report.  Each takes plain data and an ``ax`` and returns the figure.
 
 With ``ax=None`` a new :class:`matplotlib.figure.Figure` with constrained layout is made, so
 the functions work standalone (notebooks, tests under Agg) and inside the report's pages.
@@ -197,6 +197,162 @@ def plot_inputs(t, u, names_latex, units, ax=None):
     return ax.figure
 
 
+#: Line style per controller: the USMC run bold, baselines thinner and dashed-dotted.
+STYLES = {
+    "usmc": dict(color=SERIES_COLORS[0], linewidth=1.6),
+    "linear": dict(color=SERIES_COLORS[1], linewidth=1.0, linestyle="-."),
+    "pfl-collocated": dict(color=SERIES_COLORS[2], linewidth=1.0, linestyle=":"),
+    "pfl-noncollocated": dict(color=SERIES_COLORS[4], linewidth=1.0, linestyle=(0, (5, 2))),
+    "adaptive": dict(color=SERIES_COLORS[3], linewidth=1.3),
+}
+
+
+def _style(name: str) -> dict:
+    return dict(STYLES.get(name, dict(color=SERIES_COLORS[5], linewidth=1.0)))
+
+
+def plot_compare(runs, ylabel: str, ax=None, desired=None, t_diverged=None, zero_line=False):
+    """One quantity over time for several controllers, with the command dashed in black.
+
+    Parameters
+    ----------
+    runs : sequence of (controller, t, values)
+    ylabel : str
+    desired : (t, values), optional
+        The command, drawn on top.
+    t_diverged : dict controller -> float, optional
+        Marked with a dotted vertical line in the controller's colour.
+    zero_line : bool
+        A thin line at 0 (for errors).
+    """
+    ax = _axes(ax)
+    for name, t, v in runs:
+        ax.plot(t, v, label=name, **_style(name))
+    if desired is not None:
+        ax.plot(desired[0], desired[1], color="black", linestyle="--", linewidth=0.9, label="command")
+    for name, td in (t_diverged or {}).items():
+        if td is not None:
+            ax.axvline(td, color=_style(name)["color"], linewidth=0.8, linestyle=":")
+    if zero_line:
+        ax.axhline(0.0, color="0.5", linewidth=0.6)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=6.5, loc="best")
+    ax.grid(alpha=0.3)
+    return ax.figure
+
+
+def transient_limits(t, values, fraction: float = 0.05):
+    """y-limits that show the signal after its initial transient: the range over t >= fraction * t_end
+    (padded 10 %), and the peak of the transient when it lies outside (else None).
+
+    Returns
+    -------
+    (lo, hi, peak) : floats, peak None when nothing is clipped
+    """
+    t = np.asarray(t, float)
+    v = np.asarray(values, float).reshape(len(t), -1)
+    finite = np.isfinite(v)
+    if len(t) < 4 or not finite.any():
+        return None
+    late = t >= t[0] + fraction * (t[-1] - t[0])
+    tail = v[late][np.isfinite(v[late])]
+    if tail.size == 0:
+        return None
+    lo, hi = float(np.min(tail)), float(np.max(tail))
+    pad = 0.1 * max(hi - lo, 1e-12 + 0.05 * max(abs(lo), abs(hi)))
+    lo, hi = lo - pad, hi + pad
+    full = v[finite]
+    peak = float(full[np.argmax(np.abs(full))])
+    if lo <= peak <= hi or (hi - lo) > 0.5 * (float(np.max(full)) - float(np.min(full))):
+        return None
+    return lo, hi, peak
+
+
+def plot_inputs_clipped(t, u, names_latex, units, ax=None, limits=None, controller="usmc"):
+    """Inputs over time, the initial transient clipped when it would hide the rest (noted in the axes).
+
+    Parameters
+    ----------
+    t : (N,) array [s]
+    u : (N, m) array
+    names_latex, units : sequences of str, one per input
+    limits : (lo, hi), optional
+        Input limits, drawn as grey lines (the duty cycle's +-1).
+
+    Returns
+    -------
+    (figure, peak) : the figure and the clipped peak (None when nothing is clipped)
+    """
+    ax = _axes(ax)
+    u = np.asarray(u).reshape(len(t), -1)
+    for j in range(u.shape[1]):
+        ax.plot(t, u[:, j], color=SERIES_COLORS[j % 6], linewidth=1.0, label=f"${names_latex[j]}$")
+    if limits is not None:
+        for v in limits:
+            ax.axhline(v, color="0.35", linewidth=0.9, linestyle="--")
+    clip = transient_limits(t, u)
+    peak = None
+    if clip is not None:
+        lo, hi, peak = clip
+        if limits is not None:
+            lo, hi = min(lo, limits[0] * 1.05), max(hi, limits[1] * 1.05)
+        ax.set_ylim(lo, hi)
+        ax.annotate(
+            f"axis clipped: initial peak {peak:.4g}",
+            (0.99, 0.02),
+            xycoords="axes fraction",
+            ha="right",
+            va="bottom",
+            fontsize=6.5,
+            color="0.3",
+        )
+    ax.set_xlabel("t (s)")
+    same = len(set(units)) == 1
+    ax.set_ylabel(f"{controller} input ({units[0]})" if same and units else f"{controller} input")
+    ax.legend(fontsize=6.5, loc="upper right")
+    ax.grid(alpha=0.3)
+    return ax.figure, peak
+
+
+def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
+    """Planar paths (X, Y) of several controllers, with the desired path dashed.
+
+    Parameters
+    ----------
+    runs : sequence of (controller, X, Y)
+    desired : (N, 2) array, optional
+    """
+    ax = _axes(ax)
+    for name, X, Y in runs:
+        ax.plot(X, Y, label=name, **_style(name))
+    if desired is not None and np.size(desired):
+        d = np.asarray(desired)
+        ax.plot(d[:, 0], d[:, 1], color="black", linestyle="--", linewidth=0.9, label=desired_label)
+    if runs:
+        _, X, Y = runs[0]
+        ax.plot(X[:1], Y[:1], marker="o", color="black", linestyle="none", markersize=3.5, label="start")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=6.5, loc="best")
+    ax.grid(alpha=0.3)
+    return ax.figure
+
+
+def plot_sweep(values, label: str, ax=None):
+    """Histogram of one metric over the runs of a sweep."""
+    ax = _axes(ax)
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size:
+        ax.hist(v, bins=min(30, max(5, int(np.sqrt(v.size)))), color=SERIES_COLORS[0], alpha=0.8)
+    ax.set_xlabel(label)
+    ax.set_ylabel("runs")
+    ax.grid(alpha=0.3)
+    return ax.figure
+
+
 def plot_lyapunov(t, V, ax=None):
     """V(t) = 1/2 s^T M s of the USMC sliding vector (log scale when positive)."""
     ax = _axes(ax)
@@ -239,7 +395,7 @@ def simulation_figure(res, coordinate_units=None):
     Parameters
     ----------
     res : usmc.synth.sim.runner.SimulationResult
-    coordinate_units : mapping name -> unit, optional (radians unless given)
+    coordinate_units : mapping name -> unit, optional (coordinates in rad and inputs in N m unless given)
     """
     from usmc.reports.latex import symbol_latex
 
@@ -261,7 +417,8 @@ def simulation_figure(res, coordinate_units=None):
             ax=axes[i],
             t_diverged=res.t_diverged,
         )
-    plot_inputs(res.t, res.u, [symbol_latex(u) for u in res.inputs], ["N m"] * len(res.inputs), ax=axes[n])
+    input_units = [units.get(u, "N m") for u in res.inputs]
+    plot_inputs(res.t, res.u, [symbol_latex(u) for u in res.inputs], input_units, ax=axes[n])
     plot_lyapunov(res.t, res.V, ax=axes[n + 1])
     if res.path.size:
         plot_path(res.qe[:, 0], res.qe[:, 1], res.path, ax=axes[n + 2])
@@ -272,13 +429,13 @@ def simulation_figure(res, coordinate_units=None):
     return fig
 
 
-def simulation_png(res, dpi: int = 110) -> bytes:
-    """:func:`simulation_figure` rendered to PNG bytes (Agg, no pyplot state)."""
+def simulation_png(res, units=None, dpi: int = 110) -> bytes:
+    """:func:`simulation_figure` rendered to PNG bytes (Agg, no pyplot state); ``units`` by name."""
     import io
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    fig = simulation_figure(res)
+    fig = simulation_figure(res, units)
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)

@@ -65,3 +65,12 @@ def complex_number(re: float, im: float, digits: int = DIGITS) -> str:
 def seconds(value) -> str:
     """A time in s: ``"0.5 s"``, ``"-"`` for None."""
     return "-" if value is None else f"{number(value, 3)} s"
+
+
+def literal(text) -> str:
+    """Design text (names, descriptions, units, references) drawn as written.
+
+    Matplotlib reads a string with two unescaped ``$`` as mathtext (``$\\frob$`` is then a
+    parse error); each ``$`` is escaped as ``\\$``, which matplotlib draws as a dollar sign.
+    """
+    return str(text or "").replace("$", r"\$")

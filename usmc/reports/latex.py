@@ -29,6 +29,8 @@ GREEK = (
 
 #: Terms kept of a sum before the rest is summarised as "+ ... (k more terms)".
 MAX_TERMS = 24
+#: Tree size above which the plain text of an expression is not written (a placeholder is).
+MAX_TEXT_SIZE = 40000
 #: Characters of LaTeX above which a single (non-sum) expression is not typeset.
 MAX_ATOM_CHARS = 900
 
@@ -151,9 +153,9 @@ class Expression:
     omitted : int
         Terms left out of ``terms`` (shown as "+ ..."): 0 when complete.
     text : str
-        Plain sympy form (``sstr``), shortened to 2000 characters.
+        Plain sympy form (``sstr``), complete up to :data:`MAX_TEXT_SIZE` operations.
     status : str
-        How it was simplified: ``simplified``, ``unchanged``, ``too large``, ``time limit``.
+        How it was simplified: ``simplified``, ``unchanged``, ``too large``.
     size : int
         Tree size of the expression shown (sympy nodes).
     """
@@ -231,9 +233,7 @@ def expression_latex(
     from usmc.reports.expressions import tree_size
 
     size = tree_size(expr) if size is None else size
-    text = sp.sstr(expr) if size < 4000 else f"<expression of {size} nodes>"
-    if len(text) > 2000:
-        text = text[:1997] + "..."
+    text = sp.sstr(expr) if size <= MAX_TEXT_SIZE else f"<expression of {size} nodes>"
     prefix = suffix = ""
     body, rest = expr, None
     if isinstance(expr, sp.Mul):

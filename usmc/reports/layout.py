@@ -11,6 +11,8 @@ and plot axes are shrunk until their labels lie inside the block (:meth:`Documen
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import re
 from dataclasses import dataclass
 
@@ -29,34 +31,95 @@ MARGIN_BOTTOM = 0.75
 BODY = 9.0
 SMALL = 7.5
 MIN_FONT = 5.5
+#: Fraction of the width that lines of estimated width may fill.
+SAFETY = 0.94
 
 _RENDERER = RendererAgg(10, 10, 72)
 _TOKEN = re.compile(r"(?:\$[^$]*\$|[^\s$])+")
+
+
+#: Parsed mathtext strings kept by matplotlib while a report is laid out and written: every
+#: string is measured once for the layout and drawn once, so no parse is repeated.
+MATHTEXT_CACHE = 4096
+
+
+_SHARED = {"depth": 0}
+
+
+@contextlib.contextmanager
+def mathtext_cache(size: int = MATHTEXT_CACHE):
+    """Share one large cache of parsed mathtext among matplotlib's parsers for the block.
+
+    matplotlib memoises 50 parses per parser instance, and every PDF page makes a new parser,
+    so each of a report's few hundred math strings would be parsed three times (measured for
+    the layout, measured again and drawn by the PDF backend).  Inside this block parses are
+    cached by output type, so a string measured by :func:`measure` (a vector parse at 72 dpi,
+    what the PDF backend does) is parsed once.  Reentrant; restores matplotlib on exit.
+    """
+    from matplotlib.mathtext import MathTextParser
+
+    original = MathTextParser.__dict__.get("_parse_cached")
+    inner = getattr(original, "__wrapped__", None)
+    if inner is None or _SHARED["depth"]:  # nested, or a matplotlib without the memoised method
+        _SHARED["depth"] += 1
+        try:
+            yield
+        finally:
+            _SHARED["depth"] -= 1
+        return
+    parsers: dict = {}
+
+    @functools.lru_cache(size)
+    def shared(output_type, s, dpi, prop, antialiased, load_glyph_flags):
+        return inner(parsers[output_type], s, dpi, prop, antialiased, load_glyph_flags)
+
+    def cached(self, s, dpi, prop, antialiased, load_glyph_flags):
+        parsers.setdefault(self._output_type, self)
+        return shared(self._output_type, s, dpi, prop, antialiased, load_glyph_flags)
+
+    MathTextParser._parse_cached = cached
+    _SHARED["depth"] += 1
+    try:
+        yield
+    finally:
+        _SHARED["depth"] -= 1
+        MathTextParser._parse_cached = original
 
 
 def _is_math(s: str) -> bool:
     return s.count("$") >= 2 and s.count("$") % 2 == 0
 
 
+@functools.lru_cache(maxsize=8192)
 def measure(s: str, size: float, weight: str = "normal", family: str | None = None) -> tuple[float, float, float]:
-    """(width, height, descent) of a string in inches, mathtext if it has ``$...$`` pairs."""
+    """(width, height, descent) of a string in inches, mathtext if it has ``$...$`` pairs (memoised)."""
     if not s:
         return 0.0, 0.0, 0.0
     prop = FontProperties(size=size, weight=weight, family=family)
-    w, h, d = _RENDERER.get_text_width_height_descent(s, prop, ismath=_is_math(s))
+    if _is_math(s):  # the PDF backend's own measurement (vector parse at 72 dpi): parsed once
+        from matplotlib.textpath import text_to_path
+
+        parse = text_to_path.mathtext_parser.parse(s, 72, prop)
+        return parse.width / 72.0, parse.height / 72.0, parse.depth / 72.0
+    w, h, d = _RENDERER.get_text_width_height_descent(s, prop, ismath=False)
     return w / 72.0, h / 72.0, d / 72.0
 
 
 def wrap(text: str, width: float, size: float, weight: str = "normal") -> list[str]:
-    """Greedy line breaking at spaces (never inside ``$...$``) to a width in inches."""
-    lines, current = [], ""
+    """Greedy line breaking at spaces (never inside ``$...$``) to a width in inches.
+
+    A line's width is the sum of its words' widths and the spaces between them (each word
+    measured once), so that wrapping costs one measurement per distinct word.
+    """
+    lines, current, used = [], "", 0.0
+    space = measure("a a", size, weight)[0] - 2 * measure("a", size, weight)[0]
     for word in _TOKEN.findall(text):
-        trial = f"{current} {word}" if current else word
-        if current and measure(trial, size, weight)[0] > width:
+        w = measure(word, size, weight)[0]
+        if current and used + space + w > width:
             lines.append(current)
-            current = word
+            current, used = word, w
         else:
-            current = trial
+            current, used = (f"{current} {word}", used + space + w) if current else (word, w)
     if current:
         lines.append(current)
     return lines or [""]
@@ -83,6 +146,8 @@ class Document:
     def __init__(self, footer: str = ""):
         self.footer = footer
         self.pages: list[Figure] = []
+        self.sections: dict[str, int] = {}  # section heading -> page number (from 1)
+        self._contents: list = []  # (heading, Text artist of its page number), filled in finish()
         self.y = 0.0
         self.width = A4[0] - 2 * MARGIN_X
         self._new_page()
@@ -140,6 +205,8 @@ class Document:
         self.need(h + d + 0.3 + follow)
         self.space({0: 0.0, 1: 0.12, 2: 0.08}[level])
         self.y += h - d
+        if level == 1:
+            self.sections.setdefault(text, len(self.pages))
         self.text_at(MARGIN_X, self.y, text, size, weight="bold", color="#1a237e" if level < 2 else "black")
         self.y += d + {0: 0.18, 1: 0.1, 2: 0.06}[level]
 
@@ -191,6 +258,17 @@ class Document:
             self.text_at(MARGIN_X + indent, self.y, s, fs)
             self.y += d + 0.03
         self.y += gap
+
+    def contents(self, headings, size: float = BODY):
+        """A contents list: one line per section heading with its page number (set in :meth:`finish`)."""
+        line_h = size * 1.45 / 72.0
+        for title in headings:
+            self.need(line_h)
+            self.y += line_h
+            self.text_at(MARGIN_X + 0.25, self.y, title, size)
+            number = self.text_at(MARGIN_X + 4.2, self.y, "", size, ha="right")
+            self._contents.append((title, number))
+        self.y += 0.1
 
     # ------------------------------------------------------------------ tables
     def table(
@@ -328,12 +406,22 @@ class Document:
         )
 
     # ------------------------------------------------------------------ symbolic matrices
-    def matrix(self, name_tex: str, entries, size: float = 10.0, symmetric: bool = False):
+    def matrix(
+        self,
+        name_tex: str,
+        entries,
+        size: float = 10.0,
+        symmetric: bool = False,
+        max_written: int = 400,
+        appendix: str = "the appendix file",
+    ):
         """Typeset a matrix of :class:`usmc.reports.latex.Expression` as a grid of mathtext cells.
 
         Entries too wide for a cell show their name (``M_{12}``) and are written out below,
         broken at their terms; an entry equal to one already named (symmetric matrices) shows
-        that name.  Entries with omitted terms end in ``+ ...`` and get a note.
+        that name.  Entries with omitted terms end in ``+ ...`` and get a note.  Entries of more
+        than ``max_written`` operations are not written out: a table lists their sizes and
+        points to ``appendix``, which holds every entry in full.
         """
         rows, cols = len(entries), len(entries[0])
         label = f"${name_tex} = $"
@@ -345,7 +433,12 @@ class Document:
         width = [[0.0] * cols for _ in range(rows)]
         for i in range(rows):
             for j in range(cols):
-                ref = f"{name_tex}_{{{i + 1}{j + 1}}}" if max(rows, cols) < 10 else f"{name_tex}_{{{i + 1},{j + 1}}}"
+                if cols == 1:
+                    ref = f"({name_tex})_{{{i + 1}}}"
+                elif max(rows, cols) < 10:
+                    ref = f"{name_tex}_{{{i + 1}{j + 1}}}"
+                else:
+                    ref = f"{name_tex}_{{{i + 1},{j + 1}}}"
                 names[(i, j)] = ref
                 e = entries[i][j]
                 shown = display_fractions(e.latex) if e.complete else ""
@@ -404,20 +497,25 @@ class Document:
         self.y = bottom + 0.1
         if symmetric:
             self.paragraph(f"${name_tex}$ is symmetric.", SMALL, indent=0.25, color="0.3", gap=0.02)
-        notes = []
+        notes, unwritten = [], []
         for ref, e in long_entries:
+            if e.size > max_written or not (e.terms or e.latex):
+                unwritten.append([f"${ref}$", str(e.size), str(len(e.terms) + e.omitted), e.status])
+                continue
             self._long_entry(ref, e, fs)
             if e.omitted:
                 notes.append(f"${ref}$: {e.omitted} more terms not shown")
-            if e.status in ("too large", "time limit"):
-                notes.append(f"${ref}$: shown unsimplified ({e.status})")
-        for i in range(rows):
-            for j in range(cols):
-                e = entries[i][j]
-                if e.status in ("too large", "time limit") and (names[(i, j)], e) not in long_entries:
-                    notes.append(f"${names[(i, j)]}$: shown unsimplified ({e.status})")
+            if e.status == "too large":
+                notes.append(f"${ref}$: shown unsimplified (too large to simplify)")
         if notes:
             self.paragraph("Note: " + "; ".join(dict.fromkeys(notes)) + ".", SMALL, indent=0.25, color="0.3")
+        if unwritten:
+            self.table(
+                [Column("entry"), Column("operations", "r"), Column("terms", "r"), Column("simplification")],
+                unwritten,
+                size=8.0,
+                caption=f"Entries of ${name_tex}$ too long to print here; {appendix} holds every entry in full.",
+            )
         self.y += 0.06
 
     def _bracket(self, x, top, bottom, direction):
@@ -445,31 +543,40 @@ class Document:
             pieces.append(r"+ \ldots")
         prefix = display_fractions(e.prefix)
         whole = display_fractions(e.latex) if e.complete else ""
-        if whole and measure(f"${lead}{whole}$", fs)[0] <= width:
+        body = whole or f"{prefix} {' '.join(pieces)}{e.suffix}"
+        # The body is the string the matrix grid measured: no second parse.  The width of each
+        # piece is its share of the body's width by length (parsing every piece and every
+        # trial line of a long entry cost more than the rest of the report); a safety margin
+        # keeps the estimated lines inside the page.
+        lead_w = measure(f"${lead}$", fs)[0]
+        body_w = measure(f"${body}$", fs)[0]
+        if whole and lead_w + body_w <= width:
             pieces, prefix = [whole], ""
             e = _Plain(whole)
-        lines, current = [], lead + prefix
+        per_char = body_w / max(1, len(body))
+        lines, widths = [], []
+        current, used = lead + prefix, lead_w + per_char * len(prefix)
         for k, p in enumerate(pieces):
             last = k == len(pieces) - 1
-            trial = f"{current} {p}" + (e.suffix if last else "")
-            avail = width if not lines else width - cont
-            if current.strip() not in (lead.strip(), (lead + prefix).strip()) and measure(f"${trial}$", fs)[0] > avail:
+            piece = p + (e.suffix if last else "")
+            w = per_char * (len(piece) + 1)
+            avail = (width if not lines else width - cont) * SAFETY
+            if current.strip() not in (lead.strip(), (lead + prefix).strip()) and used + w > avail:
                 lines.append(current)
-                current = p + (e.suffix if last else "")
+                widths.append(used)
+                current, used = piece, w
             else:
-                current = trial
+                current, used = f"{current} {piece}", used + w
         lines.append(current)
-        for k, line in enumerate(lines):
-            s = f"${line}$"
-            avail = width if k == 0 else width - cont
-            size = fs
-            w, h, d = measure(s, size)
-            if w > avail:
-                size = max(MIN_FONT, fs * avail / w)
-                w, h, d = measure(s, size)
+        widths.append(used)
+        for k, (line, w) in enumerate(zip(lines, widths)):
+            avail = (width if k == 0 else width - cont) * SAFETY
+            size = fs if w <= avail else max(MIN_FONT, fs * avail / w)
+            tall = r"\dfrac" in line
+            h, d = size / 72.0 * (2.3 if tall else 1.15), size / 72.0 * (0.95 if tall else 0.3)
             self.need(h + 0.06)
             self.y += h - d + 0.04
-            self.text_at(MARGIN_X + indent + (0 if k == 0 else cont), self.y, s, size)
+            self.text_at(MARGIN_X + indent + (0 if k == 0 else cont), self.y, f"${line}$", size)
             self.y += d + 0.03
         self.y += 0.04
 
@@ -520,6 +627,8 @@ class Document:
     def finish(self) -> list[Figure]:
         """Add footers (``footer    page k / N``) and return the pages."""
         n = len(self.pages)
+        for title, artist in self._contents:
+            artist.set_text(f"page {self.sections[title]}" if title in self.sections else "")
         for k, fig in enumerate(self.pages, 1):
             y = 1.0 - (A4[1] - 0.45) / A4[1]
             fig.text(MARGIN_X / A4[0], y, self.footer, fontsize=SMALL, color="0.4", va="baseline")
@@ -539,7 +648,7 @@ class _Plain:
     omitted: int = 0
 
 
-def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 3):
+def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 2):
     """Shrink ``ax`` until its tight bounding box lies inside ``cell`` = (x, y_top, w, h) inches."""
     fig = ax.figure
     W, H = fig.get_size_inches()

@@ -20,10 +20,10 @@ be found in the PDF's text.
 
 from __future__ import annotations
 
-import datetime
 import os
 import re
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -31,8 +31,8 @@ import numpy as np
 
 from usmc.errors import InputError
 from usmc.reports import figures
-from usmc.reports.formatting import complex_number, number, scientific, seconds
-from usmc.reports.layout import BODY, SMALL, Column, Document
+from usmc.reports.formatting import complex_number, number, scientific
+from usmc.reports.layout import BODY, SMALL, Column, Document, mathtext_cache
 
 PASS, FAIL = "#2e7d32", "#c62828"
 
@@ -115,6 +115,52 @@ def summary_lines(data) -> list[str]:
 # --------------------------------------------------------------------------- sections
 
 
+#: Where the equation numbers of the report can be looked up.
+CITATION = (
+    "Equation numbers (eq N) refer to the thesis Sliding Mode Control Trajectory Tracking Implementation on "
+    "Underactuated Dynamic Systems (cited in usmc's README); file formats and conventions are in usmc's docs/ folder."
+)
+
+SECTIONS = (
+    "1  Model",
+    "2  Verification",
+    "3  Linearisation and controllability",
+    "4  Synthesis",
+    "5  Simulation",
+)
+
+
+def key_numbers(data) -> list[list[str]]:
+    """Rows (quantity, value with unit) of the first page's key numbers."""
+    g = data.gains
+    rows = []
+    rows.append(["Lambda (diagonal)", ", ".join(number(v) for v in g["Lambda"]) + " 1/s"])
+    eig = g.get("sym_Kd_eigenvalues", [])
+    rows.append(["eig sym(Kd)", ", ".join(number(v) for v in eig)])
+    if data.gains_origin == "matched":
+        rows.append(
+            ["gain match residual", f"{scientific(g.get('residual'))} ({'exact' if g.get('exact') else 'NOT exact'})"]
+        )
+    loop = g.get("closed_loop") or {}
+    worst = (loop.get("worst_mode") or {}).get("eigenvalue")
+    if worst is not None:
+        rows.append(["slowest closed-loop mode", f"{complex_number(worst[0], worst[1])} 1/s"])
+    sampled = g.get("sampled") or {}
+    if sampled:
+        rows.append([f"spectral radius at {number(sampled.get('rate'))} Hz", number(sampled.get("spectral_radius"))])
+    usmc_row = next((r for r in data.comparison if r.controller == "usmc" and not r.skipped), None)
+    if usmc_row is not None:
+        for c, v in usmc_row.rms_error.items():
+            rows.append([f"rms error {c} (usmc)", f"{number(v)} {_unit(data, c)}"])
+        for c, v in usmc_row.max_abs.items():
+            rows.append([f"max |{c}| (usmc)", f"{number(v)} {_unit(data, c)}"])
+        for u, v in usmc_row.peak_input.items():
+            rows.append([f"peak |{u}| (usmc)", f"{number(v)} {_unit(data, u)}"])
+        if usmc_row.mean_position_error is not None:
+            rows.append(["mean |p - p_d| (usmc)", f"{number(usmc_row.mean_position_error)} m"])
+    return rows
+
+
 def _title(doc, data):
     doc.heading(f"USMC report: {data.design}", 0)
     if data.design_description:
@@ -124,41 +170,29 @@ def _title(doc, data):
     doc.space(0.1)
     lines = summary_lines(data)
     for line in lines[:3]:
-        doc.paragraph(line, 10.5, gap=0.08)
-    doc.paragraph(lines[3], 10.5, weight="bold", color=PASS if data.all_checks_passed else FAIL, gap=0.2)
-    rows = [["controllability", data.linear.verdict]]
-    if data.simulation is not None:
-        s = data.simulation
-        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
-        rows.append(["simulation (usmc)", f"{verdict}, {number(s.t[-1])} s simulated"])
-    usmc_row = next((r for r in data.comparison if r.controller == "usmc"), None)
-    if usmc_row is not None:
-        for c, v in usmc_row.max_abs.items():
-            rows.append([f"max |{c}| (usmc)", f"{number(v)} {_unit(data, c)}"])
-        for c, v in usmc_row.rms_error.items():
-            rows.append([f"rms error {c} (usmc)", f"{number(v)} {_unit(data, c)}"])
-        if usmc_row.mean_position_error is not None:
-            rows.append(["mean |p - p_d| (usmc)", f"{number(usmc_row.mean_position_error)} m"])
-    for w in data.gains.get("warnings", []):
-        rows.append(["warning", w])
-    doc.table([Column("result"), Column("value", wrap=5.0)], rows, caption="Key results")
-    doc.heading("Contents", 2)
-    doc.bullets(
-        [
-            "1  Model: coordinates, parameters, M, C, G, B",
-            "2  Verification of the derived dynamics",
-            "3  Linearisation and controllability",
-            "4  Synthesis: underactuation solve, gains, closed-loop eigenvalues",
-            "5  Simulation and comparison of controllers",
-        ]
+        doc.paragraph(line, 10, gap=0.06)
+    doc.paragraph(lines[3], 10, weight="bold", color=PASS if data.all_checks_passed else FAIL, gap=0.12)
+
+    def color(i, j, text):
+        if j == 1:
+            return PASS if data.verdicts[i].good else FAIL
+        return None
+
+    doc.table(
+        [Column("question"), Column("answer"), Column("on what it rests", wrap=3.6)],
+        [[v.question, v.answer, v.detail] for v in data.verdicts],
+        size=8.5,
+        caption="Verdicts",
+        highlight=color,
     )
-    t = data.timings
-    spent = ", ".join(f"{k} {seconds(v)}" for k, v in t.items())
+    doc.table([Column("quantity"), Column("value", wrap=4.5)], key_numbers(data), size=8.5, caption="Key numbers")
+    for w in data.gains.get("warnings", []):
+        doc.paragraph(f"Warning: {w}", SMALL, color=FAIL)
+    doc.heading("Contents", 2, keep=1.2)
+    doc.contents(SECTIONS)
+    doc.paragraph(CITATION, SMALL, color="0.4")
     doc.paragraph(
-        f"Design source: {data.design_source}. Generated {datetime.date.today().isoformat()} by usmc "
-        f"{_version()}; time spent: {spent}.",
-        SMALL,
-        color="0.4",
+        f"Design source: {data.design_source}. Written by usmc {data.version or _version()}.", SMALL, color="0.4"
     )
 
 
@@ -224,10 +258,24 @@ def _model(doc, data):
         SMALL,
         color="0.3",
     )
+    appendix = data.appendix_name or "the dynamics.json appendix"
     for key, title in (("M", "M"), ("C", "C"), ("G", "G"), ("B", "B"), ("Cd", "C_{d}")):
         if key in data.matrices:
             mat = data.matrices[key]
-            doc.matrix(title, mat.entries, symmetric=mat.symmetric)
+            doc.matrix(title, mat.entries, symmetric=mat.symmetric, appendix=appendix)
+        if key == "C" and data.coriolis is not None:
+            doc.paragraph(
+                "The Coriolis and centrifugal vector, grouped by products of rates (the same for every "
+                "admissible choice of C):",
+                SMALL,
+                color="0.3",
+            )
+            doc.matrix(r"C\,\dot{q}", data.coriolis.entries, appendix=appendix)
+    doc.paragraph(
+        f"Every entry above, in plain sympy syntax and in LaTeX, is in {appendix} next to this PDF.",
+        SMALL,
+        color="0.3",
+    )
 
 
 def _verification(doc, data):
@@ -432,6 +480,157 @@ def _synthesis(doc, data):
         doc.bullets(warnings)
 
 
+def _panels(doc, panels, caption: str, height_per_row: float = 2.3):
+    """Panels (callables taking an ``ax``) two per row, in one figure block with a caption."""
+    nrows = (len(panels) + 1) // 2
+
+    def draw(axes):
+        for ax, fn in zip(axes, panels):
+            fn(ax)
+        for ax in axes[len(panels) :]:
+            ax.set_visible(False)
+
+    doc.figure(height_per_row * nrows, draw, ncols=2, nrows=nrows, hspace=0.15, wspace=0.25, caption=caption)
+
+
+def _runs(data) -> list:
+    """The runs to plot: usmc first, then the baselines and adaptive, as simulated."""
+    return [data.series[k] for k in data.series]
+
+
+def _error_figures(doc, data):
+    runs = _runs(data)
+    td = {r.controller: r.t_diverged for r in runs}
+    panels = []
+    if data.planar and any(r.position_error.size for r in runs):
+        panels.append(
+            lambda ax: figures.plot_compare(
+                [(r.controller, r.t, r.position_error) for r in runs if r.position_error.size],
+                "|p - p_d| (m)",
+                ax,
+                t_diverged=td,
+            )
+        )
+    if any(r.heading_error.size for r in runs):
+        panels.append(
+            lambda ax: figures.plot_compare(
+                [(r.controller, r.t, r.heading_error) for r in runs if r.heading_error.size],
+                r"$\phi - \phi_{d}$ (rad)",
+                ax,
+                t_diverged=td,
+                zero_line=True,
+            )
+        )
+    for c in data.tracked:
+        i = data.coordinates.index(c)
+        panels.append(
+            lambda ax, i=i, c=c: figures.plot_compare(
+                [(r.controller, r.t, r.q[:, i] - r.desired[:, i]) for r in runs],
+                f"error of ${_tex(data, c)}$ ({_unit(data, c)})",
+                ax,
+                t_diverged=td,
+                zero_line=True,
+            )
+        )
+    caption = (
+        "Tracking errors of every controller over time: "
+        + (
+            "planar position error |p - p_d| against the desired path, heading error phi - phi_d "
+            "(phi_d the heading of the commanded coordinates), "
+            if data.planar
+            else ""
+        )
+        + "and the error of each tracked coordinate. Dotted vertical lines: end of a diverged run."
+    )
+    _panels(doc, panels, caption)
+
+
+def _coordinate_figures(doc, data):
+    runs = _runs(data)
+    s = data.simulation
+    td = {r.controller: r.t_diverged for r in runs}
+    panels = []
+    for c in list(data.tracked) + list(data.free):
+        i = data.coordinates.index(c)
+        show = c in data.tracked or data.free_desired_given
+        panels.append(
+            lambda ax, i=i, c=c, show=show: figures.plot_compare(
+                [(r.controller, r.t, r.q[:, i]) for r in runs],
+                f"${_tex(data, c)}$ ({_unit(data, c)})",
+                ax,
+                desired=(s.t, s.desired[:, i]) if show else None,
+                t_diverged=td,
+            )
+        )
+    free_note = (
+        ""
+        if not data.free or data.free_desired_given
+        else " The free coordinates have no command (the design gives none): only their motion is drawn."
+    )
+    _panels(
+        doc,
+        panels,
+        "Tracked coordinates against their commands (dashed black), then the free coordinates, for every "
+        "controller." + free_note,
+    )
+
+
+def _input_figures(doc, data):
+    s = data.simulation
+    names = [_tex(data, u) for u in data.inputs]
+    notes = []
+    panels = []
+    if s.duty.size:
+        panels.append(
+            lambda ax: notes.append(
+                figures.plot_inputs_clipped(
+                    s.t, s.duty, [f"D_{{{n}}}" for n in data.inputs], ["duty"] * len(names), ax, (-1.0, 1.0)
+                )[1]
+            )
+        )
+    units = [_unit(data, u) for u in data.inputs]
+    panels.append(lambda ax: notes.append(figures.plot_inputs_clipped(s.t, s.u, names, units, ax)[1]))
+    if np.any(np.isfinite(s.V)):
+        panels.append(lambda ax: figures.plot_lyapunov(s.t, s.V, ax))
+    if data.planar and s.qe.shape[1] >= 2:
+        ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
+        panels.append(
+            lambda ax: figures.plot_paths(
+                [(r.controller, r.qe[:, ix], r.qe[:, iy]) for r in _runs(data)],
+                s.path,
+                ax,
+                desired_label=_short_path_label(s.path_label),
+            )
+        )
+    caption = (
+        "Inputs of the USMC run"
+        + (" (duty cycles with their limits +-1, dashed, and the motor torques)" if s.duty.size else "")
+        + "; when the initial transient would hide the rest, the axis is clipped and its peak noted. "
+        + ("V = s^T M s / 2 of the sliding vector. " if np.any(np.isfinite(s.V)) else "")
+        + ("Planar paths of every controller against the " + s.path_label + " (dashed)." if data.planar else "")
+    )
+    _panels(doc, panels, caption)
+
+
+def _sweep_figures(doc, data):
+    sw = data.sweep
+    doc.heading("Parameter sweep", 2)
+    scalars = [
+        [k, number(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)]
+        for k, v in sw.summary.items()
+        if not isinstance(v, (dict, list))
+    ]
+    if scalars:
+        doc.table(
+            [Column("summary"), Column("value", wrap=4.5)], scalars, size=8.5, caption=f"{sw.folder}/summary.json"
+        )
+    numeric = [c for c in sw.columns if sum(isinstance(r.get(c), float) for r in sw.rows) == len(sw.rows) > 0]
+    metrics = [c for c in numeric if any(k in c for k in ("error", "max", "rms", "peak", "V"))][:4]
+    if metrics:
+        panels = [lambda ax, c=c: figures.plot_sweep([r[c] for r in sw.rows], c, ax) for c in metrics]
+        _panels(doc, panels, f"Distribution of each metric over the {len(sw.rows)} runs of the sweep (runs.csv).")
+
+
 def _simulation(doc, data):
     s = data.simulation
     doc.heading("5  Simulation", keep=5.4 if s is not None else 0.0)
@@ -440,56 +639,17 @@ def _simulation(doc, data):
     else:
         init = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in s.initial.items()) or "all zero"
         verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
+        others = [k for k in data.series if k != "usmc"]
         doc.paragraph(
-            f"USMC law in closed loop with the plant (continuous control, CVODES), {number(s.t[-1])} s; "
-            f"initial state: {init}. Verdict: {verdict}."
+            f"USMC law in closed loop with the plant (CVODES), {number(s.t[-1])} s; initial state: {init}. "
+            f"Verdict: {verdict}. Compared with: {', '.join(others) or 'none'}, same reference and initial state."
         )
-        panels = []
-        for c in list(data.tracked) + list(data.free):
-            i = data.coordinates.index(c)
-            kind = "tracked" if c in data.tracked else "free"
-            panels.append(
-                (
-                    f"{kind} {c}",
-                    lambda ax, i=i, c=c: figures.plot_tracking(
-                        s.t, s.q[:, i], s.desired[:, i], _tex(data, c), _unit(data, c), ax, t_diverged=s.t_diverged
-                    ),
-                )
-            )
-        panels.append(
-            (
-                "inputs",
-                lambda ax: figures.plot_inputs(
-                    s.t, s.u, [_tex(data, u) for u in data.inputs], [_unit(data, u) for u in data.inputs], ax
-                ),
-            )
-        )
-        if np.any(np.isfinite(s.V)):
-            panels.append(("V", lambda ax: figures.plot_lyapunov(s.t, s.V, ax)))
-        if data.planar and s.qe.shape[1] >= 2:
-            ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
-            panels.append(
-                (
-                    "path",
-                    lambda ax: figures.plot_path(
-                        s.qe[:, ix], s.qe[:, iy], s.path, ax, desired_label=_short_path_label(s.path_label)
-                    ),
-                )
-            )
-        for start in range(0, len(panels), 4):
-            chunk = panels[start : start + 4]
-            nrows = (len(chunk) + 1) // 2
-
-            def draw(axes, chunk=chunk):
-                for ax, (_, fn) in zip(axes, chunk):
-                    fn(ax)
-                for ax in axes[len(chunk) :]:
-                    ax.set_visible(False)
-
-            doc.figure(2.35 * nrows, draw, ncols=2, nrows=nrows, hspace=0.15, wspace=0.25)
-        if data.planar and s.path.size and "reference" in s.path_label:
-            doc.paragraph("The dashed XY path is the " + s.path_label + ".", SMALL, color="0.3")
+        _error_figures(doc, data)
+        _coordinate_figures(doc, data)
+        _input_figures(doc, data)
     _comparison(doc, data)
+    if data.sweep is not None:
+        _sweep_figures(doc, data)
 
 
 def _short_path_label(label: str) -> str:
@@ -547,16 +707,19 @@ def _comparison(doc, data):
 
 def render_pages(data) -> list:
     """Lay out the report of ``data`` and return its pages (matplotlib Figures, A4 portrait)."""
-    with matplotlib.rc_context(
-        {
-            "font.size": BODY,
-            "axes.titlesize": 9,
-            "axes.labelsize": 8.5,
-            "xtick.labelsize": 7.5,
-            "ytick.labelsize": 7.5,
-            "legend.fontsize": 7,
-            "mathtext.fontset": "dejavusans",
-        }
+    with (
+        mathtext_cache(),
+        matplotlib.rc_context(
+            {
+                "font.size": BODY,
+                "axes.titlesize": 9,
+                "axes.labelsize": 8.5,
+                "xtick.labelsize": 7.5,
+                "ytick.labelsize": 7.5,
+                "legend.fontsize": 7,
+                "mathtext.fontset": "dejavusans",
+            }
+        ),
     ):
         doc = Document(footer=f"usmc report: {data.design} (model {data.model})")
         _title(doc, data)
@@ -594,6 +757,7 @@ def write_pdf(data, path) -> Path:
         "Subject": f"model {data.model}",
         "Creator": "usmc",
         "Author": "usmc",
+        "CreationDate": None,  # the same report, byte for byte, on every run
     }
     return write_pages(lambda: render_pages(data), path, metadata)
 
@@ -603,10 +767,14 @@ def write_pages(pages, path, metadata: dict | None = None) -> Path:
     :func:`write_pdf`); fonts are embedded as TrueType so that the text can be extracted."""
     from matplotlib.backends.backend_pdf import PdfPages
 
+    from usmc import interrupt
+
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"{path}: folder {folder} does not exist")
+    if path.exists() and not path.is_file():  # a folder, a device (/dev/null): the rename would replace it
+        raise InputError(f"{path}: exists and is not a regular file (expected a file name)")
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as err:
@@ -614,11 +782,12 @@ def write_pages(pages, path, metadata: dict | None = None) -> Path:
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        with matplotlib.rc_context({"pdf.fonttype": 42}):
+        with mathtext_cache(), matplotlib.rc_context({"pdf.fonttype": 42}):
             figs = pages() if callable(pages) else pages
-            with PdfPages(tmp, metadata=metadata or {"Creator": "usmc"}) as pdf:
+            with PdfPages(tmp, metadata=metadata or {"Creator": "usmc", "CreationDate": None}) as pdf:
                 for fig in figs:
                     pdf.savefig(fig)
+        interrupt.check()  # a SIGINT/SIGTERM during rendering: write nothing
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -626,16 +795,56 @@ def write_pages(pages, path, metadata: dict | None = None) -> Path:
     return path
 
 
-def report(design, out, **collect_options) -> Path:
-    """``usmc report DESIGN --out FILE.pdf``: collect the data of a design and write its PDF.
+def appendix_path(pdf_path) -> Path:
+    """Where the ``dynamics.json`` appendix of a report goes: ``dynamics.json`` beside ``report.pdf``,
+    ``NAME.dynamics.json`` beside any other ``NAME.pdf``."""
+    pdf_path = Path(pdf_path)
+    name = "dynamics.json" if pdf_path.stem == "report" else f"{pdf_path.stem}.dynamics.json"
+    return pdf_path.with_name(name)
+
+
+def report_files(run, pdf_name: str = "report.pdf") -> dict:
+    """The report of a Run as files: ``{pdf_name: bytes, appendix name: text}`` (nothing written).
 
     Parameters
     ----------
-    design : str or Design
-    out : str or Path
-    **collect_options
-        Passed to :func:`usmc.reports.data.collect`.
+    run : usmc.synth.run.Run
+    pdf_name : str
     """
+    import json
+
     from usmc.reports.data import collect
 
-    return write_pdf(collect(design, **collect_options), out)
+    appendix = appendix_path(pdf_name).name
+    data = replace(collect(run), appendix_name=appendix)
+    with tempfile.TemporaryDirectory() as tmp:
+        pdf = write_pdf(data, Path(tmp) / pdf_name)
+        body = pdf.read_bytes()
+    return {pdf_name: body, appendix: json.dumps(data.appendix, indent=1, sort_keys=False) + "\n"}
+
+
+def report(run, out) -> Path:
+    """``usmc report DESIGN --out FILE.pdf``: write the PDF of a Run and its dynamics.json appendix.
+
+    Parameters
+    ----------
+    run : usmc.synth.run.Run
+    out : str or Path
+        The PDF; the appendix goes beside it (:func:`appendix_path`).
+
+    Returns
+    -------
+    Path
+        The PDF.
+    """
+    from usmc.reports.data import collect
+    from usmc.writing import write_file
+
+    out = Path(out)
+    appendix = appendix_path(out)
+    data = replace(collect(run), appendix_name=appendix.name)
+    write_pdf(data, out)
+    import json
+
+    write_file(appendix, json.dumps(data.appendix, indent=1) + "\n")
+    return out

@@ -1,0 +1,301 @@
+"""Readable M, C, G, B of a model, cached per model, and the machine-readable appendix.
+
+:func:`readable_dynamics` converts the model's SX matrices to sympy, simplifies every entry
+(:func:`usmc.reports.expressions.simplify`: deterministic, bounded by size) and typesets it
+(:func:`usmc.reports.latex.expression_latex`).  Besides the matrices it gives the Coriolis
+vector C(q, q_dot) q_dot grouped by products of rates (the form an engineer reads when the
+entries of C are long), the holonomic definitions and the rolling constraints.
+
+The result depends on the model's equations only, so it is cached in the user cache folder
+(``$XDG_CACHE_HOME/usmc/expressions`` or ``~/.cache/usmc/expressions``) under a hash of the
+serialised M, C, G, B, Cd, constraints and definitions; a cache that cannot be read or written
+is ignored.  :func:`appendix_json` is the ``dynamics.json`` written next to a report.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import casadi as ca
+import sympy as sp
+
+from usmc.reports.expressions import simplify, sx_to_sympy, tree_size
+from usmc.reports.latex import Expression, expression_latex, symbol_latex
+
+#: Bumped whenever the simplification or the typesetting changes what is cached.
+CACHE_VERSION = 3
+
+
+@dataclass(frozen=True)
+class MatrixData:
+    """A readable symbolic matrix.
+
+    Attributes
+    ----------
+    name : str
+        ``"M"``, ``"C"``, ...
+    entries : tuple of tuple of Expression
+        Row-major.
+    symmetric : bool
+        Whether entry (i, j) reads the same as (j, i) for every pair.
+    """
+
+    name: str
+    entries: tuple
+    symmetric: bool = False
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (len(self.entries), len(self.entries[0]) if self.entries else 0)
+
+
+@dataclass(frozen=True)
+class Equation:
+    """``lhs = rhs`` with a LaTeX left side and a readable right side."""
+
+    lhs: str
+    rhs: Expression
+    note: str = ""
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class ReadableDynamics:
+    """Readable equations of motion of one model.
+
+    Attributes
+    ----------
+    matrices : dict name -> MatrixData
+        ``M``, ``C``, ``G``, ``B`` and, when the model has damping, ``Cd``.
+    coriolis : MatrixData
+        The vector C(q, q_dot) q_dot, each entry grouped by products of rates.
+    definitions : tuple of Equation
+        Holonomic substitutions (the Segbot's phi).
+    constraints : tuple of Equation
+        Rates of the eliminated coordinates (rolling constraints).
+    key : str
+        The cache key (hash of the model's serialised equations).
+    """
+
+    matrices: dict
+    coriolis: MatrixData
+    definitions: tuple
+    constraints: tuple
+    key: str
+
+
+# --------------------------------------------------------------------------- conversion
+
+
+class _Readable:
+    """Converts and simplifies the SX entries of one model."""
+
+    def __init__(self, model):
+        s = model.symbols
+        names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
+        names += list(model.parameters) + list(model.inputs) + list(s.definitions)
+        self.symbols = {n: sp.Symbol(n, real=True) for n in names}
+        self.coordinates = [self.symbols[n] for n in model.coordinates] + [self.symbols[n] for n in s.definitions]
+        self.rates = [self.symbols[n + "_dot"] for n in model.coordinates]
+        self.kinematic = self.coordinates + self.rates
+        self.latex = {sym: symbol_latex(n) for n, sym in self.symbols.items()}
+        self.definitions = []
+        for name, ex in s.definitions.items():
+            if not ca.depends_on(ex, ca.vertcat(s.q_dot, s.u)):
+                self.definitions.append((self.symbols[name], sx_to_sympy(ex, self.symbols)[0, 0]))
+        self._cache: dict = {}
+
+    def entry(self, sx, fold: bool = True) -> Expression:
+        raw = sx_to_sympy(sx, self.symbols)[0, 0]
+        key = (raw, fold)
+        if key not in self._cache:
+            result = simplify(raw, self.kinematic, self.definitions if fold else (), ca.n_nodes(sx))
+            self._cache[key] = expression_latex(result.expr, self.latex, result.status)
+        return self._cache[key]
+
+    def velocity_grouped(self, sx) -> Expression:
+        """An entry linear or quadratic in the rates, as sum over rate products of q-coefficients."""
+        raw = sx_to_sympy(sx, self.symbols)[0, 0]
+        result = simplify(raw, self.kinematic, self.definitions, ca.n_nodes(sx))
+        if result.status == "too large":
+            return expression_latex(result.expr, self.latex, result.status)
+        rates = set(self.rates)
+        groups: dict = {}
+        for term in sp.Add.make_args(sp.expand(result.expr)):
+            mono = sp.Mul(*[f for f in sp.Mul.make_args(term) if f.free_symbols & rates and f.free_symbols <= rates])
+            groups.setdefault(mono, []).append(term / mono)
+        parts = []
+        for mono, coeffs in groups.items():
+            coeff = sp.Add(*coeffs)
+            if coeff == 0:
+                continue
+            collected = simplify(coeff, self.coordinates).expr
+            parts.append(sp.Mul(collected, mono, evaluate=False) if mono != 1 else collected)
+        grouped = sp.Add(*parts, evaluate=False) if len(parts) > 1 else (parts[0] if parts else sp.Integer(0))
+        return expression_latex(grouped, self.latex, "simplified", size=tree_size(grouped))
+
+    def matrix(self, name: str, sx) -> MatrixData:
+        rows, cols = sx.shape
+        entries = tuple(tuple(self.entry(sx[i, j]) for j in range(cols)) for i in range(rows))
+        symmetric = (
+            rows == cols
+            and rows > 1
+            and all(entries[i][j].text == entries[j][i].text for i in range(rows) for j in range(i))
+        )
+        return MatrixData(name, entries, symmetric)
+
+
+def _compute(model, key: str) -> ReadableDynamics:
+    d = model.dynamics
+    r = _Readable(model)
+    matrices = {"M": r.matrix("M", d.M), "C": r.matrix("C", d.C), "G": r.matrix("G", d.G), "B": r.matrix("B", d.B)}
+    if not all(ca.SX(d.Cd)[i, j].is_zero() for i in range(model.n) for j in range(model.n)):
+        matrices["Cd"] = r.matrix("Cd", d.Cd)
+    cq = ca.mtimes(d.C, model.symbols.q_dot)
+    coriolis = MatrixData("Cqdot", tuple((r.velocity_grouped(cq[i]),) for i in range(model.n)))
+    definitions = tuple(
+        Equation(
+            symbol_latex(sym.name), r.entry(model.symbols.definitions[sym.name], fold=False), "holonomic", sym.name
+        )
+        for sym, _ in r.definitions
+    )
+    constraints = tuple(
+        Equation(symbol_latex(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint", c + "_dot")
+        for k, c in enumerate(model.eliminated)
+    )
+    return ReadableDynamics(matrices, coriolis, definitions, constraints, key)
+
+
+# --------------------------------------------------------------------------- cache
+
+
+def model_key(model) -> str:
+    """Hash of the model's serialised equations (M, C, G, B, Cd, constraints, definitions)."""
+    d = model.dynamics
+    h = hashlib.sha256()
+    h.update(f"usmc-readable-{CACHE_VERSION}-sympy-{sp.__version__}\n".encode())
+    parts = [d.M, d.C, d.G, d.B, d.Cd, ca.SX(model.eliminated_rates), *model.symbols.definitions.values()]
+    names = [*model.state, *model.eliminated, *model.parameters, *model.inputs, *model.symbols.definitions]
+    h.update(" ".join(names).encode())
+    for part in parts:
+        h.update(b"\n")
+        h.update(str(ca.SX(part)).encode())
+    return h.hexdigest()
+
+
+def cache_folder() -> Path:
+    """``$XDG_CACHE_HOME/usmc/expressions``, or ``~/.cache/usmc/expressions``."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "usmc" / "expressions"
+
+
+def _expression(data: dict) -> Expression:
+    return Expression(**{**data, "terms": tuple(data.get("terms", ()))})
+
+
+def _matrix(data: dict) -> MatrixData:
+    return MatrixData(
+        data["name"], tuple(tuple(_expression(e) for e in row) for row in data["entries"]), data["symmetric"]
+    )
+
+
+def _equation(data: dict) -> Equation:
+    return Equation(data["lhs"], _expression(data["rhs"]), data["note"], data.get("name", ""))
+
+
+def to_dict(readable: ReadableDynamics) -> dict:
+    """JSON-plain form (the cache file)."""
+    return {
+        "key": readable.key,
+        "matrices": {k: asdict(v) for k, v in readable.matrices.items()},
+        "coriolis": asdict(readable.coriolis),
+        "definitions": [asdict(e) for e in readable.definitions],
+        "constraints": [asdict(e) for e in readable.constraints],
+    }
+
+
+def from_dict(data: dict) -> ReadableDynamics:
+    return ReadableDynamics(
+        {k: _matrix(v) for k, v in data["matrices"].items()},
+        _matrix(data["coriolis"]),
+        tuple(_equation(e) for e in data["definitions"]),
+        tuple(_equation(e) for e in data["constraints"]),
+        data["key"],
+    )
+
+
+def _read_cache(path: Path, key: str) -> ReadableDynamics | None:
+    try:
+        data = json.loads(path.read_text())
+        if data.get("key") != key:
+            return None
+        return from_dict(data)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _write_cache(path: Path, readable: ReadableDynamics) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "w") as fh:
+            json.dump(to_dict(readable), fh)
+        os.replace(tmp, path)
+    except OSError:
+        return  # a read-only or full cache folder: the report is made all the same
+
+
+def readable_dynamics(model, cache: bool = True) -> ReadableDynamics:
+    """Readable M, C, G, B (Cd), C q_dot, definitions and constraints of a model (cached).
+
+    Parameters
+    ----------
+    model : Model
+    cache : bool
+        Read and write the user cache folder (:func:`cache_folder`).
+    """
+    key = model_key(model)
+    path = cache_folder() / f"{key}.json"
+    if cache:
+        hit = _read_cache(path, key)
+        if hit is not None:
+            return hit
+    readable = _compute(model, key)
+    if cache:
+        _write_cache(path, readable)
+    return readable
+
+
+# --------------------------------------------------------------------------- appendix
+
+
+def appendix_json(model, readable: ReadableDynamics) -> dict:
+    """The ``dynamics.json`` appendix: every entry in plain sympy syntax and in LaTeX.
+
+    Keys: ``model``, ``coordinates``, ``rates``, ``inputs``, ``parameters`` (name -> value),
+    ``equation`` (the form of the equations of motion), ``matrices`` (name -> rows of
+    ``{"text", "latex", "size"}``), ``coriolis`` (C q_dot, one entry per coordinate),
+    ``definitions`` and ``constraints`` (name -> entry).
+    """
+
+    def entry(e: Expression) -> dict:
+        return {"text": e.text, "latex": e.latex, "size": e.size, "status": e.status}
+
+    return {
+        "model": model.name,
+        "coordinates": list(model.coordinates),
+        "rates": [c + "_dot" for c in model.coordinates],
+        "inputs": list(model.inputs),
+        "parameters": {k: float(v) for k, v in zip(model.parameters, model.p_vector())},
+        "equation": "M(q) q_ddot + C(q, q_dot) q_dot + G(q) + Cd q_dot = B(q) u",
+        "c_choice": model.c_choice,
+        "matrices": {k: [[entry(e) for e in row] for row in m.entries] for k, m in readable.matrices.items()},
+        "coriolis": [entry(row[0]) for row in readable.coriolis.entries],
+        "definitions": {eq.name: entry(eq.rhs) for eq in readable.definitions},
+        "constraints": {eq.name: entry(eq.rhs) for eq in readable.constraints},
+    }
