@@ -16,7 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from usmc.synth.sim.sweep import Axis, SweepSpec, execute
+from usmc.synth.sim.sweep import Axis, SweepSpec
+from usmc.synth.sim.sweep_run import execute
 
 
 def timed_sweep(spec: SweepSpec, workers: int) -> tuple[float, dict]:

@@ -9,7 +9,8 @@ import pytest
 from usmc import jsonio
 from usmc.synth.design.loader import load_design
 from usmc.synth.sim.runner import simulate
-from usmc.synth.sim.sweep import Axis, SweepSpec, Vary, execute, read_runs, run_one
+from usmc.synth.sim.sweep import Axis, SweepSpec, Vary, read_runs, run_one
+from usmc.synth.sim.sweep_run import execute
 from usmc.synth.sim.sweep_summary import wilson
 
 pytestmark = [pytest.mark.compiler, pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")]

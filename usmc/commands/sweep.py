@@ -38,7 +38,8 @@ def sweep_cmd(
     Example: usmc sweep segbot-holonomic --grid theta=-1.4:1.4:57 --compare linear --out roa
     """
     from usmc.errors import InputError
-    from usmc.synth.sim.sweep import Axis, SweepSpec, Vary, execute
+    from usmc.synth.sim.sweep import Axis, SweepSpec, Vary
+    from usmc.synth.sim.sweep_run import execute
 
     if workers is not None and scheduler:
         raise InputError("--workers and --scheduler: give one of them")

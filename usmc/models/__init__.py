@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from usmc.errors import InputError
 from usmc.models.model import Model, Symbols
+
+if TYPE_CHECKING:
+    from usmc.models.signature import ModelSignature
 
 __all__ = ["Model", "Symbols", "get_model", "builtin_names", "is_builtin", "register"]
 
@@ -83,3 +87,34 @@ def get_model(name_or_path: str, parameters: dict | None = None) -> Model:
             "N = 1..20) nor a .toml file"
         )
     return model.with_parameters(parameters) if parameters else model
+
+
+def model_signature(name_or_path: str) -> "ModelSignature":
+    """The signature of a built-in model or a model TOML file, without any derivation.
+
+    Raises
+    ------
+    InputError
+        When the name is neither a built-in model nor an existing ``.toml`` file.
+    ModelError
+        When the model file is malformed (see :func:`usmc.models.toml_model.toml_signature`).
+    """
+    from pathlib import Path
+
+    from usmc.models.chain import POSITIVE, chain_links, chain_symbols
+    from usmc.models.library import BUILTIN, builtin_signature
+    from usmc.models.signature import ModelSignature
+
+    declared = registered(name_or_path)
+    if declared is not None:
+        return ModelSignature.of(declared.name, declared.symbols, declared.positive)
+    if name_or_path in BUILTIN:
+        return builtin_signature(name_or_path)
+    links = chain_links(name_or_path)
+    if links is not None:
+        return ModelSignature.of(name_or_path, chain_symbols(links), POSITIVE)
+    if str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
+        from usmc.models.toml_model import toml_signature
+
+        return toml_signature(name_or_path)
+    raise InputError(f"unknown model {name_or_path!r}: not a built-in ({', '.join(BUILTIN)}) nor a .toml file")

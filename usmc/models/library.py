@@ -8,73 +8,14 @@ thesis equations they reproduce; discrepancies with printed equations are record
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Callable
 
 import casadi as ca
 
 from usmc.models.model import Model, Symbols
+from usmc.models.signature import ModelSignature
 
 _G = 9.81
-
-
-@dataclass(frozen=True)
-class ModelSignature:
-    """What a design is checked against before any derivation: the model's names.
-
-    Attributes
-    ----------
-    name : str
-    coordinates, inputs, eliminated : tuple of str
-    parameters : dict str -> float
-        Parameter names with their defaults, in declaration order.
-    definitions : tuple of str
-        Named expressions (with their rates ``<name>_dot`` when they depend on positions only).
-    positive : tuple of str
-        Parameters that must be positive.
-    symbols : Symbols
-        The symbol table (cheap to build: no derivation), to parse expressions against.
-    """
-
-    name: str
-    coordinates: tuple[str, ...]
-    inputs: tuple[str, ...]
-    parameters: dict
-    eliminated: tuple[str, ...]
-    definitions: tuple[str, ...]
-    positive: tuple[str, ...]
-    symbols: Symbols = field(repr=False, compare=False)
-
-    @classmethod
-    def of(cls, name: str, s: Symbols, positive=()) -> "ModelSignature":
-        """The signature of a symbol table under declaration."""
-        return cls(
-            name,
-            s.coordinates,
-            s.inputs,
-            dict(s.parameters),
-            s.eliminated,
-            tuple(s.definitions),
-            tuple(positive),
-            s,
-        )
-
-    @property
-    def n(self) -> int:
-        return len(self.coordinates)
-
-    @property
-    def m(self) -> int:
-        return len(self.inputs)
-
-    @property
-    def state(self) -> list[str]:
-        """State names in the order of x = (q, q_dot)."""
-        return list(self.coordinates) + [c + "_dot" for c in self.coordinates]
-
-    def names(self) -> dict[str, ca.SX]:
-        """Every name an expression of (q, q_dot, p, u) may use."""
-        return self.symbols.names()
 
 
 def _velocity(r: ca.SX, coords: ca.SX, rates: ca.SX) -> ca.SX:
@@ -427,34 +368,3 @@ _SYMBOLS: dict[str, Callable[[], Symbols]] = {
 def builtin_signature(name: str) -> ModelSignature:
     """The names of a built-in model without deriving it (for checks before derivation)."""
     return ModelSignature.of(name, _SYMBOLS[name](), _POSITIVE[name])
-
-
-def model_signature(name_or_path: str) -> ModelSignature:
-    """The signature of a built-in model or a model TOML file, without any derivation.
-
-    Raises
-    ------
-    InputError
-        When the name is neither a built-in model nor an existing ``.toml`` file.
-    ModelError
-        When the model file is malformed (see :func:`usmc.models.toml_model.toml_signature`).
-    """
-    from pathlib import Path
-
-    from usmc.errors import InputError
-    from usmc.models import registered
-    from usmc.models.chain import POSITIVE, chain_links, chain_symbols
-
-    declared = registered(name_or_path)
-    if declared is not None:
-        return ModelSignature.of(declared.name, declared.symbols, declared.positive)
-    if name_or_path in BUILTIN:
-        return builtin_signature(name_or_path)
-    links = chain_links(name_or_path)
-    if links is not None:
-        return ModelSignature.of(name_or_path, chain_symbols(links), POSITIVE)
-    if str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
-        from usmc.models.toml_model import toml_signature
-
-        return toml_signature(name_or_path)
-    raise InputError(f"unknown model {name_or_path!r}: not a built-in ({', '.join(BUILTIN)}) nor a .toml file")

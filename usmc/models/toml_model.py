@@ -20,8 +20,8 @@ import casadi as ca
 
 from usmc.errors import ExpressionError, ModelError
 from usmc.models.expr import parse_expression
-from usmc.models.library import ModelSignature
 from usmc.models.model import Model, Symbols
+from usmc.models.signature import ModelSignature
 
 _TOP_KEYS = {
     "name",

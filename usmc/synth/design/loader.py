@@ -21,8 +21,7 @@ from pathlib import Path
 import casadi as ca
 
 from usmc.errors import DesignError, InputError, ModelError
-from usmc.models import get_model
-from usmc.models.library import model_signature
+from usmc.models import get_model, model_signature
 from usmc.synth.design.design import Design
 from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (

@@ -6,7 +6,7 @@ values are aliases resolved at load (``law = "eq72"`` is :attr:`NavigationLaw.LY
 TOML-able data; parsing it again gives an equal spec).  The specs read as mappings too
 (``spec.get("t_end")``, ``{**spec, "k1": 2.0}``), with the keys of ``to_dict()``.
 
-``sig`` below is the model's :class:`~usmc.models.library.ModelSignature` (or the Model): names
+``sig`` below is the model's :class:`~usmc.models.signature.ModelSignature` (or the Model): names
 and sizes, available before any derivation.
 """
 

@@ -1,0 +1,141 @@
+"""Running a sweep: chunks of runs on a Dask cluster (or in process), appended to runs.csv.
+
+A local cluster is started in process by default; ``scheduler`` submits to an existing one
+through the same code path.  Each finished chunk is appended to ``runs.csv`` so an interrupted
+sweep resumes and skips finished runs; at the end the folder gets its summary
+(:mod:`usmc.synth.sim.sweep_summary`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+from usmc.errors import InputError
+from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan, read_runs, run_chunk
+from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
+
+
+def _client(workers: int | None, scheduler: str | None):
+    """A Dask client: an existing scheduler, or a LocalCluster of worker processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def execute(
+    spec: SweepSpec,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    chunk_runs: int | None = None,
+    progress: bool = False,
+    on_chunk: Callable[[int], None] | None = None,
+) -> dict:
+    """Run a sweep into the folder ``out`` and return its summary (see module docstring).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes of the local cluster (default: the number of cores); 0 runs in this
+        process without Dask.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (then ``workers`` is ignored).
+    resume : bool
+        Keep the runs already in ``out/runs.csv`` and do the others.
+    chunk_runs : int, optional
+        Runs per task (default: up to 200, at least two tasks per worker).
+    on_chunk : callable, optional
+        Called with the number of chunks written after each (progress hooks, tests).
+    """
+    from usmc.synth.design.loader import load_design
+
+    design = load_design(spec.design)
+    runs = plan(spec, design)
+    folder = Path(out)
+    path = folder / "runs.csv"
+    done: set[int] = set()
+    if path.exists():
+        if not resume:
+            raise InputError(f"{path}: exists (expected a new folder, or resume)")
+        header, old = read_runs(path)
+        done = {int(r["run"]) for r in old}
+        cols = header
+    else:
+        cols = columns(spec, nominal_metric_names(spec))
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(csv_lines(cols, [dict(zip(cols, cols))]))
+    todo = [r for r in runs if r["run"] not in done]
+    n_workers = 1 if workers == 0 else (workers or os.cpu_count() or 1)
+    size = chunk_runs or max(1, min(CHUNK_RUNS, math.ceil(len(todo) / (2 * n_workers))))
+    chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+    with _Progress(len(runs), len(done), progress) as bar:
+        for n_written, rows in enumerate(_results(spec, chunks, workers, scheduler), start=1):
+            with open(path, "a", newline="") as fh:
+                fh.write(csv_lines(cols, rows))
+            bar.advance(len(rows))
+            if on_chunk is not None:
+                on_chunk(n_written)
+    return write_results(spec, design, folder, cols)
+
+
+def _results(spec: SweepSpec, chunks: list, workers: int | None, scheduler: str | None):
+    """Rows of each chunk as it finishes (in this process if workers == 0, else on Dask)."""
+    if not chunks:
+        return
+    if workers == 0 and not scheduler:
+        for c in chunks:
+            yield run_chunk(spec, c)
+        return
+    from distributed import as_completed
+
+    client, cluster = _client(workers, scheduler)
+    try:
+        futures = [client.submit(run_chunk, spec, c, pure=False) for c in chunks]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+class _Progress:
+    """A rich progress bar on stderr (runs done / total, ETA), or nothing."""
+
+    def __init__(self, total: int, done: int, enabled: bool):
+        self.total, self.done, self.enabled = total, done, enabled
+        self.bar: Any = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("runs, ETA"),
+                TimeRemainingColumn(),
+                console=Console(stderr=True),
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("sweep", total=self.total, completed=self.done)
+        return self
+
+    def advance(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.advance(self.task, n)
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+        return False
