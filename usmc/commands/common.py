@@ -322,9 +322,31 @@ def _at(text: Optional[str]) -> dict:
 
 @contextlib.contextmanager
 def _progress(description: str):
-    """A transient spinner on stderr for work over about a second (only on a terminal)."""
+    """Show the stages of the work inside the block on stderr (see :mod:`usmc.progress`).
+
+    On a terminal: a transient spinner whose text follows the library's stages and counts. When
+    stderr is not a terminal (CI, pipes, ``make demo`` into a log): one line per stage,
+    ``usmc: <stage>``, so that long work is never silent; ``USMC_PROGRESS=0`` turns those
+    lines off (the test suite does, so that its error-output checks see only errors).
+    """
+    import os
+
+    from usmc import progress
+
     if not sys.stderr.isatty():
-        yield
+        if os.environ.get("USMC_PROGRESS", "1") == "0":
+            yield
+            return
+        seen: list[str] = []
+
+        def log(text: str, done: float | None = None, total: float | None = None, unit: str = "") -> None:
+            if done is None and (not seen or seen[-1] != text):
+                seen.append(text)
+                print(f"usmc: {text}", file=sys.__stderr__ or sys.stderr, flush=True)
+
+        log(description)
+        with progress.reporting(log):
+            yield
         return
     from rich.console import Console
     from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
@@ -336,8 +358,14 @@ def _progress(description: str):
         console=Console(file=sys.__stderr__ or sys.stderr),
         transient=True,
     ) as bar:
-        bar.add_task(description, total=None)
-        yield
+        task = bar.add_task(description, total=None)
+
+        def show(text: str, done: float | None = None, total: float | None = None, unit: str = "") -> None:
+            label = text if done is None else f"{text} {done:.4g} / {total:.4g} {unit}".rstrip()
+            bar.update(task, description=label)
+
+        with progress.reporting(show):
+            yield
 
 
 def _emit_json(data) -> None:

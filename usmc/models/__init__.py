@@ -53,9 +53,11 @@ def is_builtin(name: str) -> bool:
 
 @lru_cache(maxsize=None)
 def _builtin(name: str) -> Model:
+    from usmc import progress
     from usmc.models.chain import cart_pendulum_chain, chain_links
     from usmc.models.library import BUILTIN
 
+    progress.stage(f"deriving the equations of motion of {name}")
     n = chain_links(name)
     if n is not None:
         return cart_pendulum_chain(n, name=name)

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from usmc import interrupt
+from usmc import interrupt, progress
 from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
 from usmc.models.integrator import REFERENCE, cvodes
 
@@ -274,13 +274,12 @@ def verify(model, parameters=None, samples: int = SAMPLES, seed: int = SEED) -> 
     rng = np.random.default_rng(seed)
     p = model.p_vector(parameters)
     q, qd, u = _sample_states(model, samples, rng)
-    checks = [
-        check_mass_matrix(model, p, q),
-        check_skew(model, p, q, qd),
-        check_euler_lagrange(model, p, q, qd, u),
-        check_energy_drift(model, p, rng),
-    ]
+    progress.stage(f"checking M, the skew symmetry and Lagrange's equations at {samples} states")
+    checks = [check_mass_matrix(model, p, q), check_skew(model, p, q, qd), check_euler_lagrange(model, p, q, qd, u)]
+    progress.stage("integrating free motions (energy drift)")
+    checks.append(check_energy_drift(model, p, rng))
     if not model.holonomic:
+        progress.stage("integrating the constrained and the reduced model (rolling constraints)")
         checks.append(check_constraint(model, p, rng))
         checks.append(check_power_neutral(model))
     return VerifyReport(model.name, checks)

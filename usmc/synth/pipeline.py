@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from usmc import progress
 from usmc.errors import SingularLawError
 from usmc.models.linearise import linearize, operating_point
 from usmc.synth.gains.lqr import motor_loop
@@ -243,6 +244,7 @@ def synthesize(design, options: MatchOptions | None = None, rate: float | None =
         the underactuation solve's denominator and the state.
     """
     ctrl = design.controller_model()
+    progress.stage(f"building the USMC law of {design.name}")
     law = build_design_law(design)
     p = ctrl.p_vector()
     at = design.match.at if design.match else {}
@@ -253,6 +255,7 @@ def synthesize(design, options: MatchOptions | None = None, rate: float | None =
     warnings = []
     K_target = residual = exact = stats = sampled_fit = None
     if design.match is not None:
+        progress.stage("matching the gains to the LQR target (IPOPT)")
         result = match_design(design, law, lin.A, lin.B, x0, z0, p, columns, options)
         K_target, sampled_fit = result.K_target, result.sampled
         if sampled_fit is not None and not sampled_fit.stable:
@@ -284,6 +287,7 @@ def synthesize(design, options: MatchOptions | None = None, rate: float | None =
         Kc[:, cols] = K_target[:, cols]
         closed["lqr_matched_columns"] = np.linalg.eigvals(lin.A - lin.B @ Kc)
     rate = controller_rate(design) if rate is None else float(rate)
+    progress.stage("judging the closed loop (continuous and sampled)")
     continuous, sampled, loop_at = _judge(design, law, columns, k, p, x0, at, rate)
     return Synthesis(
         design=design,

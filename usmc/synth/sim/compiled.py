@@ -35,6 +35,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from usmc import progress
 from usmc.synth.law.controller import step_function
 from usmc.synth.sim.cbuild import compiled
 from usmc.synth.sim.result import SimulationResult
@@ -248,6 +249,7 @@ class CompiledRunner:
                 first = done + int(bad[0])
             acc[:] = A[-1]
             done += take
+            progress.advance("simulating", done * s.dt, N * s.dt, "s")
         S = np.vstack(states) if states else np.zeros((0, s.nw + 2))
         D = np.vstack(rows) if rows else np.zeros((0, flag_row + 1))
         data = {k: D[:, sl] for k, sl in layout.items()}
