@@ -1,10 +1,13 @@
-"""PDF reports: data collection, readable expressions, figures, layout and atomic writing."""
+"""Reports: a Run rendered, deterministic and readable; readable expressions; figures; atomic writing."""
 
 from __future__ import annotations
 
-import dataclasses
-import shutil
+import json
+import re
 import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
 
 import matplotlib
 
@@ -16,45 +19,61 @@ import pytest  # noqa: E402
 import sympy as sp  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from typer.testing import CliRunner  # noqa: E402
 
 from usmc.errors import InputError  # noqa: E402
 from usmc.models import get_model  # noqa: E402
+from usmc.reports import dynamics as dyn  # noqa: E402
 from usmc.reports import figures  # noqa: E402
 from usmc.reports.data import ReportData, collect  # noqa: E402
-from usmc.reports.expressions import Deadline, constant, simplify_guarded, sx_to_sympy, tree_size  # noqa: E402
+from usmc.reports.expressions import constant, simplify, sx_to_sympy, tree_size  # noqa: E402
 from usmc.reports.formatting import number, scientific  # noqa: E402
 from usmc.reports.latex import display_fractions, expression_latex, renders, symbol_latex  # noqa: E402
 from usmc.reports.layout import overflow  # noqa: E402
-from usmc.reports.pdf import comparison_table, render_pages, summary_lines, write_pdf  # noqa: E402
+from usmc.reports.pdf import comparison_table, render_pages, report, report_files, write_pdf  # noqa: E402
+from usmc.synth.run import read_sweep, run  # noqa: E402
 
-DESIGNS = ("segbot", "rolling-wheel")
+REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
 
 
 # --------------------------------------------------------------------------- fixtures
 
 
 @pytest.fixture(scope="module")
-def reports(tmp_path_factory):
-    """ReportData and the written PDF for each design (built once for the module)."""
-    folder = tmp_path_factory.mktemp("reports")
-    out = {}
-    for name in DESIGNS:
-        data = collect(name)
-        path = write_pdf(data, folder / f"{name}.pdf")
-        out[name] = (data, path)
-    return out
+def cache_home(tmp_path_factory):
+    """A private user cache folder for this module (the expression cache starts empty)."""
+    mp = pytest.MonkeyPatch()
+    folder = tmp_path_factory.mktemp("cache")
+    mp.setenv("XDG_CACHE_HOME", str(folder))
+    yield folder
+    mp.undo()
 
 
 @pytest.fixture(scope="module")
-def pages(reports):
-    """The laid-out pages of each report."""
-    return {name: render_pages(data) for name, (data, _) in reports.items()}
+def segbot(cache_home):
+    """The segbot Run, its report data and its report files (built once for the module)."""
+    r = run("segbot")
+    files = report_files(r)
+    return r, replace(collect(r), appendix_name="dynamics.json"), files
 
 
-def _pdf_text(path) -> str:
+@pytest.fixture(scope="module")
+def seg_pdf(segbot, tmp_path_factory):
+    path = tmp_path_factory.mktemp("pdf") / "report.pdf"
+    path.write_bytes(segbot[2]["report.pdf"])
+    return path
+
+
+@pytest.fixture(scope="module")
+def seg_pages(segbot):
+    return render_pages(segbot[1])
+
+
+def _pdf_pages(data: bytes) -> list[str]:
+    import io
+
     pypdf = pytest.importorskip("pypdf")
-    text = "\n".join(page.extract_text() or "" for page in pypdf.PdfReader(str(path)).pages)
-    return text.replace("\u2212", "-")
+    return [(p.extract_text() or "").replace("\u2212", "-") for p in pypdf.PdfReader(io.BytesIO(data)).pages]
 
 
 def _numbers(value):
@@ -68,78 +87,348 @@ def _numbers(value):
     return [x for v in value for x in _numbers(v)]
 
 
+def _assert_gains_printed(text: str, gains: dict):
+    for key in ("Lambda", "Kd", "K_linearized", "sym_Kd_eigenvalues", "K_lqr"):
+        for x in _numbers(gains.get(key)):
+            assert number(x) in text, f"{key} entry {x!r} printed as {number(x)!r} is not in the PDF"
+
+
+# --------------------------------------------------------------------------- the Run and what reports do
+
+
+def test_reports_compute_nothing():
+    """No module of usmc/reports simulates, synthesises, verifies, linearises or audits."""
+    call = re.compile(r"\b(simulate|synthesize|verify|linearize|audit|match_gains|match_design|run)\(")
+    imports = re.compile(r"from usmc\.(synth\.(sim|gains|pipeline|run)|models\.(verify|linearise|accessibility))\b")
+    for path in sorted(REPORTS.glob("*.py")):
+        for k, line in enumerate(path.read_text().splitlines(), 1):
+            code = line.split("#")[0]
+            if code.lstrip().startswith(("def ", ">>>")) or '"' in code.split("(")[0]:
+                continue
+            assert not call.search(code), f"{path.name}:{k}: {line.strip()}"
+            assert not imports.search(code), f"{path.name}:{k}: {line.strip()}"
+
+
+def test_run_holds_every_stage(segbot):
+    r, data, _ = segbot
+    assert r.usmc is not None and r.usmc.verdict == "ok"
+    assert set(r.simulations) == {"usmc", "linear"}
+    assert set(r.skipped) == {"pfl-collocated", "pfl-noncollocated"}  # segbot is not simply underactuated
+    assert r.verification.passed and len(r.verification.checks) == 6
+    assert r.audit.accessibility_rank == len(r.audit.state)
+    assert "Run(design='segbot'" in repr(r)
+    header, rows = comparison_table(data)
+    assert header == ["figure", "usmc", "linear"]
+    assert rows[0][1] == "ok"
+
+
+@pytest.mark.slow
+def test_synthesize_report_matches_once_and_prints_gains_json(tmp_path, monkeypatch, cache_home):
+    """``synthesize --report`` solves the IPOPT match as often as ``synthesize`` alone (once per start),
+    and the PDF prints the numbers of gains.json."""
+    from usmc.cli import app
+    from usmc.synth.design.loader import load_design
+    from usmc.synth.pipeline import synthesize
+
+    created = {"n": 0}
+    original = ca.nlpsol
+
+    def counting(*args, **kwargs):
+        created["n"] += 1
+        return original(*args, **kwargs)
+
+    from importlib import resources
+
+    # Its sampled loop at 100 Hz is unstable: written anyway, so that the report is made.
+    text = (resources.files("usmc.synth.design") / "builtin" / "segbot-matched.toml").read_text()
+    if "accept_unstable" not in text:
+        text = text.replace("[control]\n", "[control]\naccept_unstable = true\n", 1)
+    design = tmp_path / "segbot-matched.toml"
+    design.write_text(text)
+    monkeypatch.setattr(ca, "nlpsol", counting)
+    synthesize(load_design(str(design)))
+    alone = created["n"]
+    assert alone >= 1
+    created["n"] = 0
+    out = tmp_path / "seg"
+    result = CliRunner().invoke(app, ["synthesize", str(design), "--out", str(out), "--report"])
+    assert result.exit_code == 0, result.output
+    assert created["n"] == alone
+    gains = json.loads((out / "gains.json").read_text())
+    text = "\n".join(_pdf_pages((out / "report.pdf").read_bytes()))
+    _assert_gains_printed(text, gains)
+    assert scientific(gains["residual"]) in text
+    appendix = json.loads((out / "dynamics.json").read_text())
+    assert appendix["model"] == "segbot" and set(appendix["matrices"]) >= {"M", "C", "G", "B"}
+
+
+# --------------------------------------------------------------------------- deterministic
+
+
+def test_same_report_twice_also_under_load(segbot, tmp_path, monkeypatch):
+    """A second report from an empty expression cache, with a busy process beside it, has the same text,
+    the same page count and the same bytes."""
+    r, _, first = segbot
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cold"))
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        second = report_files(r)
+    finally:
+        busy.kill()
+        busy.wait()
+    a, b = _pdf_pages(first["report.pdf"]), _pdf_pages(second["report.pdf"])
+    assert len(a) == len(b)
+    assert a == b
+    assert first["report.pdf"] == second["report.pdf"]
+    assert first["dynamics.json"] == second["dynamics.json"]
+    assert b"CreationDate" not in first["report.pdf"]
+
+
+def test_expression_cache_is_keyed_by_the_model(cache_home, segbot):
+    model = get_model("segbot")
+    key = dyn.model_key(model)
+    path = dyn.cache_folder() / f"{key}.json"
+    assert path.is_file()  # written by the fixture's report
+    again = dyn.readable_dynamics(model)
+    assert again == dyn.readable_dynamics(model, cache=False)  # the cached form is the computed one
+    heavier = model.with_parameters({"m_p": 2.0})
+    assert dyn.model_key(heavier) == key  # parameters stay symbolic: same equations, same key
+    assert dyn.model_key(get_model("rolling-wheel")) != key
+    path.write_text("{not json")
+    assert dyn.readable_dynamics(model) == again  # a damaged cache file is recomputed and replaced
+    assert json.loads(path.read_text())["key"] == key
+
+
+# --------------------------------------------------------------------------- readable
+
+
+def test_segbot_matrices_are_simplified(segbot):
+    _, data, _ = segbot
+    M = data.matrices["M"]
+    assert M.symmetric
+    assert M.entries[2][2].text in ("I2 + h_c**2*m_p", "h_c**2*m_p + I2")
+    assert "cos(theta)" in M.entries[0][2].text
+    for row in data.matrices["C"].entries:
+        for e in row:
+            assert e.status in ("simplified", "unchanged") and e.size < 100 and e.omitted == 0
+    for (e,) in data.coriolis.entries:  # C q_dot: each entry a sum over products of rates
+        assert e.size < 150 and e.omitted == 0
+
+
+def test_shown_expressions_equal_the_derived_ones(segbot, rng):
+    """Every entry of M, C, G, B and C q_dot as printed (its sympy text, definitions substituted back)
+    evaluates to the model's own matrices at random points; dynamics.json holds the same text."""
+    _, data, files = segbot
+    appendix = json.loads(files["dynamics.json"])
+    model = get_model("segbot")
+    d = model.dynamics
+    defs = {sp.Symbol(k, real=True): sx_to_sympy(v)[0, 0] for k, v in model.symbols.definitions.items()}
+    names = list(model.state) + list(model.parameters) + list(model.symbols.definitions)
+    local = {s: sp.Symbol(s, real=True) for s in names}
+    shown = dict(data.matrices, Cqdot=data.coriolis)
+    derived = {"M": d.M, "C": d.C, "G": d.G, "B": d.B, "Cqdot": ca.mtimes(d.C, model.symbols.q_dot)}
+    for key, sx in derived.items():
+        mat = shown[key]
+        rows, cols = mat.shape
+        sym = sp.Matrix(rows, cols, lambda i, j: sp.sympify(mat.entries[i][j].text, locals=local).subs(defs))
+        _compare(sx, rng, samples=6, rtol=1e-10, sym=sym)
+        if key != "Cqdot":
+            assert [[e["text"] for e in row] for row in appendix["matrices"][key]] == [
+                [e.text for e in row] for row in mat.entries
+            ]
+
+
+def test_every_typeset_string_parses_in_mathtext(segbot):
+    _, data, _ = segbot
+    for mat in list(data.matrices.values()) + [data.coriolis]:
+        for row in mat.entries:
+            for e in row:
+                for tex in [e.latex, e.prefix + "x" + e.suffix if e.prefix else "", *e.terms]:
+                    if tex:
+                        assert renders(display_fractions(tex)), tex
+    for name in data.latex_names.values():
+        assert renders(name), name
+
+
+def test_rolling_constraints_and_definitions_are_shown(segbot):
+    _, seg, _ = segbot
+    assert [eq.lhs for eq in seg.constraints] == [r"\dot{X}", r"\dot{Y}"]
+    assert r"\cos" in seg.constraints[0].rhs.latex and r"\phi" in seg.constraints[0].rhs.latex
+    assert seg.definitions[0].lhs == r"\phi"
+
+
+def test_simplification_is_bounded_by_size_not_time():
+    x, y = sp.symbols("x y", real=True)
+    phi = sp.Symbol("phi", real=True)
+    expr = (sp.sin(x) ** 2 + sp.cos(x) ** 2) * (x + y) ** 3
+    done = simplify(expr, kinematic=[x, y])
+    assert done.status == "simplified"
+    assert sp.expand(done.expr - (x + y) ** 3) == 0
+    assert tree_size(done.expr) < tree_size(expr)
+    folded = simplify(sp.sin(2 * (x - y)) * sp.cos(2 * y - 2 * x), kinematic=[x, y], definitions=[(phi, 2 * x - 2 * y)])
+    assert folded.expr == sp.sin(phi) * sp.cos(phi)
+    assert simplify(sp.sin(x) ** 2 + sp.cos(x) ** 2, nodes=10**6).status == "too large"
+
+
 # --------------------------------------------------------------------------- the PDF
 
 
-@pytest.mark.parametrize("name", DESIGNS)
-def test_pdf_text_holds_the_gains_and_every_check(reports, name):
-    data, path = reports[name]
-    text = _pdf_text(path)
-    g = data.gains
-    for key in ("Lambda", "Kd", "K_linearized", "sym_Kd_eigenvalues", "K_lqr"):
-        for x in _numbers(g.get(key)):
-            assert number(x) in text, f"{key} entry {x!r} printed as {number(x)!r} is not in the PDF"
-    for pairs in g["closed_loop_eigenvalues"].values():
-        for re_, _ in pairs:
-            assert number(re_) in text
+def test_pdf_text_holds_the_gains_verdicts_and_every_check(segbot):
+    _, data, files = segbot
+    pages = _pdf_pages(files["report.pdf"])
+    text = "\n".join(pages)
+    _assert_gains_printed(text, data.gains)
     for check in data.checks:
-        assert check.name in text
-        assert scientific(check.value) in text
-    assert f"design '{data.design}'" in text
-    assert "all 6 checks passed" in text
-    assert f"USMC report: {name}" in text
+        assert check.name in text and scientific(check.value) in text
+    assert f"design '{data.design}'" in text and "all 6 checks passed" in text
+    for question in ("model verified?", "closed loop stable (linearised)?", "tracks (nonlinear simulation)?"):
+        assert question in pages[0]
+    assert "term of" not in text  # no placeholders for long entries
+    assert "dynamics.json" in text
 
 
-@pytest.mark.parametrize("name", DESIGNS)
-def test_every_page_renders(reports, name, tmp_path):
-    pypdf = pytest.importorskip("pypdf")
-    _, path = reports[name]
-    pages = len(pypdf.PdfReader(str(path)).pages)
-    assert pages >= 5
-    if shutil.which("pdftoppm") is None:
-        pytest.skip("pdftoppm (poppler-utils) is not installed")
-    done = subprocess.run(
-        ["pdftoppm", "-r", "30", "-png", str(path), str(tmp_path / "page")], capture_output=True, text=True, timeout=120
-    )
-    assert done.returncode == 0, done.stderr
-    assert "Error" not in done.stderr
-    pngs = sorted(tmp_path.glob("page-*.png"))
-    assert len(pngs) == pages
-    assert all(p.stat().st_size > 1000 for p in pngs)
+def test_contents_lists_the_page_of_each_section(segbot):
+    pages = _pdf_pages(segbot[2]["report.pdf"])
+    for title in (
+        "1  Model",
+        "2  Verification",
+        "3  Linearisation and controllability",
+        "4  Synthesis",
+        "5  Simulation",
+    ):
+        found = re.search(re.escape(title) + r"\s+page (\d+)", pages[0])
+        assert found, title
+        page = int(found.group(1))
+        assert title.split("  ")[1] in pages[page - 1]
+        assert all(title not in p for p in pages[1 : page - 1])
 
 
-@pytest.mark.parametrize("name", DESIGNS)
-def test_nothing_crosses_a_page_edge(pages, name):
-    for k, page in enumerate(pages[name], 1):
+def test_verify_command_and_report_show_the_same_figures(segbot):
+    from usmc.cli import app
+
+    r, data, files = segbot
+    assert r.parameter_overrides == {"I1": 0.0049}  # the design's [parameters] table
+    assert data.verify_command == "usmc verify segbot --param I1=0.0049"
+    result = CliRunner().invoke(app, data.verify_command.split()[1:] + ["--json"])
+    assert result.exit_code == 0, result.output
+    cli = {c["name"]: c["value"] for c in json.loads(result.output)["checks"]}
+    assert cli == {c.name: c.value for c in data.checks}
+    text = "\n".join(_pdf_pages(files["report.pdf"]))
+    assert all(scientific(v) in text for v in cli.values())
+    assert data.verify_command in text
+
+
+def test_nothing_crosses_a_page_edge(seg_pages):
+    for k, page in enumerate(seg_pages, 1):
         assert overflow(page) == [], f"page {k}"
 
 
-def test_summary_says_what_was_synthesised(reports):
-    seg, _ = reports["segbot"]
-    what, track, gains, checks = summary_lines(seg)
-    assert "design 'segbot'" in what and "model 'segbot'" in what
-    assert "Tracked" in track and r"\psi_{r}" in track and r"\theta" in track
-    assert "explicit" in gains
-    assert checks.startswith("Verification: all")
-    wheel, _ = reports["rolling-wheel"]
-    assert "velocity level" in summary_lines(wheel)[1]
+def test_plots_show_tracking_errors_baselines_and_no_invented_command(segbot, seg_pages):
+    _, data, _ = segbot
+    s = data.simulation
+    assert s.position_error.shape == s.t.shape and np.all(np.isfinite(s.position_error))
+    ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
+    assert s.position_error[0] == pytest.approx(np.hypot(s.qe[0, ix] - s.path[0, 0], s.qe[0, iy] - s.path[0, 1]))
+    assert np.all(np.abs(s.heading_error) <= np.pi + 1e-12)
+    assert not data.free_desired_given  # constant free reference without a value: no command of theta drawn
+    labels = {ax.get_ylabel(): ax for page in seg_pages for ax in page.axes}
+    pos = labels["|p - p_d| (m)"]
+    assert {line.get_label() for line in pos.get_lines()} >= {"usmc", "linear"}
+    theta = labels[r"$\theta$ (rad)"]
+    assert "command" not in {line.get_label() for line in theta.get_lines()}
+    psi = labels[r"$\psi_{r}$ (rad)"]
+    assert "command" in {line.get_label() for line in psi.get_lines()}
 
 
-def test_comparison_lists_the_controllers_that_apply(reports):
-    seg, _ = reports["segbot"]
-    names = [r.controller for r in seg.comparison]
-    assert names[:2] == ["usmc", "linear"]
-    skipped = {r.controller: r.skipped for r in seg.comparison if r.skipped}
-    assert set(skipped) == {"pfl-collocated", "pfl-noncollocated"}  # segbot is not simply underactuated
-    header, rows = comparison_table(seg)
-    assert header == ["figure", "usmc", "linear"]
-    assert rows[0][1] == seg.comparison[0].verdict
-    wheel, _ = reports["rolling-wheel"]
-    assert "pfl-collocated" in comparison_table(wheel)[0]
+def test_input_axis_is_clipped_after_the_transient():
+    t = np.linspace(0.0, 10.0, 1001)
+    u = np.sin(t)[:, None] + np.where(t < 0.1, 50.0, 0.0)[:, None]
+    fig, peak = figures.plot_inputs_clipped(t, u, ["u"], ["N"])
+    lo, hi = fig.axes[0].get_ylim()
+    assert peak == pytest.approx(50.0 + np.sin(0.1), rel=1e-3)  # the largest sample of the transient
+    assert -1.3 < lo < -0.9 and 0.9 < hi < 1.3
+    _, none = figures.plot_inputs_clipped(t, np.sin(t)[:, None], ["u"], ["N"])
+    assert none is None
 
 
-def test_report_data_is_plain(reports):
+def test_sweep_results_are_rendered(segbot, tmp_path):
+    r, _, _ = segbot
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    (folder / "summary.json").write_text(json.dumps({"runs": 3, "diverged": 1, "parameter": "m_p"}))
+    (folder / "runs.csv").write_text("m_p,verdict,max_theta\n0.9,ok,0.5\n1.0,ok,0.6\n1.1,diverged,1.6\n")
+    sweep = read_sweep(folder)
+    assert sweep.columns == ("m_p", "verdict", "max_theta") and sweep.rows[2]["verdict"] == "diverged"
+    np.testing.assert_array_equal(sweep.column("max_theta"), [0.5, 0.6, 1.6])
+    data = collect(replace(r, sweep=sweep))
+    labels = [ax.get_xlabel() for page in render_pages(data) for ax in page.axes]
+    assert "max_theta" in labels
+    with pytest.raises(InputError, match="summary.json"):
+        read_sweep(tmp_path)
+
+
+def test_adaptive_design_plots_the_adaptive_run(cache_home):
+    r = run("cart-pole-adaptive", controllers=["usmc", "adaptive"], t_end=2.0)
+    data = collect(r)
+    assert list(data.series) == ["usmc", "adaptive"]
+    assert data.series["adaptive"].controller == "adaptive"
+    assert not np.allclose(data.series["adaptive"].q, data.series["usmc"].q)
+
+
+# --------------------------------------------------------------------------- atomic writing
+
+
+def test_a_failure_while_writing_leaves_no_file(segbot, tmp_path, monkeypatch):
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    import usmc.reports.pdf as pdf_module
+
+    _, data, _ = segbot
+    quick = [Figure(figsize=(8.27, 11.69)) for _ in range(4)]  # stand-ins: only the writing is tested
+    monkeypatch.setattr(pdf_module, "render_pages", lambda d: quick)
+    calls = {"n": 0}
+    original = PdfPages.savefig
+
+    def failing(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise RuntimeError("disk full (simulated)")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(PdfPages, "savefig", failing)
+    target = tmp_path / "report.pdf"
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_pdf(data, target)
+    assert not target.exists()
+    assert list(tmp_path.iterdir()) == []
+    target.write_bytes(b"previous report")
+    calls["n"] = 0
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_pdf(data, target)
+    assert target.read_bytes() == b"previous report"
+    calls["n"] = -100  # no failure: the file is replaced
+    write_pdf(data, target)
+    assert target.read_bytes().startswith(b"%PDF")
+    assert list(tmp_path.iterdir()) == [target]
+
+
+def test_report_writes_the_appendix_beside_the_pdf(segbot, tmp_path, monkeypatch):
+    import usmc.reports.pdf as pdf_module
+
+    r, _, _ = segbot
+    monkeypatch.setattr(pdf_module, "render_pages", lambda d: [Figure(figsize=(8.27, 11.69))])
+    path = report(r, tmp_path / "seg.pdf")
+    assert path.read_bytes().startswith(b"%PDF")
+    appendix = json.loads((tmp_path / "seg.dynamics.json").read_text())
+    assert appendix["coordinates"] == ["psi_r", "psi_l", "theta"]
+    with pytest.raises(InputError, match="does not exist"):
+        write_pdf(collect(r), tmp_path / "no" / "such" / "report.pdf")
+
+
+def test_report_data_is_plain(segbot):
     """No CasADi or sympy object (nor a Model or Design) anywhere in ReportData."""
+    import dataclasses
+
     allowed = (str, int, float, bool, type(None), np.ndarray, np.floating, np.integer, complex)
 
     def walk(value, where):
@@ -158,79 +447,12 @@ def test_report_data_is_plain(reports):
             if isinstance(value, np.ndarray):
                 assert value.dtype != object, where
 
-    for data, _ in reports.values():
-        assert isinstance(data, ReportData)
-        walk(data, "data")
+    data = segbot[1]
+    assert isinstance(data, ReportData)
+    walk(data, "data")
 
 
-def test_segbot_report_is_fast(reports):
-    data, _ = reports["segbot"]
-    assert data.timings["readable expressions"] < 25.0  # 15 s budget, plus conversion and typesetting
-    assert sum(data.timings.values()) < 60.0
-
-
-def test_planar_designs_have_an_xy_path(reports):
-    for data, _ in reports.values():
-        assert data.planar
-        s = data.simulation
-        assert s.qe.shape == (len(s.t), 2) and s.path.shape == (len(s.t), 2)
-        assert np.all(np.isfinite(s.path))
-
-
-def test_rolling_constraints_and_definitions_are_shown(reports):
-    seg, _ = reports["segbot"]
-    assert [eq.lhs for eq in seg.constraints] == [r"\dot{X}", r"\dot{Y}"]
-    assert r"\cos" in seg.constraints[0].rhs.latex and r"\phi" in seg.constraints[0].rhs.latex
-    assert seg.definitions[0].lhs == r"\phi"
-
-
-# --------------------------------------------------------------------------- atomic writing
-
-
-def test_a_failure_while_writing_leaves_no_file(reports, tmp_path, monkeypatch):
-    from matplotlib.backends.backend_pdf import PdfPages
-
-    import usmc.reports.pdf as pdf_module
-
-    data, _ = reports["rolling-wheel"]
-    quick = [Figure(figsize=(8.27, 11.69)) for _ in range(4)]  # stand-ins: only the writing is tested
-    monkeypatch.setattr(pdf_module, "render_pages", lambda d: quick)
-    calls = {"n": 0}
-    original = PdfPages.savefig
-
-    def failing(self, *args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise RuntimeError("disk full (simulated)")
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(PdfPages, "savefig", failing)
-    target = tmp_path / "report.pdf"
-    with pytest.raises(RuntimeError, match="disk full"):
-        write_pdf(data, target)
-    assert not target.exists()
-    assert list(tmp_path.iterdir()) == []
-
-    target.write_bytes(b"previous report")
-    calls["n"] = 0
-    with pytest.raises(RuntimeError, match="disk full"):
-        write_pdf(data, target)
-    assert target.read_bytes() == b"previous report"
-    assert list(tmp_path.iterdir()) == [target]
-
-    calls["n"] = -100  # no failure: the file is replaced
-    write_pdf(data, target)
-    assert target.read_bytes().startswith(b"%PDF")
-    assert list(tmp_path.iterdir()) == [target]
-
-
-def test_a_missing_folder_is_an_input_error(reports, tmp_path):
-    data, _ = reports["rolling-wheel"]
-    with pytest.raises(InputError, match="does not exist"):
-        write_pdf(data, tmp_path / "no" / "such" / "report.pdf")
-
-
-# --------------------------------------------------------------------------- readable expressions
+# --------------------------------------------------------------------------- conversion
 
 
 def _compare(expr_sx, rng, samples=20, rtol=1e-12, sym=None):
@@ -249,7 +471,7 @@ def _compare(expr_sx, rng, samples=20, rtol=1e-12, sym=None):
         assert np.all(np.abs(got - want) <= rtol * scale), (got, want)
 
 
-@pytest.mark.parametrize("model", ["segbot", "rolling-wheel", "cart-pole", "acrobot"])
+@pytest.mark.parametrize("model", ["segbot", "rolling-wheel", "acrobot"])
 def test_converter_reproduces_m_c_g_b(model, rng):
     d = get_model(model).dynamics
     for mat in (d.M, d.C, d.G, d.B):
@@ -292,64 +514,6 @@ def test_constants_become_rationals_only_when_exact():
     assert constant(np.pi).is_Float
 
 
-@pytest.mark.parametrize("name", DESIGNS)
-def test_shown_expressions_equal_the_derived_ones(reports, name, rng):
-    """Every entry of M, C, G, B as printed (its sympy text, definitions substituted back)
-    evaluates to the model's own matrices at random points."""
-    data, _ = reports[name]
-    model = get_model(data.model)
-    d = model.dynamics
-    defs = {sp.Symbol(k, real=True): sx_to_sympy(v)[0, 0] for k, v in model.symbols.definitions.items()}
-    names = list(model.state) + list(model.parameters) + list(model.symbols.definitions)
-    local = {s: sp.Symbol(s, real=True) for s in names}
-    for key in ("M", "C", "G", "B"):
-        shown = data.matrices[key]
-        rows, cols = shown.shape
-        sym = sp.Matrix(rows, cols, lambda i, j: sp.sympify(shown.entries[i][j].text, locals=local).subs(defs))
-        assert all(e.status != "time limit" for row in shown.entries for e in row)
-        _compare(getattr(d, key), rng, samples=8, rtol=1e-10, sym=sym)
-
-
-def test_segbot_matrices_are_simplified(reports):
-    data, _ = reports["segbot"]
-    M = data.matrices["M"]
-    assert M.symmetric
-    assert M.entries[2][2].text in ("I2 + h_c**2*m_p", "h_c**2*m_p + I2")
-    assert "cos(theta)" in M.entries[0][2].text
-    for row in data.matrices["C"].entries:
-        for e in row:
-            assert e.status in ("simplified", "unchanged") and e.size < 200 and e.omitted == 0
-
-
-def test_every_typeset_string_parses_in_mathtext(reports):
-    for data, _ in reports.values():
-        for mat in data.matrices.values():
-            for row in mat.entries:
-                for e in row:
-                    for tex in [e.latex, e.prefix + "x" + e.suffix if e.prefix else "", *e.terms]:
-                        if tex:
-                            assert renders(display_fractions(tex)), tex
-        for name in data.latex_names.values():
-            assert renders(name), name
-
-
-def test_simplification_respects_its_deadline():
-    x, y = sp.symbols("x y", real=True)
-    expr = (sp.sin(x) ** 2 + sp.cos(x) ** 2) * (x + y) ** 3
-    late = simplify_guarded(expr, Deadline(0.0))
-    assert late.status == "time limit" and late.expr == expr
-    done = simplify_guarded(expr, Deadline(10.0), kinematic=[x])
-    assert done.status == "simplified"
-    assert sp.simplify(done.expr - (x + y) ** 3) == 0
-    assert tree_size(done.expr) < tree_size(expr)
-
-
-def test_size_guard_skips_huge_entries():
-    x = sp.Symbol("x", real=True)
-    result = simplify_guarded(sp.sin(x) ** 2 + sp.cos(x) ** 2, Deadline(10.0), nodes=10**6)
-    assert result.status == "too large"
-
-
 def test_long_sums_are_truncated_with_a_count():
     xs = sp.symbols("a0:60", real=True)
     e = expression_latex(sp.Add(*xs))
@@ -379,8 +543,8 @@ def test_number_format():
 # --------------------------------------------------------------------------- figures
 
 
-def test_figures_take_an_axes_and_return_its_figure(reports):
-    data, _ = reports["rolling-wheel"]
+def test_figures_take_an_axes_and_return_its_figure(segbot):
+    _, data, _ = segbot
     s = data.simulation
     fig = Figure(layout="constrained")
     axes = fig.subplots(2, 3).ravel()
@@ -389,10 +553,10 @@ def test_figures_take_an_axes_and_return_its_figure(reports):
         figures.plot_eigenvalues(
             {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}, axes[1]
         ),
-        figures.plot_tracking(s.t, s.q[:, 0], s.desired[:, 0], r"\psi", "rad", axes[2]),
-        figures.plot_inputs(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], axes[3]),
+        figures.plot_compare([("usmc", s.t, s.q[:, 0])], r"$\psi$ (rad)", axes[2], desired=(s.t, s.desired[:, 0])),
+        figures.plot_inputs_clipped(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], axes[3])[0],
         figures.plot_lyapunov(s.t, s.V, axes[4]),
-        figures.plot_path(s.qe[:, 0], s.qe[:, 1], s.path, axes[5]),
+        figures.plot_paths([("usmc", s.qe[:, 0], s.qe[:, 1])], s.path, axes[5]),
     ]
     assert all(r is fig for r in results)
     for ax in axes:

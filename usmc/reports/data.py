@@ -231,6 +231,8 @@ class ReportData:
         The ``dynamics.json`` data (:func:`usmc.reports.dynamics.appendix_json`).
     appendix_name : str
         File name of the appendix as the PDF names it ('' until :func:`usmc.reports.pdf.report` sets it).
+    verify_command : str
+        The ``usmc verify`` command that prints the same check figures.
     timings : dict step -> seconds
         Informative; not printed (the report is the same on every run).
     """
@@ -270,6 +272,7 @@ class ReportData:
     version: str = ""
     appendix: dict = field(default_factory=dict)
     appendix_name: str = ""
+    verify_command: str = ""
     timings: dict = field(default_factory=dict)
 
     @property
@@ -357,6 +360,26 @@ def _heading(model, q: np.ndarray) -> np.ndarray:
     return np.array(fn(q.T, np.tile(model.p_vector()[:, None], (1, len(q))))).ravel()
 
 
+#: Speed along the desired path [m/s] below which its tangent (the desired heading) is held.
+HEADING_MIN_SPEED = 1e-6
+
+
+def _path_heading(t: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """The direction of the desired path's tangent, atan2(dY_d, dX_d), held where the path stops."""
+    if path.size == 0 or len(t) < 2:
+        return np.zeros(0)
+    v = np.gradient(path, t, axis=0)
+    angle = np.arctan2(v[:, 1], v[:, 0])
+    moving = np.hypot(v[:, 0], v[:, 1]) > HEADING_MIN_SPEED
+    if not moving.any():
+        return np.zeros(len(t))
+    idx = np.where(moving, np.arange(len(t)), 0)
+    idx = np.maximum.accumulate(idx)
+    first = int(np.argmax(moving))
+    idx[:first] = first
+    return angle[idx]
+
+
 def _series(model, result, initial) -> SeriesData:
     n = model.n
     path = getattr(result, "path", np.zeros((len(result.t), 0)))
@@ -385,7 +408,9 @@ def _series(model, result, initial) -> SeriesData:
         initial={k: float(v) for k, v in initial.items()},
         duty=np.asarray(getattr(result, "duty", np.zeros((0, 0))), float),
         heading=heading,
-        heading_desired=_heading(model, desired) if heading.size else np.zeros(0),
+        heading_desired=_path_heading(np.asarray(result.t, float), np.asarray(path, float))
+        if heading.size
+        else np.zeros(0),
     )
 
 
@@ -491,6 +516,11 @@ def _free_desired_given(design) -> bool:
     return ref != "constant" or bool(design.free_value)
 
 
+def _verify_command(model: str, overrides: dict) -> str:
+    param = ",".join(f"{k}={v!r}" for k, v in overrides.items())
+    return f"usmc verify {model}" + (f" --param {param}" if param else "")
+
+
 def collect(run, version: str = "") -> ReportData:
     """The report's data of a Run (see the module docstring); runs nothing.
 
@@ -557,5 +587,6 @@ def collect(run, version: str = "") -> ReportData:
         free_desired_given=_free_desired_given(design),
         version=version,
         appendix=appendix_json(model, readable),
+        verify_command=_verify_command(model.name, getattr(run, "parameter_overrides", {})),
         timings=dict(run.timings),
     )

@@ -28,7 +28,7 @@ from usmc.reports.expressions import simplify, sx_to_sympy, tree_size
 from usmc.reports.latex import Expression, expression_latex, symbol_latex
 
 #: Bumped whenever the simplification or the typesetting changes what is cached.
-CACHE_VERSION = 3
+CACHE_VERSION = 5
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,8 @@ MAX_SIMPLIFY_NODES = 20000
 MAX_TREE_OPS = 40000
 #: Tree size above which an expanded form is not reduced further.
 MAX_EXPANDED_OPS = 20000
+#: Tree size above which the reduced form is not factored.
+MAX_FACTOR_OPS = 1500
 #: Rounds of sin^2 = 1 - cos^2 reduction.
 TRIG_ROUNDS = 3
 #: Denominators tried when recognising a floating-point constant as a rational.
@@ -228,7 +230,8 @@ def collect_kinematic(expr: sp.Expr, kinematic) -> sp.Expr:
     kin = set(kinematic)
     groups: dict[sp.Expr, list[sp.Expr]] = {}
     for term in sp.Add.make_args(sp.expand(expr)):
-        coeff, mono = [], []
+        coeff: list[sp.Expr] = []
+        mono: list[sp.Expr] = []
         for f in sp.Mul.make_args(term):
             (mono if f.free_symbols & kin else coeff).append(f)
         groups.setdefault(sp.Mul(*mono), []).append(sp.Mul(*coeff))
@@ -298,7 +301,8 @@ def simplify(expr: sp.Expr, kinematic=(), definitions=(), nodes: int | None = No
     """Simplify an expression for display, deterministically and within size bounds.
 
     Steps: :func:`fold_definitions`, ``expand`` (products of sums multiplied out, trig
-    arguments untouched), :func:`reduce_sines`, and :func:`collect_kinematic` of the result;
+    arguments untouched), :func:`reduce_sines`, ``factor`` (below :data:`MAX_FACTOR_OPS`) and
+    :func:`collect_kinematic` of the result;
     the candidate with the fewest operations wins (the input included), the collected form
     when within 25 % of it.
 
@@ -330,6 +334,8 @@ def simplify(expr: sp.Expr, kinematic=(), definitions=(), nodes: int | None = No
             return Simplified(folded, "too large")
         reduced = reduce_sines(expanded)
         candidates += [expanded, reduced]
+        if tree_size(reduced) <= MAX_FACTOR_OPS:
+            candidates.append(sp.factor(reduced))
         best = min(candidates, key=tree_size)
         if kinematic and not reduced.is_number:
             collected = collect_kinematic(reduced, kinematic)

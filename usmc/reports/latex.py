@@ -102,7 +102,9 @@ def to_latex(expr: sp.Basic, names: dict | None = None) -> str:
     table = {s: symbol_latex(s.name) for s in expr.free_symbols if isinstance(s, sp.Symbol)}
     table.update(names or {})
     printer = _Printer({"symbol_names": table, "mul_symbol": None, "fold_short_frac": False})
-    return printer.doprint(expr)
+    # Plain parentheses: mathtext's growing delimiters cost a parse several times longer and three
+    # more embedded fonts, and the entries read as well without them.
+    return printer.doprint(expr).replace(r"\left(", "(").replace(r"\right)", ")")
 
 
 @functools.lru_cache(maxsize=1)

@@ -77,13 +77,13 @@ def mathtext_cache(size: int = MATHTEXT_CACHE):
         parsers.setdefault(self._output_type, self)
         return shared(self._output_type, s, dpi, prop, antialiased, load_glyph_flags)
 
-    MathTextParser._parse_cached = cached
+    MathTextParser._parse_cached = cached  # type: ignore[attr-defined]
     _SHARED["depth"] += 1
     try:
         yield
     finally:
         _SHARED["depth"] -= 1
-        MathTextParser._parse_cached = original
+        MathTextParser._parse_cached = original  # type: ignore[attr-defined]
 
 
 def _is_math(s: str) -> bool:
@@ -429,7 +429,7 @@ class Document:
         avail = self.width - 0.25 - label_w - 0.3
         fs = size
         names = {}
-        display = [[None] * cols for _ in range(rows)]
+        display: list[list[str | None]] = [[None] * cols for _ in range(rows)]
         width = [[0.0] * cols for _ in range(rows)]
         for i in range(rows):
             for j in range(cols):
@@ -452,7 +452,7 @@ class Document:
             i, j = max(((i, j) for i in range(rows) for j in range(cols)), key=lambda ij: width[ij[0]][ij[1]])
             display[i][j], width[i][j] = None, 0.0
         long_entries = []
-        named = {}  # text of an entry written out below -> its name
+        named: dict[str, str] = {}  # text of an entry written out below -> its name
         for i in range(rows):
             for j in range(cols):
                 e = entries[i][j]
@@ -609,7 +609,7 @@ class Document:
                 cells.append((x0, y0, cell_w, cell_h))
                 axes.append(self.page.add_axes(self._rect(x0 + 0.6, y0 + 0.1, cell_w - 0.7, cell_h - 0.5)))
         draw(axes)
-        renderer = self.page.canvas.get_renderer()
+        renderer = self.page.canvas.get_renderer()  # type: ignore[attr-defined]
         for ax, cell in zip(axes, cells):
             if ax.get_visible():
                 fit_axes(ax, cell, renderer)

@@ -282,7 +282,7 @@ def _verification(doc, data):
     doc.heading("2  Verification")
     doc.paragraph(
         "Numerical checks of the derived dynamics at seeded random states (usmc.models.verify); each "
-        "value is compared with its tolerance."
+        f"value is compared with its tolerance. `{data.verify_command}` prints the same figures."
     )
 
     def color(i, j, text):
@@ -521,8 +521,12 @@ def _error_figures(doc, data):
                 zero_line=True,
             )
         )
+    flat = []
     for c in data.tracked:
         i = data.coordinates.index(c)
+        if all(np.nanmax(np.abs(r.q[:, i] - r.desired[:, i]), initial=0.0) < 1e-9 for r in runs):
+            flat.append(c)
+            continue
         panels.append(
             lambda ax, i=i, c=c: figures.plot_compare(
                 [(r.controller, r.t, r.q[:, i] - r.desired[:, i]) for r in runs],
@@ -536,12 +540,21 @@ def _error_figures(doc, data):
         "Tracking errors of every controller over time: "
         + (
             "planar position error |p - p_d| against the desired path, heading error phi - phi_d "
-            "(phi_d the heading of the commanded coordinates), "
+            "(phi_d the direction of the desired path's tangent), "
             if data.planar
             else ""
         )
         + "and the error of each tracked coordinate. Dotted vertical lines: end of a diverged run."
+        + (
+            f" The commands of {', '.join(flat)} follow the measured motion (the navigation loop sets them), "
+            "so their errors are zero and not drawn."
+            if flat
+            else ""
+        )
     )
+    if not panels:
+        doc.paragraph(caption, SMALL, color="0.25")
+        return
     _panels(doc, panels, caption)
 
 

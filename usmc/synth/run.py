@@ -81,6 +81,9 @@ class Run:
     sweep : SweepResults or None
     timings : dict step -> seconds
         Wall time of each step (informative only; nothing depends on it).
+    parameter_overrides : dict name -> float
+        Plant parameters the design sets away from the built-in model's values: ``usmc verify
+        MODEL --param`` with these shows the figures of :attr:`verification`.
     """
 
     design: object
@@ -93,6 +96,7 @@ class Run:
     skipped: dict = field(default_factory=dict)
     sweep: SweepResults | None = None
     timings: dict = field(default_factory=dict)
+    parameter_overrides: dict = field(default_factory=dict)
 
     @property
     def usmc(self):
@@ -202,6 +206,16 @@ def _non_adaptive(synthesis, design):
     return replace(synthesis, design=plain, law=build_design_law(plain))
 
 
+def parameter_overrides(model) -> dict:
+    """Parameters of ``model`` that differ from the built-in model of the same name ({} otherwise)."""
+    from usmc.models import builtin_names, get_model
+
+    if model.name not in builtin_names():
+        return {}
+    base = dict(zip(get_model(model.name).parameters, get_model(model.name).p_vector()))
+    return {k: float(v) for k, v in zip(model.parameters, model.p_vector()) if k in base and base[k] != v}
+
+
 def _simulate_all(design, synthesis, names, t_end):
     from usmc.synth.sim.runner import simulate
 
@@ -286,4 +300,5 @@ def run(design, synthesis=None, controllers=None, sweep=None, t_end: float | Non
         skipped=skipped,
         sweep=sweep_results,
         timings=timings,
+        parameter_overrides=parameter_overrides(model),
     )
