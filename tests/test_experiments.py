@@ -171,11 +171,12 @@ def test_simulate_cli_json_csv_and_errors(tmp_path):
         "mean_position_error",
         "max_position_error",
         "max_abs",
-        "rms_error",
         "peak_input",
         "V_final",
         "V_decreasing_fraction",
     } <= set(data["metrics"])
+    # the navigation sets the wheels' references from the measured state: no tracking error of 0
+    assert "rms_error" not in data["metrics"]
     header = csv.read_text().splitlines()[0].split(",")
     assert header[:2] == ["t", "psi"] and "X" in header and "X_d" in header
     bad = run("simulate", "rolling-wheel", "--window", "2")

@@ -78,8 +78,9 @@ def test_simulate_interrupted_inside_cvodes_writes_nothing(tmp_path, signum):
 @pytest.mark.skipif(not LINUX, reason="polls /proc")
 def test_sampled_simulate_interrupted(tmp_path):
     csv = tmp_path / "run.csv"
-    args = ["simulate", "cart-pole-x-slow", "--t-end", "5000", "--rate", "200", "--csv", str(csv)]
-    _interrupt(args, "libcasadi_integrator_cvodes", signal.SIGTERM, [csv])
+    # Sampled runs go through the compiled runner: wait until its shared object is loaded.
+    args = ["simulate", "cart-pole-x-slow", "--t-end", "50000", "--rate", "200", "--csv", str(csv)]
+    _interrupt(args, "usmc/compiled/", signal.SIGTERM, [csv])
 
 
 @pytest.mark.slow

@@ -262,11 +262,17 @@ def test_linearised_gain_is_the_jacobian_of_the_law():
     "change,message",
     [
         ({"control": {"tracked": ["y"], "free": ["theta"]}}, "has no coordinate 'y'"),
-        ({"gains": {"Lambda": [0.57, -1.0], "Kd": [[1, 0], [0, 1]]}}, "Lambda must be positive"),
-        ({"gains": {"Lambda": [1, 1], "Kd": [[1, 0, 0], [0, 1, 0]]}}, "must be 2 x 2"),
-        ({"control": {"tracked": ["x", "theta"], "free": []}}, "needs exactly 1 coordinates"),
+        (
+            {"gains": {"Lambda": [0.57, -1.0], "Kd": [[1, 0], [0, 1]]}},
+            "gains.Lambda: entry 1 \\(theta\\) is -1 \\(expected positive",
+        ),
+        ({"gains": {"Lambda": [1, 1], "Kd": [[1, 0, 0], [0, 1, 0]]}}, "gains.Kd: is 2 x 3 \\(expected 2 x 2"),
+        (
+            {"control": {"tracked": ["x", "theta"], "free": []}},
+            "control.tracked: names 2 coordinates \\(expected 1, one per input",
+        ),
         ({"control": {"tracked": ["x"]}}, "missing key 'control.free'"),
-        ({"match": {"Q": [1, 1, 1, 1]}}, "needs Q and R"),
+        ({"match": {"Q": [1, 1, 1, 1]}}, "match: has no target \\(expected K, or Q and R"),
     ],
 )
 def test_design_errors(change, message):

@@ -22,6 +22,7 @@ from usmc.models.linearise import linearize, operating_point
 from usmc.synth.gains.lqr import motor_loop
 from usmc.synth.gains.match import MatchOptions, SampledFit, linearized_gain_function, match_design
 from usmc.synth.gains.stability import LoopStability, Verdict, linearize_law, loops
+from usmc.synth.law.state import StateKind
 from usmc.synth.law.usmc import build_law, pack_gains
 from usmc.synth.motion.trajectory import ORDER
 
@@ -83,6 +84,7 @@ class Synthesis:
     rate: float | None = None
     loop_operating_point: dict = field(default_factory=dict)
     sampled_fit: SampledFit | None = None
+    singular_reason: str | None = None
 
     @property
     def unstable(self) -> bool:
@@ -227,7 +229,9 @@ def loop_columns(design, columns) -> tuple:
     return tuple(c for c in columns if c not in design.tracked)
 
 
-def synthesize(design, options: MatchOptions | None = None, rate: float | None = None) -> Synthesis:
+def synthesize(
+    design, options: MatchOptions | None = None, rate: float | None = None, strict: bool = True
+) -> Synthesis:
     """Build the law and its gains for a design and judge their stability (see module docstring).
 
     Parameters
@@ -236,12 +240,16 @@ def synthesize(design, options: MatchOptions | None = None, rate: float | None =
     options : MatchOptions, optional
     rate : float, optional
         Rate [Hz] of the sampled loop; default :func:`controller_rate` of the design.
+    strict : bool
+        Raise when the law is singular at the operating point (synthesis); with False (a
+        simulation from another state) the Synthesis records it in ``singular_reason`` and has
+        no loop verdicts.
 
     Raises
     ------
     SingularLawError
-        When the law's linearisation at the operating point is not finite; the message names
-        the underactuation solve's denominator and the state.
+        When ``strict`` and the law's linearisation at the operating point is not finite; the
+        message names the underactuation solve's denominator and the state.
     """
     ctrl = design.controller_model()
     progress.stage(f"building the USMC law of {design.name}")
@@ -278,7 +286,10 @@ def synthesize(design, options: MatchOptions | None = None, rate: float | None =
     k = pack_gains(Lambda, Kd)
     K_lin = np.array(linearized_gain_function(law, x0, z0, p, columns)(k))
     if not np.all(np.isfinite(K_lin)):
-        raise SingularLawError(_singular_message(design, law, x0, z0, k, p))
+        reason = _singular_message(design, law, x0, z0, k, p)
+        if strict:
+            raise SingularLawError(reason)
+        return _singular_synthesis(design, law, Lambda, Kd, k, p, x0, lin, K_lin, K_target, reason, warnings)
     closed = {"usmc": np.linalg.eigvals(lin.A - lin.B @ K_lin)}
     if K_target is not None:
         closed["lqr"] = np.linalg.eigvals(lin.A - lin.B @ K_target)
@@ -337,6 +348,15 @@ def loop_operating_point(design, at: dict) -> dict:
     return rates if cyclic and lin.acceleration_residual <= 1e-9 * scale**2 else {}
 
 
+def _singular_synthesis(design, law, Lambda, Kd, k, p, x0, lin, K_lin, K_target, reason, warnings) -> Synthesis:
+    """A Synthesis whose law is singular at the operating point: no loop verdicts, the reason kept."""
+    return Synthesis(
+        design=design, law=law, Lambda=np.asarray(Lambda), Kd=np.asarray(Kd), k=k, p=p, x0=x0, A=lin.A, B=lin.B,
+        K_linearized=K_lin, K_lqr=K_target, exact=None, residual=None, closed_loop={"usmc": []},
+        warnings=[*warnings, reason], singular_reason=reason,
+    )  # fmt: skip
+
+
 def _judge(design, law, columns, k, p, x0, at, rate):
     """(continuous, sampled, operating point) of the plant closed by the linearised controller.
 
@@ -388,6 +408,8 @@ def _singular_message(design, law, x0, z0, k, p) -> str:
     point = ", ".join(f"{name}={v:g}" for name, v in zip(model.state, x0))
     unknowns = ", ".join(f"{c}_d{'_dot' if law.underactuation.levels[c] == 'velocity' else '_ddot'}" for c in law.free)
     text = str(_with_gains(law.underactuation.denominator, k))
+    if law.free_acceleration == "exact":
+        unknowns += " (times det of the exact free-acceleration solve)"
     expr = text if len(text) <= 160 else text[:157] + "..."
     return (
         f"design {design.name!r}: the law is singular at the operating point ({point}): the denominator of "
@@ -411,9 +433,8 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
     xs = np.c_[rng.uniform(-1.5, 1.5, (samples, n)), rng.uniform(-3, 3, (samples, n))]
     r = np.zeros(law.nr)
     z = np.zeros(law.nz)
-    for j, name in enumerate(law.z_names):
-        if name.startswith("a:"):
-            z[j] = p[model.parameters.index(name[2:])]
+    for j in law.state.indices(StateKind.ESTIMATE):
+        z[j] = p[model.parameters.index(law.state.entries[j].target)]
     dens = np.array([float(f(x=x, r=r, z=z, k=k, p=p)["den"]) for x in xs])
     med = float(np.median(np.abs(dens))) or 1.0
     out: dict = {"denominator_min_relative": float(np.min(np.abs(dens)) / med), "singular_states": []}

@@ -43,7 +43,14 @@ from usmc.models.model import Model
 from usmc.synth.gains.vector import pack_gains, unpack_gains
 from usmc.synth.law.adaptive import LYAPUNOV_SIGN, AdaptiveOptions, adaptation_rates, estimate_symbols, regressor
 from usmc.synth.law.state import StateEntry, StateKind, StateLayout
-from usmc.synth.law.underactuation import Level, Underactuation, left_null_space, solve_levels, solve_unknowns
+from usmc.synth.law.underactuation import (
+    DENOMINATOR_MAX_FREE,
+    Level,
+    Underactuation,
+    left_null_space,
+    solve_levels,
+    solve_unknowns,
+)
 from usmc.synth.motion.trajectory import ORDER
 
 __all__ = ["LYAPUNOV_SIGN", "Law", "Underactuation", "build_law", "left_null_space", "pack_gains", "unpack_gains"]
@@ -231,12 +238,15 @@ class _Solved:
     w_sol: ca.SX
 
 
-def _exact_free_acceleration(frame: _Frame, plant: dict, solved: _Solved, y: ca.SX, z: ca.SX, layout) -> ca.SX:
+def _exact_free_acceleration(
+    frame: _Frame, plant: dict, solved: _Solved, y: ca.SX, z: ca.SX, layout
+) -> tuple[ca.SX, ca.SX]:
     """Desired accelerations y of velocity-level free coordinates as d/dt of their solution.
 
     d/dt w_sol = dw/dx x_dot + dw/dr r_dot + dw/dz z_dot with x_dot from the model's dynamics
     under the control being computed, which itself depends on y: the equation is affine in
-    y and solved exactly.
+    y and solved exactly.  Returns the solution and the Jacobian of the solve (singular where
+    its determinant vanishes: the rolling wheel at rest).
     """
     s, m, r = frame.model.symbols, frame.m, frame.r
     M, C, G, Cd, B = (plant[k] for k in ("M", "C", "G", "Cd", "B"))
@@ -255,7 +265,7 @@ def _exact_free_acceleration(frame: _Frame, plant: dict, solved: _Solved, y: ca.
     if z.shape[0]:
         E = E + ca.mtimes(ca.jacobian(w_sol, z[: zd.shape[0]]), zd)
     Jy = ca.jacobian(E - y, y)
-    return -ca.solve(Jy, ca.substitute(E - y, y, ca.SX.zeros(y.shape[0])))
+    return -ca.solve(Jy, ca.substitute(E - y, y, ca.SX.zeros(y.shape[0]))), Jy
 
 
 def _reference_rates(frame: _Frame, levels: dict, free_reference: str, desired: _FreeDesired, w_final) -> list:
@@ -345,7 +355,9 @@ def build_law(
         if free_acceleration == "zero":
             acc_sol = ca.SX.zeros(vel_level_acc.shape[0])
         else:
-            acc_sol = _exact_free_acceleration(frame, plant, _Solved(tau, w, w_sol), vel_level_acc, z, layout)
+            acc_sol, Jy = _exact_free_acceleration(frame, plant, _Solved(tau, w, w_sol), vel_level_acc, z, layout)
+            if den is not None and Jy.shape[0] <= DENOMINATOR_MAX_FREE:
+                den = den * ca.det(Jy)  # both solves are singular where this vanishes
         fix_acc = lambda ex: ca.substitute(ex, vel_level_acc, acc_sol)
     else:
         fix_acc = lambda ex: ex

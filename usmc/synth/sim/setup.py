@@ -134,7 +134,7 @@ def prepare(
         raise DesignError(f"design {design.name!r} has no [adaptive] table")
     sim = design.simulation
     model = design.model
-    syn = synthesis or synthesize(replace(design, adaptive=None))
+    syn = synthesis or synthesize(replace(design, adaptive=None), strict=False)
     adaptive_law = build_design_law(design) if controller == "adaptive" else None
     t_end = float(t_end if t_end is not None else sim_option(sim, "t_end", 10.0))
     if rate is None and not continuous:

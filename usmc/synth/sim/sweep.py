@@ -202,7 +202,7 @@ class Simulator:
         self.kind, self.method = controller, method
         from dataclasses import replace
 
-        self.syn = synthesize(replace(self.design, adaptive=None))
+        self.syn = synthesize(replace(self.design, adaptive=None), strict=False)
         self.nominal = nominal_initial(self.design)
         self.runner = None
         if method == "compiled":
