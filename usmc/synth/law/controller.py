@@ -72,9 +72,10 @@ class Controller:
     ----------
     kind : ControllerKind
     function : casadi.Function
-        ``controller(t, x, qe, z, p) -> (u, z_dot, V, den, q_des, p_des)``; V is 1/2 s^T M s
-        (nan for baselines), q_des the desired positions of every coordinate, p_des the
-        desired planar position (empty without a path).
+        ``controller(t, x, qe, z, p) -> (u, z_dot, V, den, q_des, p_des, v_des)``; V is 1/2 s^T M s
+        (nan for baselines), q_des and v_des the desired positions and rates of every coordinate
+        (the navigation's commands for the tracked ones), p_des the desired planar position
+        (empty without a path).
     state : StateLayout
         What each entry of z holds (the law's state, then the path heading and open-loop
         integrated references).
@@ -251,6 +252,8 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
         u, zdot_law, V, den = out["u"], out["z_dot"], out["V"], out["den"]
         for j in law.state.indices(StateKind.FREE_POSITION):
             qdes[model.coordinates.index(law.state.entries[j].target)] = z_law[j]
+        for j in law.state.indices(StateKind.FREE_RATE):
+            vdes[model.coordinates.index(law.state.entries[j].target)] = z_law[j]
     elif kind is ControllerKind.LINEAR:
         K = design.linear_K if design.linear_K is not None else syn.K_linearized
         u = -ca.mtimes(ca.DM(K), x - ca.vertcat(*qdes, *vdes))
@@ -264,9 +267,9 @@ def build_controller(syn, kind: str = "usmc", navigation: bool | None = None, ad
     fn = ca.Function(
         "controller",
         [t, x, qe, z, p],
-        [u, zdot, V, den, ca.vertcat(*qdes), outer.p_des],
+        [u, zdot, V, den, ca.vertcat(*qdes), outer.p_des, ca.vertcat(*vdes)],
         ["t", "x", "qe", "z", "p"],
-        ["u", "z_dot", "V", "den", "q_des", "p_des"],
+        ["u", "z_dot", "V", "den", "q_des", "p_des", "v_des"],
     )
     layout = (law.state if law_nz else StateLayout()) + StateLayout(tuple(outer.entries))
     return Controller(kind, fn, layout, law, nav, outer.heading, outer.path)

@@ -126,7 +126,7 @@ def _body(setup: RunSetup, nsub: int) -> ca.Function:
     flag = ca.if_else(dead, FLAG_DEAD, ca.if_else(ok_ctrl, ca.if_else(bad, FLAG_STATE, FLAG_OK), FLAG_STATUS))
     advance = ca.logic_and(ca.logic_not(dead), ok_ctrl)
     acc_next = ca.if_else(advance, ca.vertcat(w_new, t + dt, bad), ca.vertcat(w, t, 1))
-    row = ca.vertcat(*outputs(t, w, hold, *pars), status, flag)
+    row = ca.densify(ca.vertcat(*outputs(t, w, hold, *pars), status, flag))  # dense: fixed offsets per row
     return ca.Function(
         "sample", [acc, e, *pars, lim], [acc_next, row], ["acc", "e", *LOOP_ARGS[3:], "lim"], ["acc_next", "row"]
     )
@@ -136,6 +136,7 @@ def _row_layout(setup: RunSetup) -> dict[str, slice]:
     """Where u, duty, V, q_des, p_des, status and flag sit in a row of the chunk's ``row`` output."""
     sizes = {"u": setup.model.m, "duty": setup.model.m, "V": 1, "q_des": setup.model.n}
     sizes["p_des"] = 2 if setup.ctrl.path is not None else 0
+    sizes["v_des"] = setup.model.n
     sizes.update(status=1, flag=1)
     out, i = {}, 0
     for k, size in sizes.items():
@@ -272,7 +273,7 @@ class CompiledRunner:
         holds = data["duty"][:k_end] if s.rate is not None else np.zeros((k_end, m))
         last_hold = holds[-1] if len(holds) else np.zeros(m)
         fin = self.final(t=T[-1], w=W[-1], hold=last_hold, **loop_parameters(s))
-        keys = ("u", "duty", "V", "q_des", "p_des")
+        keys = ("u", "duty", "V", "q_des", "p_des", "v_des")
         out = {k: np.vstack([data[k][:k_end], fin[k].full().reshape(1, -1)]) for k in keys}
         holds = np.vstack([holds, last_hold.reshape(1, m)])
         return finish(s, T, W, holds, verdict, t_div, reason, out, self._sampled_metrics(s))

@@ -46,7 +46,8 @@ def metrics(res: SimulationResult, model, design, window=None) -> dict:
     ``rms_error`` is left out; the free coordinates have no reference.  Navigation designs get
     ``position_error`` (planar distance to the path point at the same time: mean, max, rms over
     the window and the mean of each lap of the path's period 2 pi / omega) and
-    ``heading_error`` (heading minus the path's heading, wrapped to (-pi, pi]).
+    ``heading_error`` (heading minus the path's heading, wrapped to (-pi, pi]), and, separately,
+    ``inner_loop_error``: the tracked coordinates' rates against the navigation's commands.
     ``peak_input`` is compared with the input limits the design gives (a DC motor's stall
     torque K_t V_s / R_a); ``inputs_over_limit`` names the inputs whose peak exceeds them.
     """
@@ -63,6 +64,8 @@ def metrics(res: SimulationResult, model, design, window=None) -> dict:
     }
     if rms:
         out["rms_error"] = rms
+    if nav_owns and res.desired_rate.size:
+        out["inner_loop_error"] = inner_loop_error(res, model, design)
     out.update(input_metrics(res, model, design))
     out["t_end"] = float(res.t[-1])
     if res.duty.size:
@@ -80,6 +83,17 @@ def metrics(res: SimulationResult, model, design, window=None) -> dict:
         out["V_reason"] = "no Lyapunov function for this controller" if not np.any(np.isfinite(V)) else "not finite"
     if res.z.shape[1]:
         out["controller_state_final"] = {name: float(res.z[-1, j]) for j, name in enumerate(res.z_names)}
+    return out
+
+
+def inner_loop_error(res: SimulationResult, model, design) -> dict:
+    """rms and max of q_dot - q_dot_cmd per tracked coordinate: how well the inner law follows the
+    rates the navigational loop commands (eq 88, 92), apart from how well the path is followed."""
+    out = {}
+    for c in design.tracked:
+        i = model.coordinates.index(c)
+        e = res.x[:, model.n + i] - res.desired_rate[:, i]
+        out[f"{c}_dot"] = {"rms": float(np.sqrt(np.mean(e**2))), "max": float(np.max(np.abs(e)))}
     return out
 
 

@@ -21,6 +21,7 @@ class SimulationResult:
     duty : (N, m) duty cycles, or empty without a motor model
     V : (N,) 1/2 s^T M s of the USMC sliding vector (nan for baselines)
     desired : (N, n) desired positions of every coordinate
+    desired_rate : (N, n) desired rates (the navigation's commands for the tracked coordinates)
     path : (N, 2) desired planar position, or empty
     verdict : "ok" | "diverged"; t_diverged, reason
     """
@@ -44,6 +45,7 @@ class SimulationResult:
     metrics: dict = field(default_factory=dict)
     eliminated: list = field(default_factory=list)
     inputs: list = field(default_factory=list)
+    desired_rate: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     def to_dict(self) -> dict:
         return {

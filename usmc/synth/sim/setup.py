@@ -283,9 +283,9 @@ def output_function(setup: RunSetup) -> ca.Function:
     return ca.Function(
         "outputs",
         lp.args,
-        [lp.u, lp.duty, out["V"], out["q_des"], out["p_des"]],
+        [lp.u, lp.duty, out["V"], out["q_des"], out["p_des"], out["v_des"]],
         LOOP_ARGS,
-        ["u", "duty", "V", "q_des", "p_des"],
+        ["u", "duty", "V", "q_des", "p_des", "v_des"],
     )
 
 
@@ -307,17 +307,27 @@ def mapped_outputs(setup: RunSetup, T: np.ndarray, W: np.ndarray, holds: np.ndar
 
 
 def sampled_metrics(setup: RunSetup) -> dict:
-    """``spectral_radius`` of the sampled linearised loop and ``rate`` ({} for continuous runs)."""
+    """``spectral_radius`` of the sampled linearised loop and ``rate`` ({} for continuous runs).
+
+    The loop the synthesis judges (:func:`usmc.synth.gains.ratescan.synthesis_loop`: the law
+    linearised with its own state, through the motors, positions an outer loop sets left out),
+    at the run's rate; for the linear baseline its static gain in the same loop.
+    """
     if setup.rate is None:
         return {}
-    from usmc.synth.gains.stability import spectral_radius
+    from usmc.synth.gains.ratescan import synthesis_loop
+    from usmc.synth.gains.stability import ControllerLinearization, loop_spectral_radius
 
     syn, design = setup.syn, setup.design
-    extra: dict = {}
-    K = design.linear_K if setup.kind == "linear" and design.linear_K is not None else syn.K_linearized
-    if setup.kind in ("usmc", "adaptive", "linear") and np.all(np.isfinite(K)):
-        extra["spectral_radius"] = spectral_radius(syn.A, syn.B, K, setup.dt)
-    extra["rate"] = float(setup.rate)
+    extra: dict = {"rate": float(setup.rate)}
+    if setup.kind not in ("usmc", "adaptive", "linear") or syn.singular_reason is not None:
+        return extra
+    A, B, ctrl, motor, delay = synthesis_loop(syn)
+    if setup.kind == "linear":
+        K = design.linear_K if design.linear_K is not None else syn.K_linearized
+        ctrl = ControllerLinearization.static(K)
+    if ctrl.finite:
+        extra["spectral_radius"] = loop_spectral_radius(A, B, ctrl, float(setup.rate), delay, motor)
     return extra
 
 
@@ -365,6 +375,7 @@ def finish(
         duty=out["duty"].reshape(N, -1) if setup.act_plant is not None else np.zeros((N, 0)),
         V=out["V"].reshape(N),
         desired=out["q_des"].reshape(N, -1),
+        desired_rate=out["v_des"].reshape(N, -1),
         path=out["p_des"].reshape(N, -1),
         z_names=setup.ctrl.z_names,
         state=model.state,
