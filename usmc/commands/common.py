@@ -72,6 +72,18 @@ try:
 except (ImportError, AttributeError):  # pragma: no cover - other typer versions show no <bool>
     pass
 
+try:  # typer's markdown help replaces ":b:" by an emoji: help text such as NAME=a:b:n stays literal
+    from typer import rich_utils as _rich_utils
+
+    class _LiteralEmoji:
+        @staticmethod
+        def replace(text: str) -> str:
+            return text
+
+    _rich_utils.Emoji = _LiteralEmoji  # type: ignore[assignment, misc]
+except (ImportError, AttributeError):  # pragma: no cover
+    pass
+
 # Markdown help: the lines of a docstring paragraph are joined and rewrapped, and [simulation]
 # or [s] stay text (rich markup would take them for style tags and drop them).
 app = typer.Typer(
