@@ -67,5 +67,11 @@ def sweep_cmd(
         lo, hi = s["ci95"]
         typer.echo(f"{c}: {s['successes']}/{s['runs']} ok, success {s['success_fraction']:.3f} (95% {lo:.3f}-{hi:.3f})")
         for name, b in s["boundaries"].items():
-            typer.echo(f"  {name}: survives from {b.get('lower')} to {b.get('upper')} (nominal {b['nominal']:.6g})")
+            lo_b, hi_b = (_bound(b.get(k)) for k in ("lower", "upper"))
+            typer.echo(f"  {name}: survives from {lo_b} to {hi_b} (nominal {b['nominal']:.6g})")
     typer.echo(f"wrote {out}/runs.csv, summary.json, roa.png")
+
+
+def _bound(value) -> str:
+    """A survival boundary rounded for reading (None: no boundary within the grid)."""
+    return "beyond the grid" if value is None else f"{value:.5g}"
