@@ -16,8 +16,9 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.installed
 	$(BIN)/usmc verify segbot
 	$(BIN)/usmc linearize segbot
-	$(BIN)/usmc synthesize segbot --out build/segbot --report
+	$(BIN)/usmc synthesize segbot --rate-scan --out build/segbot --dt 0.002 --report
 	@echo "report: build/segbot/report.pdf"
+	@echo "run usmc as .venv/bin/usmc (or: source .venv/bin/activate), e.g. .venv/bin/usmc designs"
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check usmc tests bench examples
