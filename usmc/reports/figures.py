@@ -235,11 +235,40 @@ def plot_compare(runs, ylabel: str, ax=None, desired=None, t_diverged=None, zero
             ax.axvline(td, color=_style(name)["color"], linewidth=0.8, linestyle=":")
     if zero_line:
         ax.axhline(0.0, color="0.5", linewidth=0.6)
+    _fit_first(ax, runs, desired)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel)
     ax.legend(fontsize=6.5, loc="best")
     ax.grid(alpha=0.3)
     return ax.figure
+
+
+#: Other runs may span this many times the first run's range before the axis is fitted to the first.
+FIT_FACTOR = 3.0
+
+
+def _fit_first(ax, runs, desired) -> None:
+    """Fit the y-axis to the first run (and the command) when another run, a diverging baseline,
+    would flatten it; a note in the axes says so."""
+    if len(runs) < 2:
+        return
+    first = [np.asarray(runs[0][2], float)] + ([np.asarray(desired[1], float)] if desired is not None else [])
+    values = np.concatenate([v[np.isfinite(v)] for v in first])
+    others = np.concatenate([np.asarray(v, float)[np.isfinite(np.asarray(v, float))] for _, _, v in runs[1:]])
+    if values.size == 0 or others.size == 0:
+        return
+    lo, hi = float(values.min()), float(values.max())
+    span = max(hi - lo, 1e-9, 0.05 * max(abs(lo), abs(hi)))
+    if others.min() >= lo - FIT_FACTOR * span and others.max() <= hi + FIT_FACTOR * span:
+        return
+    ax.set_ylim(lo - 0.15 * span, hi + 0.15 * span)
+    ax.annotate(
+        f"axis fitted to {runs[0][0]}; other runs leave it",
+        (0.01, 0.02),
+        xycoords="axes fraction",
+        fontsize=6.0,
+        color="0.3",
+    )
 
 
 def transient_limits(t, values, fraction: float = 0.05):
@@ -332,6 +361,28 @@ def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
     if runs:
         _, X, Y = runs[0]
         ax.plot(X[:1], Y[:1], marker="o", color="black", linestyle="none", markersize=3.5, label="start")
+    if len(runs) > 1:
+        ref = [np.column_stack([runs[0][1], runs[0][2]])] + (
+            [np.asarray(desired)] if desired is not None and np.size(desired) else []
+        )
+        pts = np.vstack([p[np.all(np.isfinite(p), axis=1)] for p in ref])
+        others = np.vstack([np.column_stack([x, y]) for _, x, y in runs[1:]])
+        others = others[np.all(np.isfinite(others), axis=1)]
+        if pts.size and others.size:
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            span = np.maximum(hi - lo, 1e-6)
+            if np.any(others.min(axis=0) < lo - FIT_FACTOR * span) or np.any(
+                others.max(axis=0) > hi + FIT_FACTOR * span
+            ):
+                ax.set_xlim(lo[0] - 0.1 * span[0], hi[0] + 0.1 * span[0])
+                ax.set_ylim(lo[1] - 0.1 * span[1], hi[1] + 0.1 * span[1])
+                ax.annotate(
+                    f"axes fitted to {runs[0][0]}; other runs leave them",
+                    (0.01, 0.02),
+                    xycoords="axes fraction",
+                    fontsize=6.0,
+                    color="0.3",
+                )
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_aspect("equal", adjustable="datalim")

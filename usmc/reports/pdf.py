@@ -1,67 +1,51 @@
-"""The PDF report: pages from :class:`~usmc.reports.data.ReportData`, written atomically.
+"""The PDF report of a Run: pages from :class:`~usmc.reports.data.ReportData`, written atomically.
 
 :func:`render_pages` lays out the report (A4 portrait, :mod:`usmc.reports.layout`):
 
-1. summary: what was synthesised, in three lines, and whether every check passed;
+1. first page: what was designed, the verdicts (model verified? controllable? closed loop
+   stable? stable at the rate? tracks?), key numbers with units, warnings, a contents list
+   with page numbers, and where equation numbers and file formats can be looked up;
 2. model: coordinates, inputs, rolling constraints, parameters with units, and M, C, G, B
-   (Cd) typeset from the simplified expressions;
-3. verification: every check with value, tolerance and result, and a chart;
+   (Cd) typeset from the simplified expressions, C q_dot grouped by products of rates, and a
+   table of any entry too long to print (all are in the dynamics.json appendix);
+3. verification: every check with value, tolerance and result, and a chart (the figures of
+   ``usmc verify``);
 4. linearisation and controllability: A, B, ranks, spanning Lie brackets, verdict;
 5. synthesis: the underactuation solve, Lambda, Kd, eig sym(Kd), K_lqr, K_linearized,
    residual, closed-loop eigenvalues (table and complex plane);
-6. simulation: tracked and free coordinates against their desired paths, inputs, V(t), the XY
-   path of planar designs, and the comparison of controllers.
+6. simulation: tracking errors (planar position and heading against the path, tracked
+   coordinates) of the USMC law and every baseline, the coordinates against their commands,
+   the inputs (the initial transient clipped, with a note), V(t), the XY paths, the comparison
+   of controllers, and the results of a parameter sweep when the Run has one.
 
 :func:`write_pdf` writes the pages with ``PdfPages`` to a temporary file beside the target and
-renames it, so a failure leaves no half-written PDF.  Numbers are formatted by
-:mod:`usmc.reports.formatting` (gains to 4 significant digits) as plain text, so that they can
-be found in the PDF's text.
+renames it, so a failure leaves no half-written PDF; the PDF has no creation date, so the same
+Run gives the same bytes.  Numbers are formatted by :mod:`usmc.reports.formatting` (gains to 4
+significant digits) as plain text, so that they can be found in the PDF's text.
 """
 
 from __future__ import annotations
 
 import os
-import re
 import tempfile
 from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
-import numpy as np
 
 from usmc.errors import InputError
 from usmc.reports import figures
 from usmc.reports.formatting import complex_number, number, scientific
 from usmc.reports.layout import BODY, SMALL, Column, Document, mathtext_cache
+from usmc.reports.simulation import comparison_table, simulation_section
+from usmc.reports.summary import summary_lines, title_page
+from usmc.reports.text import FAIL, PASS, pretty_unit
+from usmc.reports.text import math_list as _math_list
+from usmc.reports.text import matrix_rows as _matrix_rows
+from usmc.reports.text import tex as _tex
+from usmc.reports.text import unit as _unit
 
-PASS, FAIL = "#2e7d32", "#c62828"
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-def _tex(data, name: str) -> str:
-    return data.latex_names.get(name, name)
-
-
-def _math_list(data, names) -> str:
-    return ", ".join(f"${_tex(data, n)}$" for n in names)
-
-
-_SUPERSCRIPTS = str.maketrans("0123456789-", "\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079\u207b")
-
-
-def pretty_unit(unit: str) -> str:
-    """``kg m^2`` -> ``kg m\u00b2``, ``m/s^2`` -> ``m/s\u00b2`` (Unicode superscripts, plain text)."""
-    return re.sub(r"\^\{?(-?\d+)\}?", lambda m: m.group(1).translate(_SUPERSCRIPTS), unit or "")
-
-
-def _unit(data, name: str) -> str:
-    return pretty_unit(data.units.get(name, ""))
-
-
-def _matrix_rows(matrix, row_labels, fmt=number):
-    return [[label] + [fmt(v) for v in row] for label, row in zip(row_labels, np.asarray(matrix, float))]
+__all__ = ["comparison_table", "pretty_unit", "render_pages", "report", "report_files", "summary_lines", "write_pdf"]
 
 
 def _point_text(data) -> str:
@@ -70,139 +54,6 @@ def _point_text(data) -> str:
         return "at rest: every coordinate, rate and input 0"
     named = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in point.items())
     return f"at {named} (other states and inputs 0)"
-
-
-def summary_lines(data) -> list[str]:
-    """The three lines of page 1 (what was synthesised) and the verification line.
-
-    Returns
-    -------
-    list of str
-        [what, tracked/free, gains, checks]; plain text with mathtext symbols.
-    """
-    g = data.gains
-    levels = g.get("underactuation", {}).get("levels", {})
-    what = (
-        f"Synthesised: a USMC tracking controller (thesis eq 37) for design '{data.design}' "
-        f"on model '{data.model}' ({data.model_description})."
-    )
-    free = "; ".join(f"${_tex(data, c)}$ solved at {levels.get(c, '?')} level" for c in data.free)
-    track = (
-        f"Tracked: {_math_list(data, data.tracked)}; free: {_math_list(data, data.free)} "
-        f"({data.free_reference} reference; {free})."
-        if data.free
-        else f"Tracked: {_math_list(data, data.tracked)} (fully actuated)."
-    )
-    if data.gains_origin == "matched":
-        exact = g.get("exact")
-        how = "exact match" if exact else "best fit, NOT exact"
-        gains = (
-            f"Gains: matched to {data.match_target} by IPOPT on {len(g.get('columns', []))} columns: "
-            f"{how} (residual {scientific(g.get('residual'))})."
-        )
-    else:
-        eig = g.get("sym_Kd_eigenvalues", [])
-        pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
-        gains = f"Gains: explicit, from the design file (sym(Kd) {pd})."
-    failed = [c.name for c in data.checks if not c.passed]
-    if failed:
-        checks = f"Verification: {len(failed)} of {len(data.checks)} checks FAILED ({', '.join(failed)})."
-    else:
-        checks = f"Verification: all {len(data.checks)} checks passed ({', '.join(c.name for c in data.checks)})."
-    return [what, track, gains, checks]
-
-
-# --------------------------------------------------------------------------- sections
-
-
-#: Where the equation numbers of the report can be looked up.
-CITATION = (
-    "Equation numbers (eq N) refer to the thesis Sliding Mode Control Trajectory Tracking Implementation on "
-    "Underactuated Dynamic Systems (cited in usmc's README); file formats and conventions are in usmc's docs/ folder."
-)
-
-SECTIONS = (
-    "1  Model",
-    "2  Verification",
-    "3  Linearisation and controllability",
-    "4  Synthesis",
-    "5  Simulation",
-)
-
-
-def key_numbers(data) -> list[list[str]]:
-    """Rows (quantity, value with unit) of the first page's key numbers."""
-    g = data.gains
-    rows = []
-    rows.append(["Lambda (diagonal)", ", ".join(number(v) for v in g["Lambda"]) + " 1/s"])
-    eig = g.get("sym_Kd_eigenvalues", [])
-    rows.append(["eig sym(Kd)", ", ".join(number(v) for v in eig)])
-    if data.gains_origin == "matched":
-        rows.append(
-            ["gain match residual", f"{scientific(g.get('residual'))} ({'exact' if g.get('exact') else 'NOT exact'})"]
-        )
-    loop = g.get("closed_loop") or {}
-    worst = (loop.get("worst_mode") or {}).get("eigenvalue")
-    if worst is not None:
-        rows.append(["slowest closed-loop mode", f"{complex_number(worst[0], worst[1])} 1/s"])
-    sampled = g.get("sampled") or {}
-    if sampled:
-        rows.append([f"spectral radius at {number(sampled.get('rate'))} Hz", number(sampled.get("spectral_radius"))])
-    usmc_row = next((r for r in data.comparison if r.controller == "usmc" and not r.skipped), None)
-    if usmc_row is not None:
-        for c, v in usmc_row.rms_error.items():
-            rows.append([f"rms error {c} (usmc)", f"{number(v)} {_unit(data, c)}"])
-        for c, v in usmc_row.max_abs.items():
-            rows.append([f"max |{c}| (usmc)", f"{number(v)} {_unit(data, c)}"])
-        for u, v in usmc_row.peak_input.items():
-            rows.append([f"peak |{u}| (usmc)", f"{number(v)} {_unit(data, u)}"])
-        if usmc_row.mean_position_error is not None:
-            rows.append(["mean |p - p_d| (usmc)", f"{number(usmc_row.mean_position_error)} m"])
-    return rows
-
-
-def _title(doc, data):
-    doc.heading(f"USMC report: {data.design}", 0)
-    if data.design_description:
-        doc.paragraph(data.design_description, 10.5, color="0.2")
-    if data.thesis:
-        doc.paragraph(data.thesis, SMALL, color="0.35")
-    doc.space(0.1)
-    lines = summary_lines(data)
-    for line in lines[:3]:
-        doc.paragraph(line, 10, gap=0.06)
-    doc.paragraph(lines[3], 10, weight="bold", color=PASS if data.all_checks_passed else FAIL, gap=0.12)
-
-    def color(i, j, text):
-        if j == 1:
-            return PASS if data.verdicts[i].good else FAIL
-        return None
-
-    doc.table(
-        [Column("question"), Column("answer"), Column("on what it rests", wrap=3.6)],
-        [[v.question, v.answer, v.detail] for v in data.verdicts],
-        size=8.5,
-        caption="Verdicts",
-        highlight=color,
-    )
-    doc.table([Column("quantity"), Column("value", wrap=4.5)], key_numbers(data), size=8.5, caption="Key numbers")
-    for w in data.gains.get("warnings", []):
-        doc.paragraph(f"Warning: {w}", SMALL, color=FAIL)
-    doc.heading("Contents", 2, keep=1.2)
-    doc.contents(SECTIONS)
-    doc.paragraph(CITATION, SMALL, color="0.4")
-    doc.paragraph(
-        f"Design source: {data.design_source}. Written by usmc {data.version or _version()}.", SMALL, color="0.4"
-    )
-
-
-def _version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("usmc")
-    except Exception:  # noqa: BLE001 - not installed: no version to report
-        return "(development)"
 
 
 def _model(doc, data):
@@ -480,241 +331,6 @@ def _synthesis(doc, data):
         doc.bullets(warnings)
 
 
-def _panels(doc, panels, caption: str, height_per_row: float = 2.3):
-    """Panels (callables taking an ``ax``) two per row, in one figure block with a caption."""
-    nrows = (len(panels) + 1) // 2
-
-    def draw(axes):
-        for ax, fn in zip(axes, panels):
-            fn(ax)
-        for ax in axes[len(panels) :]:
-            ax.set_visible(False)
-
-    doc.figure(height_per_row * nrows, draw, ncols=2, nrows=nrows, hspace=0.15, wspace=0.25, caption=caption)
-
-
-def _runs(data) -> list:
-    """The runs to plot: usmc first, then the baselines and adaptive, as simulated."""
-    return [data.series[k] for k in data.series]
-
-
-def _error_figures(doc, data):
-    runs = _runs(data)
-    td = {r.controller: r.t_diverged for r in runs}
-    panels = []
-    if data.planar and any(r.position_error.size for r in runs):
-        panels.append(
-            lambda ax: figures.plot_compare(
-                [(r.controller, r.t, r.position_error) for r in runs if r.position_error.size],
-                "|p - p_d| (m)",
-                ax,
-                t_diverged=td,
-            )
-        )
-    if any(r.heading_error.size for r in runs):
-        panels.append(
-            lambda ax: figures.plot_compare(
-                [(r.controller, r.t, r.heading_error) for r in runs if r.heading_error.size],
-                r"$\phi - \phi_{d}$ (rad)",
-                ax,
-                t_diverged=td,
-                zero_line=True,
-            )
-        )
-    flat = []
-    for c in data.tracked:
-        i = data.coordinates.index(c)
-        if all(np.nanmax(np.abs(r.q[:, i] - r.desired[:, i]), initial=0.0) < 1e-9 for r in runs):
-            flat.append(c)
-            continue
-        panels.append(
-            lambda ax, i=i, c=c: figures.plot_compare(
-                [(r.controller, r.t, r.q[:, i] - r.desired[:, i]) for r in runs],
-                f"error of ${_tex(data, c)}$ ({_unit(data, c)})",
-                ax,
-                t_diverged=td,
-                zero_line=True,
-            )
-        )
-    caption = (
-        "Tracking errors of every controller over time: "
-        + (
-            "planar position error |p - p_d| against the desired path, heading error phi - phi_d "
-            "(phi_d the direction of the desired path's tangent), "
-            if data.planar
-            else ""
-        )
-        + "and the error of each tracked coordinate. Dotted vertical lines: end of a diverged run."
-        + (
-            f" The commands of {', '.join(flat)} follow the measured motion (the navigation loop sets them), "
-            "so their errors are zero and not drawn."
-            if flat
-            else ""
-        )
-    )
-    if not panels:
-        doc.paragraph(caption, SMALL, color="0.25")
-        return
-    _panels(doc, panels, caption)
-
-
-def _coordinate_figures(doc, data):
-    runs = _runs(data)
-    s = data.simulation
-    td = {r.controller: r.t_diverged for r in runs}
-    panels = []
-    for c in list(data.tracked) + list(data.free):
-        i = data.coordinates.index(c)
-        show = c in data.tracked or data.free_desired_given
-        panels.append(
-            lambda ax, i=i, c=c, show=show: figures.plot_compare(
-                [(r.controller, r.t, r.q[:, i]) for r in runs],
-                f"${_tex(data, c)}$ ({_unit(data, c)})",
-                ax,
-                desired=(s.t, s.desired[:, i]) if show else None,
-                t_diverged=td,
-            )
-        )
-    free_note = (
-        ""
-        if not data.free or data.free_desired_given
-        else " The free coordinates have no command (the design gives none): only their motion is drawn."
-    )
-    _panels(
-        doc,
-        panels,
-        "Tracked coordinates against their commands (dashed black), then the free coordinates, for every "
-        "controller." + free_note,
-    )
-
-
-def _input_figures(doc, data):
-    s = data.simulation
-    names = [_tex(data, u) for u in data.inputs]
-    notes = []
-    panels = []
-    if s.duty.size:
-        panels.append(
-            lambda ax: notes.append(
-                figures.plot_inputs_clipped(
-                    s.t, s.duty, [f"D_{{{n}}}" for n in data.inputs], ["duty"] * len(names), ax, (-1.0, 1.0)
-                )[1]
-            )
-        )
-    units = [_unit(data, u) for u in data.inputs]
-    panels.append(lambda ax: notes.append(figures.plot_inputs_clipped(s.t, s.u, names, units, ax)[1]))
-    if np.any(np.isfinite(s.V)):
-        panels.append(lambda ax: figures.plot_lyapunov(s.t, s.V, ax))
-    if data.planar and s.qe.shape[1] >= 2:
-        ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
-        panels.append(
-            lambda ax: figures.plot_paths(
-                [(r.controller, r.qe[:, ix], r.qe[:, iy]) for r in _runs(data)],
-                s.path,
-                ax,
-                desired_label=_short_path_label(s.path_label),
-            )
-        )
-    caption = (
-        "Inputs of the USMC run"
-        + (" (duty cycles with their limits +-1, dashed, and the motor torques)" if s.duty.size else "")
-        + "; when the initial transient would hide the rest, the axis is clipped and its peak noted. "
-        + ("V = s^T M s / 2 of the sliding vector. " if np.any(np.isfinite(s.V)) else "")
-        + ("Planar paths of every controller against the " + s.path_label + " (dashed)." if data.planar else "")
-    )
-    _panels(doc, panels, caption)
-
-
-def _sweep_figures(doc, data):
-    sw = data.sweep
-    doc.heading("Parameter sweep", 2)
-    scalars = [
-        [k, number(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)]
-        for k, v in sw.summary.items()
-        if not isinstance(v, (dict, list))
-    ]
-    if scalars:
-        doc.table(
-            [Column("summary"), Column("value", wrap=4.5)], scalars, size=8.5, caption=f"{sw.folder}/summary.json"
-        )
-    numeric = [c for c in sw.columns if sum(isinstance(r.get(c), float) for r in sw.rows) == len(sw.rows) > 0]
-    metrics = [c for c in numeric if any(k in c for k in ("error", "max", "rms", "peak", "V"))][:4]
-    if metrics:
-        panels = [lambda ax, c=c: figures.plot_sweep([r[c] for r in sw.rows], c, ax) for c in metrics]
-        _panels(doc, panels, f"Distribution of each metric over the {len(sw.rows)} runs of the sweep (runs.csv).")
-
-
-def _simulation(doc, data):
-    s = data.simulation
-    doc.heading("5  Simulation", keep=5.4 if s is not None else 0.0)
-    if s is None:
-        doc.paragraph("The USMC law was not simulated.")
-    else:
-        init = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in s.initial.items()) or "all zero"
-        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
-        others = [k for k in data.series if k != "usmc"]
-        doc.paragraph(
-            f"USMC law in closed loop with the plant (CVODES), {number(s.t[-1])} s; initial state: {init}. "
-            f"Verdict: {verdict}. Compared with: {', '.join(others) or 'none'}, same reference and initial state."
-        )
-        _error_figures(doc, data)
-        _coordinate_figures(doc, data)
-        _input_figures(doc, data)
-    _comparison(doc, data)
-    if data.sweep is not None:
-        _sweep_figures(doc, data)
-
-
-def _short_path_label(label: str) -> str:
-    return "reference path" if "reference" in label else label
-
-
-def comparison_table(data) -> tuple[list[str], list[list[str]]]:
-    """The comparison of controllers as (header, rows): one column per controller that ran,
-    one row per figure (verdict, time of divergence, max |free coordinate|, rms errors of the
-    tracked ones, peak inputs, V at the end, mean planar position error)."""
-    ran = [r for r in data.comparison if not r.skipped]
-    header = ["figure"] + [r.controller for r in ran]
-    rows = [["verdict"] + [r.verdict for r in ran], ["t diverged (s)"] + [number(r.t_diverged) for r in ran]]
-    rows += [[f"max |{c}| ({_unit(data, c)})"] + [number(r.max_abs.get(c)) for r in ran] for c in data.free]
-    rows += [[f"rms error {c} ({_unit(data, c)})"] + [number(r.rms_error.get(c)) for r in ran] for c in data.tracked]
-    rows += [[f"peak |{u}| ({_unit(data, u)})"] + [number(r.peak_input.get(u)) for r in ran] for u in data.inputs]
-    rows.append(["V final (J)"] + [number(r.V_final) for r in ran])
-    if any(r.mean_position_error is not None for r in ran):
-        rows.append(["mean |p - p_d| (m)"] + [number(r.mean_position_error) for r in ran])
-    reasons = [r.reason for r in ran]
-    if any(reasons):
-        rows.append(["why it ended"] + [r.reason or "-" for r in ran])
-    return header, rows
-
-
-_COMPARISON_CAPTION = (
-    "Same design, reference and initial state for every controller. A run ends as 'diverged' at "
-    "an integration failure, at |theta| > pi/2, or (baselines) when a coordinate exceeds ten "
-    "times the largest value of the USMC run."
-)
-
-
-def _comparison(doc, data):
-    skipped = [r for r in data.comparison if r.skipped]
-    header, rows = comparison_table(data)
-    ncol = len(header) - 1
-    wrap = max(1.0, (doc.width - 1.9) / max(ncol, 1) - 0.15)
-    cols = [Column(header[0])] + [Column(h, "r", wrap=wrap) for h in header[1:]]
-    doc.heading(
-        "Comparison of controllers", 2, keep=doc.table_height(cols, rows, caption=_COMPARISON_CAPTION) if ncol else 0.0
-    )
-    if ncol:
-
-        def color(i, j, text):
-            return FAIL if i == 0 and j > 0 and text != "ok" else (PASS if i == 0 and j > 0 else None)
-
-        doc.table(cols, rows, highlight=color, caption=_COMPARISON_CAPTION)
-    if skipped:
-        doc.paragraph("Not applicable to this model:", SMALL)
-        doc.bullets([f"{r.controller}: {r.skipped}" for r in skipped], SMALL)
-
-
 # --------------------------------------------------------------------------- entry points
 
 
@@ -735,12 +351,12 @@ def render_pages(data) -> list:
         ),
     ):
         doc = Document(footer=f"usmc report: {data.design} (model {data.model})")
-        _title(doc, data)
+        title_page(doc, data)
         _model(doc, data)
         _verification(doc, data)
         _linearisation(doc, data)
         _synthesis(doc, data)
-        _simulation(doc, data)
+        simulation_section(doc, data)
         return doc.finish()
 
 
