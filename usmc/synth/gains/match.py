@@ -47,8 +47,8 @@ from usmc.synth.gains.lqr import (
     sampled_loop_matrix,
     zoh,
 )
+from usmc.synth.gains.stability import loop_reference
 from usmc.synth.law.usmc import pack_gains
-from usmc.synth.motion.trajectory import ORDER
 
 __all__ = ["MatchOptions", "MatchResult", "SampledFit", "SampledMatch", "lqr_target", "match_design", "match_gains"]
 
@@ -194,28 +194,10 @@ def linearized_gain_function(law, x0, z0, p, columns) -> ca.Function:
     Desired values of tracked coordinates are held at x0, except for state columns not in
     ``columns``, which follow the actual state.
     """
-    model = law.model
-    n, _m = model.n, model.m
+    n = law.model.n
     X = ca.SX.sym("x", 2 * n)
     k = ca.SX.sym("k", n + n * n)
-    dx = X - x0
-    r = []
-    for level in range(ORDER):
-        for c in law.tracked:
-            i = model.coordinates.index(c)
-            if level == 0:
-                name, base = c, x0[i]
-                r.append(base + (dx[i] if name not in columns else 0))
-            elif level == 1:
-                name, base = c + "_dot", x0[n + i]
-                r.append(base + (dx[n + i] if name not in columns else 0))
-            else:
-                r.append(ca.SX(0))
-    if law.free_reference == "trajectory":
-        # The free coordinates' references are held at the operating point.
-        r += [ca.SX(x0[model.coordinates.index(c)]) for c in law.free]
-        r += [ca.SX(x0[n + model.coordinates.index(c)]) for c in law.free]
-    u = law.function(X, ca.vertcat(*r), z0, k, p)[0]
+    u = law.function(x=X, r=loop_reference(law, x0, X, columns), z=z0, k=k, p=p)["u"]
     K = -ca.jacobian(u, X)
     K0 = ca.substitute(K, X, ca.DM(x0))
     return ca.Function("K_lin", [k], [K0], ["k"], ["K"])

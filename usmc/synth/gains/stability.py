@@ -344,12 +344,12 @@ def loop_spectral_radius(A, B, ctrl: ControllerLinearization, rate: float, delay
     return float(np.max(np.abs(np.linalg.eigvals(M)))) if keep else 0.0
 
 
-def linearize_law(law, x0, z0, p, k, columns: Sequence[str]) -> ControllerLinearization:
-    """Linearise the law's outputs ``u`` and ``z_dot`` in (x, z) at (x0, z0), by AD.
+def loop_reference(law, x0, X, columns: Sequence[str]):
+    """The law's reference r about the operating point x0 for the state symbols X.
 
-    The references are those of :func:`usmc.synth.gains.match.linearized_gain_function`:
-    tracked desired values held at x0, except for state columns not in ``columns`` (owned by an
-    outer loop), which follow the actual state; higher derivatives 0.
+    Tracked desired values are held at x0, except for state columns not in ``columns`` (owned
+    by an outer loop, thesis after eq 98: psi_d = psi), which follow the actual state; higher
+    derivatives are 0; ``trajectory`` free references are held at x0.
     """
     import casadi as ca
 
@@ -358,8 +358,6 @@ def linearize_law(law, x0, z0, p, k, columns: Sequence[str]) -> ControllerLinear
     model = law.model
     n = model.n
     x0 = np.asarray(x0, float)
-    X = ca.SX.sym("x", 2 * n)
-    Z = ca.SX.sym("z", law.nz)
     dx = X - x0
     r = []
     for level in range(ORDER):
@@ -374,7 +372,26 @@ def linearize_law(law, x0, z0, p, k, columns: Sequence[str]) -> ControllerLinear
     if law.free_reference == "trajectory":
         r += [ca.SX(x0[model.coordinates.index(c)]) for c in law.free]
         r += [ca.SX(x0[n + model.coordinates.index(c)]) for c in law.free]
-    out = law.function(x=X, r=ca.vertcat(*r), z=Z, k=ca.DM(np.asarray(k, float)), p=ca.DM(np.asarray(p, float)))
+    return ca.vertcat(*r)
+
+
+def linearize_law(law, x0, z0, p, k, columns: Sequence[str]) -> ControllerLinearization:
+    """Linearise the law's outputs ``u`` and ``z_dot`` in (x, z) at (x0, z0), by AD.
+
+    The references are those of :func:`usmc.synth.gains.match.linearized_gain_function`:
+    tracked desired values held at x0, except for state columns not in ``columns`` (owned by an
+    outer loop), which follow the actual state; higher derivatives 0.
+    """
+    import casadi as ca
+
+    model = law.model
+    n = model.n
+    x0 = np.asarray(x0, float)
+    X = ca.SX.sym("x", 2 * n)
+    Z = ca.SX.sym("z", law.nz)
+    out = law.function(
+        x=X, r=loop_reference(law, x0, X, columns), z=Z, k=ca.DM(np.asarray(k, float)), p=ca.DM(np.asarray(p, float))
+    )
     u, zdot = out["u"], out["z_dot"]
     J = ca.Function("J", [X, Z], [ca.jacobian(u, X), ca.jacobian(u, Z), ca.jacobian(zdot, X), ca.jacobian(zdot, Z)])
     Ju_x, Ju_z, Jz_x, Jz_z = (np.array(a, dtype=float) for a in J(x0, np.asarray(z0, float)))
