@@ -36,7 +36,16 @@ from usmc.errors import DesignError
 from usmc.synth.law.controller import KINDS, step_function
 from usmc.synth.sim.cbuild import compiled
 from usmc.synth.sim.result import SimulationResult
-from usmc.synth.sim.setup import LOOP_ARGS, RunSetup, finish, loop_parameters, prepare, rhs_function, state_check
+from usmc.synth.sim.setup import (
+    LOOP_ARGS,
+    RunSetup,
+    finish,
+    integration_failure,
+    loop_parameters,
+    prepare,
+    rhs_function,
+    state_check,
+)
 
 CONTROLLERS = KINDS
 METHODS = ("auto", "compiled", "cvodes")
@@ -186,9 +195,9 @@ def _sampled(setup: RunSetup, dae: ca.Function) -> SimulationResult:
         state = np.r_[state[: 2 * n + ne], out["z_next"].full().ravel()]
         try:
             new = F(x0=state, p=_p(setup, t_now, u_k))["xf"].full().ravel()
-        except RuntimeError:
+        except RuntimeError as err:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
-            verdict, t_div, reason = "diverged", float(t_now), "integration failed"
+            verdict, t_div, reason = "diverged", float(t_now), integration_failure(err)
             break
         holds.append(u_k)
         ws.append(new)
@@ -216,8 +225,9 @@ def _continuous(setup: RunSetup, dae: ca.Function, chunk: float) -> SimulationRe
     while t_now < setup.t_end - 1e-12:
         try:
             res = F(x0=state, p=_p(setup, t_now, zero))["xf"].full().T
-        except RuntimeError:
+        except RuntimeError as err:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
+            failure = integration_failure(err)
             res = []
             for j in range(len(local) - 1):
                 try:
@@ -229,7 +239,7 @@ def _continuous(setup: RunSetup, dae: ca.Function, chunk: float) -> SimulationRe
             res = np.array(res).reshape(-1, len(state))
             ts += list(t_now + local[1 : 1 + len(res)])
             ws += list(res)
-            verdict, t_div, reason = "diverged", float(t_now + len(res) * dt), "integration failed"
+            verdict, t_div, reason = "diverged", float(t_now + len(res) * dt), failure
             break
         bad = None
         for i_row, row in enumerate(res):

@@ -150,7 +150,7 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
     """
     from usmc.synth.estimate.loop import build_update
     from usmc.synth.sim.runner import _CVODES, _dae, _p
-    from usmc.synth.sim.setup import finish, prepare, state_check
+    from usmc.synth.sim.setup import finish, integration_failure, prepare, state_check
 
     seed = opts.pop("seed", None)
     setup = prepare(design, "usmc", t_end=t_end, synthesis=synthesis, **opts)
@@ -185,9 +185,9 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
             break
         try:
             new = F(x0=state, p=_p(setup, t_now, duty))["xf"].full().ravel()
-        except RuntimeError:
+        except RuntimeError as err:
             interrupt.check()
-            verdict, t_div, reason = "diverged", float(t_now), "integration failed"
+            verdict, t_div, reason = "diverged", float(t_now), integration_failure(err)
             break
         new[2 * n + ne :] = s[len(s) - nz :]
         holds.append(duty)

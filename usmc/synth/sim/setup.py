@@ -391,3 +391,15 @@ def finish(
         spec = angle_path if isinstance(angle_path, dict) else {k: getattr(angle_path, k) for k in ANGLE_PATH_KEYS}
         extra.update(angle_path_metrics(result, model, **spec))
     return replace(result, metrics={**metrics(result, model, design, setup.window), **extra})
+
+
+def integration_failure(err: RuntimeError) -> str:
+    """The reason of a failed integration in words, with the integrator's own flag.
+
+    CVODES reports e.g. ``CVode returned "CV_TOO_MUCH_WORK"`` (the step count ran out: the state
+    is running away) or ``CV_CONV_FAILURE``; the flag is kept, CasADi's call stack is not.
+    """
+    import re
+
+    flag = re.search(r"returned \"?(CV_[A-Z_]+)", str(err))
+    return "integration failed" + (f" (CVODES: {flag.group(1)})" if flag else f": {str(err).strip().splitlines()[-1]}")
