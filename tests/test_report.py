@@ -165,6 +165,7 @@ def test_synthesize_report_matches_once_and_prints_gains_json(tmp_path, monkeypa
 # --------------------------------------------------------------------------- deterministic
 
 
+@pytest.mark.slow
 def test_same_report_twice_also_under_load(segbot, tmp_path, monkeypatch):
     """A second report from an empty expression cache, with a busy process beside it, has the same text,
     the same page count and the same bytes."""
