@@ -157,15 +157,11 @@ def _render(d, result, data, dt, with_report) -> dict:
 
     files: dict = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
     if with_report:
-        import tempfile
-        from pathlib import Path
+        from usmc.reports.pdf import report_files
+        from usmc.synth.run import run
 
-        from usmc.reports import report
-
-        with tempfile.TemporaryDirectory() as tmp, _progress(f"writing the report of {d.name}"):
-            pdf = Path(tmp) / "report.pdf"
-            report(d, pdf)
-            files["report.pdf"] = pdf.read_bytes()
+        with _progress(f"simulating and writing the report of {d.name}"):
+            files.update(report_files(run(d, synthesis=result)))  # the synthesis above: no second match
     return files
 
 
