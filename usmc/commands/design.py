@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 import typer
 
@@ -15,6 +17,7 @@ from usmc.commands.common import (
     _user_errors,
     app,
 )
+from usmc.commands.human import PARAM_HELP_DESIGN, with_parameters
 
 
 @app.command("designs")
@@ -69,6 +72,7 @@ def synthesize_cmd(
     rate_scan: bool = typer.Option(
         False, "--rate-scan", help="Also find the slowest stable sample rate [Hz] (sampled.min_stable_rate)."
     ),
+    param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP_DESIGN),
 ):
     """Build the USMC law, take or match its gains (LQR + IPOPT), judge its stability, export it.
 
@@ -85,7 +89,7 @@ def synthesize_cmd(
     from usmc.synth.pipeline import controller_rate, synthesize
 
     dt = _number(dt, "--dt", low=0.0, low_open=True)
-    d = load_design(design)
+    d = with_parameters(load_design(design), param)
     if match_rate is not None:
         match_rate = _number(match_rate, "--rate", low=0.0, low_open=True)
         if d.match is None:

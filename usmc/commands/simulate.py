@@ -16,14 +16,24 @@ from usmc.commands.common import (
     _user_errors,
     app,
 )
+from usmc.commands.human import PARAM_HELP_DESIGN, metric_rows, print_rows, with_parameters
+from usmc.models.units import units_of
 
 
 @app.command("simulate")
 @_user_errors
 def simulate_cmd(
-    design: str = typer.Argument(..., help=DESIGN_HELP),
+    design: str = typer.Argument(..., help=DESIGN_HELP + " With --controller none: a model name or file."),
     controller: str = typer.Option(
-        "usmc", "--controller", help="usmc | linear | pfl-collocated | pfl-noncollocated | adaptive"
+        "usmc",
+        "--controller",
+        help="usmc | linear | pfl-collocated | pfl-noncollocated | adaptive | none (free motion of the plant).",
+    ),
+    inputs: Optional[str] = typer.Option(
+        None, "--input", help="With --controller none: inputs as functions of t, name=expr(t),... (others 0)."
+    ),
+    param: Optional[str] = typer.Option(
+        None, "--param", help=PARAM_HELP_DESIGN + " With --controller none: the model's parameters."
     ),
     no_navigation: bool = typer.Option(
         False, "--no-navigation", help="Open-loop path following (thesis Figure 14) instead of the outer loop."
@@ -34,35 +44,63 @@ def simulate_cmd(
     rate: Optional[float] = typer.Option(None, "--rate", help="Sampled control at this rate [Hz] (ZOH)."),
     csv: Optional[str] = typer.Option(None, "--csv", help="Write the time series to this CSV file."),
     plot: Optional[str] = typer.Option(None, "--plot", help="Write a figure of the run to this PNG file."),
+    sensors: bool = typer.Option(
+        False, "--sensors", help="Close the loop through simulated sensors and usmc_update (needs [estimation])."
+    ),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Simulate the closed loop and print the verdict and metrics.
 
+    With --controller none the argument may be a model: its free motion from rest (or from
+    --initial), inputs zero or given by --input, integrated at 1e-12 tolerances; the energy
+    drift is reported.
+
     Example: usmc simulate rolling-wheel --window 12.57,25.13 --json
+
+    Example: usmc simulate chain-3 --controller none --initial theta1=0.3 --t-end 2
     """
     from usmc.synth.design.loader import load_design
     from usmc.synth.sim.runner import simulate
     from usmc.writing import write_file
 
-    d = load_design(design)
+    if controller == "none":
+        return _free(design, param, inputs, initial, t_end, csv, plot, json_out)
+    if inputs:
+        from usmc.errors import InputError
+
+        raise InputError("--input: only with --controller none (expected no --input for a controller)")
+    d = with_parameters(load_design(design), param)
     t_end, rate, win = _simulation_flags(d, t_end, rate, window)
-    with _progress(f"simulating {d.name} with the {controller} controller"):
-        res = simulate(
-            d,
-            controller,
-            t_end=t_end,
-            initial=_assignments(initial, "--initial"),
-            navigation=False if no_navigation else None,
-            rate=rate,
-            window=win,
-        )
-    if csv:
+    estimation = None
+    if sensors:
+        from usmc.errors import DesignError
+        from usmc.synth.sim.sensors import simulate_sensors
+
+        if d.estimation is None:
+            raise DesignError(f"--sensors: design {d.name!r} has no [estimation] table")
+        with _progress(f"simulating {d.name} through its sensors"):
+            run = simulate_sensors(d, t_end=t_end, rate=rate, window=win, initial=_assignments(initial, "--initial"))
+        res, estimation = run.result, run.estimation
+    else:
+        with _progress(f"simulating {d.name} with the {controller} controller"):
+            res = simulate(
+                d,
+                controller,
+                t_end=t_end,
+                initial=_assignments(initial, "--initial"),
+                navigation=False if no_navigation else None,
+                rate=rate,
+                window=win,
+            )
+    if csv is not None:
         write_file(csv, res.to_csv(), label="--csv")
-    if plot:
+    if plot is not None:
         from usmc.reports.figures import simulation_png
 
-        write_file(plot, simulation_png(res), label="--plot")
+        write_file(plot, simulation_png(res, units=units_of(d.model)), label="--plot")
     data = res.to_dict()
+    if estimation is not None:
+        data["estimation"] = estimation  # lean error, encoder speed errors, dead-reckoning drift
     over = data["metrics"].get("inputs_over_limit") or {}
     if json_out:
         _emit_json(data)
@@ -70,7 +108,75 @@ def simulate_cmd(
         tail = f" at t = {data['t_diverged']:.3f} s ({data['reason']})" if data["verdict"] != "ok" else ""
         flag = f"; peak input over its limit: {'; '.join(f'{k} {v}' for k, v in over.items())}" if over else ""
         typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}{flag}")
-        for key, value in data["metrics"].items():
-            typer.echo(f"  {key}: {value}")
+        print_rows(metric_rows(data["metrics"], units_of(d.model)), ("metric", "of", "value", "unit"))
+        if estimation is not None:
+            typer.echo(f"  estimation: {estimation}")
     if data["verdict"] != "ok":
         raise typer.Exit(4)  # diverged: the JSON and CSV are still written
+
+
+def _free(model_name, param, inputs, initial, t_end, csv, plot, json_out):
+    """``--controller none``: free motion of a model (or of a design's plant)."""
+    from usmc.commands.common import _load, _number
+    from usmc.models import is_builtin
+    from usmc.synth.sim.free import free_motion
+    from usmc.writing import write_file
+
+    if is_builtin(model_name) or model_name.endswith(".toml") and "model" in _toml_keys(model_name):
+        model = _load(model_name, param)
+    else:
+        from usmc.synth.design.loader import load_design
+
+        model = with_parameters(load_design(model_name), param).model
+    span = _number(t_end, "--t-end", low=0.0, low_open=True, high=1e5) or 10.0
+    with _progress(f"integrating the free motion of {model.name} over {span:g} s"):
+        res = free_motion(model, span, _assignments(initial, "--initial"), _expressions(inputs))
+    if csv:
+        write_file(csv, res.to_csv(), label="--csv")
+    if plot:
+        from usmc.synth.api import figure_png, simulation_plot
+
+        write_file(plot, figure_png(simulation_plot(res, units_of(model))), label="--plot")
+    data = res.to_dict()
+    if json_out:
+        _emit_json(data)
+    else:
+        typer.echo(f"model {model.name}, free motion (no controller): {data['verdict']}")
+        print_rows(metric_rows(data["metrics"], units_of(model)), ("metric", "of", "value", "unit"))
+    if data["verdict"] != "ok":
+        raise typer.Exit(4)
+
+
+def _toml_keys(path: str) -> set:
+    """Top-level keys of a TOML file (a model file has coordinates, a design file has model)."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as fh:
+            return set(tomllib.load(fh))
+    except (OSError, tomllib.TOMLDecodeError):
+        return set()
+
+
+def _expressions(text: Optional[str]) -> dict:
+    """``name=expr(t),...`` of --input (commas inside parentheses belong to the expression)."""
+    from usmc.errors import InputError
+
+    out: dict = {}
+    depth, start, parts = 0, 0, []
+    text = text or ""
+    for i, ch in enumerate(text):
+        depth += ch == "("
+        depth -= ch == ")"
+        if ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    for part in (p.strip() for p in parts):
+        if not part:
+            continue
+        name, eq, expr = part.partition("=")
+        if not eq or not name.strip() or not expr.strip():
+            raise InputError(f"--input: {part!r} is not name=expression (expected e.g. F=sin(2*t))")
+        out[name.strip()] = expr.strip()
+    return out
