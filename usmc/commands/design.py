@@ -88,10 +88,10 @@ def synthesize_cmd(
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
 
-    dt = _number(dt, "--dt", low=0.0, low_open=True)
+    dt = float(_number(dt, "--dt", low=0.0, low_open=True) or dt)
     d = with_parameters(load_design(design), param)
     if match_rate is not None:
-        match_rate = _number(match_rate, "--rate", low=0.0, low_open=True)
+        match_rate = float(_number(match_rate, "--rate", low=0.0, low_open=True) or match_rate)
         if d.match is None:
             from usmc.errors import DesignError
 

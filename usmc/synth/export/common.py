@@ -36,6 +36,8 @@ from usmc.errors import ExportError
 from usmc.synth.law.controller import build_controller
 from usmc.writing import write_folder
 
+#: The CasADi version named in generated files (its stubs do not declare ``__version__``).
+CASADI_VERSION = str(getattr(ca, "__version__", "?"))
 #: Name of the Function as CasADi generates it; the public C API is ``usmc_step`` around it.
 GENERATED_NAME = "usmc_cg_step"
 #: Sizes of the step Function's inputs and outputs, in order, by :class:`ExportInfo` key.
@@ -184,7 +186,7 @@ def _checked_info(info: Mapping) -> ExportInfo:
             raise ExportError(f"export metadata: {key} must be finite")
     if not (math.isfinite(info["dt"]) and info["dt"] > 0):
         raise ExportError(f"export metadata: dt must be a positive number of seconds, got {info['dt']!r}")
-    return ExportInfo(**{k: info[k] for k in ExportInfo.__annotations__})
+    return ExportInfo(**{k: info[k] for k in ExportInfo.__annotations__})  # type: ignore[typeddict-item]
 
 
 def _canonical(function: ca.Function, info: ExportInfo) -> ca.Function:
