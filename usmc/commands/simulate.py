@@ -47,6 +47,9 @@ def simulate_cmd(
     sensors: bool = typer.Option(
         False, "--sensors", help="Close the loop through simulated sensors and usmc_update (needs [estimation])."
     ),
+    gains: Optional[str] = typer.Option(
+        None, "--gains", help="Use the gains of an earlier synthesis (DIR/gains.json) instead of matching them again."
+    ),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Simulate the closed loop and print the verdict and metrics.
@@ -70,6 +73,8 @@ def simulate_cmd(
 
         raise InputError("--input: only with --controller none (expected no --input for a controller)")
     d = with_parameters(load_design(design), param)
+    if gains is not None:
+        d = _with_gains_file(d, gains)
     t_end, rate, win = _simulation_flags(d, t_end, rate, window)
     estimation = None
     if sensors:
@@ -180,3 +185,20 @@ def _expressions(text: Optional[str]) -> dict:
             raise InputError(f"--input: {part!r} is not name=expression (expected e.g. F=sin(2*t))")
         out[name.strip()] = expr.strip()
     return out
+
+
+def _with_gains_file(design, path: str):
+    """The design with the gains read from a gains.json file (strict JSON)."""
+    from pathlib import Path
+
+    from usmc.errors import InputError
+    from usmc.jsonio import loads_strict
+    from usmc.synth.pipeline import with_gains
+
+    try:
+        data = loads_strict(Path(path).read_text(encoding="utf-8"))
+    except OSError as err:
+        raise InputError(f"--gains {path}: cannot be read ({err.strerror or err})") from None
+    except ValueError as err:
+        raise InputError(f"--gains {path}: not a gains.json file ({err})") from None
+    return with_gains(design, data, f"--gains {path}")

@@ -451,3 +451,42 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
                 b = mid
         out["singular_states"].append({name: round(float(v), 6) for name, v in zip(model.state, 0.5 * (a + b))})
     return out
+
+
+def with_gains(design, gains: dict, label: str = "gains.json"):
+    """The design with the gains of an earlier synthesis (its gains.json data) as explicit gains.
+
+    A matched design then runs without a second IPOPT match: ``simulate --gains DIR/gains.json``.
+    The data must come from the same design and model (names and state checked); Lambda must
+    have n positive entries and Kd be n x n, all finite.
+
+    Raises
+    ------
+    DesignError
+        Naming ``label`` and the key that does not fit.
+    """
+    from dataclasses import replace
+
+    from usmc.errors import DesignError
+
+    model = design.model
+    n = model.n
+
+    def fail(key: str, what: str):
+        raise DesignError(f"{label}: {key}: {what}")
+
+    if not isinstance(gains, dict):
+        fail("(top level)", "expected the object usmc synthesize writes")
+    for key, want in (("model", model.name), ("state", list(model.state))):
+        if gains.get(key) != want:
+            fail(key, f"is {gains.get(key)!r} (expected {want!r}, the design's)")
+    try:
+        Lambda = np.asarray(gains["Lambda"], dtype=float)
+        Kd = np.asarray(gains["Kd"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        fail("Lambda, Kd", "missing or not numbers")
+    if Lambda.shape != (n,) or not np.all(np.isfinite(Lambda)) or np.any(Lambda <= 0):
+        fail("Lambda", f"expected {n} positive finite numbers")
+    if Kd.shape != (n, n) or not np.all(np.isfinite(Kd)):
+        fail("Kd", f"expected {n} x {n} finite numbers")
+    return replace(design, Lambda=Lambda, Kd=Kd, match=None)
