@@ -23,6 +23,7 @@ from usmc.synth.gains.lqr import motor_loop
 from usmc.synth.gains.match import MatchOptions, SampledFit, linearized_gain_function, match_design
 from usmc.synth.gains.stability import LoopStability, Verdict, linearize_law, loops
 from usmc.synth.law.state import StateKind
+from usmc.synth.law.underactuation import DENOMINATOR_MAX_FREE
 from usmc.synth.law.usmc import build_law, pack_gains
 from usmc.synth.motion.trajectory import ORDER
 
@@ -283,6 +284,11 @@ def synthesize(
                 f"sym(Kd) is not positive definite (eigenvalues {', '.join(f'{e:.4g}' for e in eig)}): "
                 "V_dot = -s^T Kd s is not guaranteed negative"
             )
+    if law.underactuation.denominator is None:
+        warnings.append(
+            f"the underactuation solve of {len(law.free)} free coordinates is not monitored for singularity "
+            f"(its determinant is expanded only up to {DENOMINATOR_MAX_FREE}): the exported step never reports status 1"
+        )
     k = pack_gains(Lambda, Kd)
     K_lin = np.array(linearized_gain_function(law, x0, z0, p, columns)(k))
     if not np.all(np.isfinite(K_lin)):
