@@ -38,11 +38,7 @@ def test_state_layout_names_kinds_and_initial_values():
     model = adaptive.model
     x0 = np.array([0.0, 0.2, 0.0, -0.3])
     z0 = adaptive.initial_state(x0, model.p_vector())
-    assert (
-        z0 == pytest.approx([0.2, -0.3, model.parameters_default()["Mm"]])
-        if hasattr(model, "parameters_default")
-        else z0 == pytest.approx([0.2, -0.3, model.p_vector()[model.parameters.index("Mm")]])
-    )
+    assert z0 == pytest.approx([0.2, -0.3, model.p_vector()[model.parameters.index("Mm")]])
 
 
 def test_denominator_is_monitored_up_to_the_cap_and_synthesis_says_so_above():
