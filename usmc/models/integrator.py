@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 import casadi as ca
+import numpy as np
 
 REFERENCE: Mapping[str, Any] = {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 200000}
 SIMULATION: Mapping[str, Any] = {
@@ -28,8 +29,8 @@ SIMULATION: Mapping[str, Any] = {
 
 def cvodes(
     name: str,
-    dae: Mapping[str, Any],
-    grid: Sequence[float],
+    dae: Mapping[str, Any] | ca.Function,
+    grid: Sequence[float] | np.ndarray,
     profile: Mapping[str, Any] = SIMULATION,
     **options,
 ) -> ca.Function:
@@ -38,8 +39,8 @@ def cvodes(
     Parameters
     ----------
     name : str
-    dae : dict
-        CasADi's ODE dictionary.
+    dae : dict or casadi.Function
+        CasADi's ODE dictionary, or a DAE Function (a compiled right-hand side).
     grid : sequence of float
         Output times after t0 = 0 [s].
     profile : dict
@@ -47,4 +48,5 @@ def cvodes(
     **options
         Overrides of single options.
     """
-    return ca.integrator(name, "cvodes", dict(dae), 0.0, list(grid), {**profile, **options})
+    problem = dae if isinstance(dae, ca.Function) else dict(dae)
+    return ca.integrator(name, "cvodes", problem, 0.0, list(grid), {**profile, **options})

@@ -33,6 +33,7 @@ import numpy as np
 
 from usmc import interrupt
 from usmc.errors import DesignError
+from usmc.models.integrator import SIMULATION, cvodes
 from usmc.synth.law.controller import KINDS, step_function
 from usmc.synth.sim.cbuild import compiled
 from usmc.synth.sim.result import SimulationResult
@@ -51,14 +52,8 @@ CONTROLLERS = KINDS
 METHODS = ("auto", "compiled", "cvodes")
 #: Compiled runners of this process by (design, controller, options, synthesis), newest last.
 _RUNNERS: dict = {}
-_CVODES: dict = {
-    "abstol": 1e-9,
-    "reltol": 1e-8,
-    "max_num_steps": 20000,
-    "disable_internal_warnings": True,
-    "nonlinear_solver_iteration": "functional",  # non-stiff plants: 3x cheaper than Newton here
-    "show_eval_warnings": False,
-}
+#: The simulation profile of the one CVODES factory (usmc.models.integrator).
+_CVODES = SIMULATION
 
 
 def simulate(
@@ -174,7 +169,7 @@ def _sampled(setup: RunSetup, dae: ca.Function) -> SimulationResult:
     """The sampled loop with CVODES between samples (the reference of the compiled runner)."""
     model, n, m = setup.model, setup.model.n, setup.model.m
     ne = len(model.eliminated)
-    F = ca.integrator("zoh", "cvodes", dae, 0.0, [setup.dt], _CVODES)
+    F = cvodes("zoh", dae, [setup.dt])
     step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law)
     act = setup.act_ctrl
     grid = setup.time_grid()
@@ -215,8 +210,8 @@ def _continuous(setup: RunSetup, dae: ca.Function, chunk: float) -> SimulationRe
     """Plant and controller in one ODE, integrated by CVODES in chunks with a check per sample."""
     m, dt = setup.model.m, setup.dt
     local = np.arange(0.0, chunk + 1e-12, dt)
-    F = ca.integrator("sim", "cvodes", dae, 0.0, local[1:], _CVODES)
-    F1 = ca.integrator("step", "cvodes", dae, 0.0, [dt], _CVODES)
+    F = cvodes("sim", dae, local[1:])
+    F1 = cvodes("step", dae, [dt])
     zero = np.zeros(m)
     state = setup.w0()
     ts, ws = [0.0], [state]

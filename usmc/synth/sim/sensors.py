@@ -148,8 +148,9 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
     -------
     SensorRun
     """
+    from usmc.models.integrator import cvodes
     from usmc.synth.estimate.loop import build_update
-    from usmc.synth.sim.runner import _CVODES, _dae, _p
+    from usmc.synth.sim.runner import _dae, _p
     from usmc.synth.sim.setup import finish, integration_failure, prepare, state_check
 
     seed = opts.pop("seed", None)
@@ -162,7 +163,7 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
     call = update or function_call(upd.function, setup.p_ctrl)
     sm = SensorModel.build(design, setup.x0)
     rng = np.random.default_rng(design.estimation.noise.seed if seed is None else seed)
-    F = ca.integrator("zoh", "cvodes", _dae(setup), 0.0, [setup.dt], _CVODES)
+    F = cvodes("zoh", _dae(setup), [setup.dt])
     f = model.dynamics.functions["f"]
     act = setup.act_plant
     s = upd.layout.s0.copy()
