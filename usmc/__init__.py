@@ -29,8 +29,7 @@ try:
 except ImportError:  # pragma: no cover - importlib.metadata is in every supported Python
     __version__ = "0.1.0"
 
-# Public name -> (module, attribute).  A name whose module or attribute is missing in this
-# checkout is left out of __all__ rather than failing on import.
+# Public name -> (module, attribute), imported on first use (tests/test_docs.py imports each).
 _EXPORTS: dict[str, tuple[str, str]] = {
     # the plant
     "Model": ("usmc.models.model", "Model"),
@@ -68,35 +67,7 @@ _ALIASES: dict[str, tuple[str, str]] = {
 }
 
 
-def _defines(module: str, attribute: str) -> bool:
-    """Whether ``module``'s source defines ``attribute`` at top level (read, not imported: no CasADi)."""
-    import ast
-    from pathlib import Path
-
-    base = Path(__file__).resolve().parent.joinpath(*module.split(".")[1:])
-    for path in (base.with_suffix(".py"), base / "__init__.py"):
-        if path.is_file():
-            break
-    else:
-        return False
-    try:
-        tree = ast.parse(path.read_text())
-    except (OSError, SyntaxError):
-        return False
-    names: set[str] = set()
-    for node in tree.body:
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            names.add(node.name)
-        elif isinstance(node, ast.Assign):
-            names.update(t.id for t in node.targets if isinstance(t, ast.Name))
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            names.add(node.target.id)
-        elif isinstance(node, (ast.Import, ast.ImportFrom)):
-            names.update((a.asname or a.name).split(".")[0] for a in node.names)
-    return attribute in names
-
-
-__all__ = ["__version__", *(name for name, target in _EXPORTS.items() if _defines(*target))]
+__all__ = ["__version__", *_EXPORTS]
 
 
 def __getattr__(name: str) -> Any:
