@@ -587,6 +587,8 @@ def collect(run, version: str = "") -> ReportData:
         free_desired_given=_free_desired_given(design),
         version=version,
         appendix=appendix_json(model, readable),
-        verify_command=_verify_command(model.name, getattr(run, "parameter_overrides", {})),
+        verify_command=literal(
+            _verify_command(design.model_ref or model.name, getattr(run, "parameter_overrides", {}))
+        ),
         timings=dict(run.timings),
     )
