@@ -7,7 +7,7 @@ vector C(q, q_dot) q_dot grouped by products of rates (the form an engineer read
 entries of C are long), the holonomic definitions and the rolling constraints.
 
 The result depends on the model's equations only, so it is cached in the user cache folder
-(``$XDG_CACHE_HOME/usmc/expressions`` or ``~/.cache/usmc/expressions``) under a hash of the
+(the ``expressions`` folder of the user cache, :mod:`usmc.cache`) under a hash of the
 serialised M, C, G, B, Cd, constraints and definitions; a cache that cannot be read or written
 is ignored.  :func:`appendix_json` is the ``dynamics.json`` written next to a report.
 """
@@ -189,9 +189,10 @@ def model_key(model) -> str:
 
 
 def cache_folder() -> Path:
-    """``$XDG_CACHE_HOME/usmc/expressions``, or ``~/.cache/usmc/expressions``."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "usmc" / "expressions"
+    """The ``expressions`` folder of the user cache (:mod:`usmc.cache`)."""
+    from usmc.cache import cache_folder as user_cache
+
+    return user_cache("expressions")
 
 
 def _expression(data: dict) -> Expression:

@@ -33,12 +33,9 @@ class CompileError(RuntimeError):
 
 def cache_dir() -> Path:
     """The folder of compiled libraries (see module docstring)."""
-    root = os.environ.get("USMC_CACHE_DIR")
-    if root:
-        return Path(root) / "compiled"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "usmc" / "compiled"
+    from usmc.cache import cache_folder
+
+    return cache_folder("compiled")
 
 
 def compiler() -> str:
