@@ -175,6 +175,7 @@ class Model:
     reference: str = ""
     c_choice: str = ""
     positive: tuple[str, ...] = ()
+    input_limits: dict = field(default_factory=dict, compare=False)
 
     @classmethod
     def declare(
@@ -190,6 +191,7 @@ class Model:
         description: str = "",
         reference: str = "",
         positive: Sequence[str] = (),
+        input_limits: Mapping[str, float] | None = None,
     ) -> "Model":
         """Declare a model in one call and derive its dynamics.
 
@@ -210,6 +212,9 @@ class Model:
             (the rolling constraints).  Required iff ``symbols.eliminated`` is not empty.
         positive : sequence of str, optional
             Parameters whose values must be positive (defaults and every override).
+        input_limits : dict, optional
+            |u_i| the actuator can deliver, by input name (positive); peak inputs of a simulation
+            beyond them are flagged.
 
         Returns
         -------
@@ -264,6 +269,7 @@ class Model:
             reference=reference,
             c_choice=dyn.c_choice,
             positive=tuple(positive),
+            input_limits=_input_limits(input_limits, symbols),
         )
 
     # ----------------------------------------------------------------- convenience
@@ -386,3 +392,16 @@ def _nested(rows, shape, label) -> ca.SX:
         got_cols = {len(r) if isinstance(r, (list, tuple)) else 1 for r in rows} if rows else {0}
         raise ModelError(f"{label} must be {shape[0]} x {shape[1]}, got {len(rows)} rows of {sorted(got_cols)} columns")
     return ca.vertcat(*[ca.horzcat(*[ca.SX(v) for v in r]) for r in rows]) if shape[1] else ca.SX(shape[0], 0)
+
+
+def _input_limits(limits: Mapping[str, float] | None, s: Symbols) -> dict:
+    """Validated input limits: names of inputs, finite positive numbers."""
+    out = {}
+    for key, value in (limits or {}).items():
+        if key not in s.inputs:
+            raise ModelError(f"input limit {key!r} is not an input (has: {', '.join(s.inputs)})")
+        v = float(value)
+        if not np.isfinite(v) or v <= 0:
+            raise ModelError(f"input limit {key!r} is {value!r} (expected a positive finite number)")
+        out[key] = v
+    return out

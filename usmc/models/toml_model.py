@@ -114,9 +114,9 @@ def _declaration(data, label: str):
     inputs = need(data, "inputs")
     if not isinstance(inputs, dict):
         fail("inputs", "must be a table with 'names' and 'map'")
-    bad = sorted(set(inputs) - {"names", "map"})
+    bad = sorted(set(inputs) - {"names", "map", "limits"})
     if bad:
-        fail(f"inputs.{bad[0]}", "unknown key (allowed: map, names)")
+        fail(f"inputs.{bad[0]}", "unknown key (allowed: limits, map, names)")
     input_names = need(inputs, "names", "inputs.")
     if not isinstance(input_names, list) or not all(isinstance(c, str) for c in input_names):
         fail("inputs.names", "must be a list of names")
@@ -229,6 +229,7 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
             eliminated_rates=rates,
             units=dict(data.get("units", {})),
             positive=positive,
+            input_limits=_limits(inputs, input_names, fail),
             description=str(data.get("description", "")),
             reference=str(data.get("reference", label)),
         )
@@ -248,3 +249,16 @@ def _matrix(rows, n, m, key, shape_text, expr, fail) -> ca.SX:
         for j, text in enumerate(row):
             out[i, j] = expr(f"{key}[{i}][{j}]", text)
     return out
+
+
+def _limits(inputs: dict, names, fail) -> dict:
+    """``[inputs] limits``: one positive number per input (|u_i| the actuator can deliver)."""
+    if "limits" not in inputs:
+        return {}
+    values = inputs["limits"]
+    if not isinstance(values, list) or len(values) != len(names):
+        fail("inputs.limits", f"must be a list of {len(names)} numbers, one per input")
+    for i, v in enumerate(values):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < float(v) < float("inf")):
+            fail(f"inputs.limits[{i}]", f"is {v!r} (expected a positive finite number)")
+    return {name: float(v) for name, v in zip(names, values)}
