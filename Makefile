@@ -26,7 +26,7 @@ lint: $(VENV)/.installed
 	$(BIN)/mypy
 
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2   # two worker processes (pytest-xdist): the suite takes about 6 min on 2 cores
 
 test-fast: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -m "not slow" -x
