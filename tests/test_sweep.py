@@ -96,3 +96,18 @@ def test_cart_pole_adaptive_success_fraction_beats_the_plain_law(tmp_path):
     assert s["adaptive"]["ci95"] == pytest.approx(wilson(5, 40))
     assert s["usmc"]["ci95"][1] < 0.1
     assert s["adaptive"]["ci95"][0] > 0.05
+
+
+def test_fixed_parameter_overrides_reach_every_run():
+    """``--param`` of a sweep: each run is the design with the plant (and controller) overridden,
+    the same as a single simulation of ``design.with_plant_parameters``."""
+    spec = SweepSpec("segbot-holonomic", grid=(Axis("theta", 0.9, 0.9, 1),), t_end=2.0, parameters={"m_p": 30.0})
+    row = run_one(spec, {"run": 0, "controller": "usmc", "theta": 0.9})
+    heavy = load_design("segbot-holonomic").with_plant_parameters({"m_p": 30.0})
+    alone = simulate(heavy, "usmc", t_end=2.0, initial={"theta": 0.9}, method="compiled")
+    nominal = run_one(
+        SweepSpec("segbot-holonomic", grid=spec.grid, t_end=2.0), {"run": 0, "controller": "usmc", "theta": 0.9}
+    )
+    assert row["verdict"] == alone.verdict
+    assert row["metric.max_abs.psi"] == pytest.approx(alone.metrics["max_abs"]["psi"], rel=1e-9)
+    assert row["metric.max_abs.psi"] != pytest.approx(nominal["metric.max_abs.psi"], rel=1e-3)

@@ -41,16 +41,9 @@ def with_parameters(design, text: Optional[str]):
     The controller follows the plant (it is built on the same model), except for the
     parameters that the design's [control.parameters] sets: those keep the design's values.
     """
-    from dataclasses import replace
-
     from usmc.commands.common import _assignments
 
-    overrides = _assignments(text, "--param")
-    if not overrides:
-        return design
-    model = design.model.with_parameters(overrides)
-    plant = {**dict(design.plant_parameters or {}), **overrides}
-    return replace(design, model=model, plant_parameters=plant)
+    return design.with_plant_parameters(_assignments(text, "--param"))
 
 
 def _unit(key: str, name: str, units: dict) -> str:

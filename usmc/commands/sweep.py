@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from usmc.commands.common import DESIGN_HELP, JSON_HELP, _emit_json, _user_errors, app
+from usmc.commands.common import DESIGN_HELP, JSON_HELP, _assignments, _emit_json, _user_errors, app
 
 
 @app.command("sweep")
@@ -31,6 +31,9 @@ def sweep_cmd(
     method: str = typer.Option("compiled", "--method", help="compiled (fixed-step RK4 in C) or cvodes."),
     out: str = typer.Option(..., "--out", help="Output folder (runs.csv, summary.json, roa.png)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the sweep in --out, skipping finished runs."),
+    param: Optional[str] = typer.Option(
+        None, "--param", help="Plant parameter overrides for every run: name=value,... (the controller follows)."
+    ),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Sweep initial values (--grid) and plant parameters (--vary) and summarise the verdicts.
@@ -56,6 +59,7 @@ def sweep_cmd(
             relative=relative,
             seed=seed,
             method=method,
+            parameters=_assignments(param, "--param"),
         )
     except InputError as err:
         raise InputError(f"--{err}") from None

@@ -124,6 +124,19 @@ class Design:
         """The ``[gains]`` table."""
         return GainsSpec(self.Lambda, self.Kd)
 
+    def with_plant_parameters(self, overrides: dict) -> "Design":
+        """The design with the plant model's parameters overridden (``--param``).
+
+        The controller follows the plant (it is built on the same model), except for the
+        parameters that ``[control.parameters]`` sets: those keep the design's values.
+        """
+        if not overrides:
+            return self
+        from dataclasses import replace
+
+        model = self.model.with_parameters(overrides)
+        return replace(self, model=model, plant_parameters={**dict(self.plant_parameters or {}), **overrides})
+
     def controller_model(self):
         """The model with the controller's beliefs as parameter defaults."""
         return self.model.with_parameters(self.control_parameters) if self.control_parameters else self.model

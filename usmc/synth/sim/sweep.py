@@ -107,6 +107,7 @@ class SweepSpec:
     controllers : controller kinds, each swept over the same runs
     t_end : horizon [s] (default: the design's); relative : grid values are offsets
     method : "compiled" (fixed-step RK4 in C) or "cvodes"
+    parameters : fixed overrides of the plant's parameters (``--param``; the controller follows)
     """
 
     design: str
@@ -119,6 +120,7 @@ class SweepSpec:
     seed: int = 0
     method: str = "compiled"
     options: dict = field(default_factory=dict)
+    parameters: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {
@@ -131,6 +133,7 @@ class SweepSpec:
             "relative": self.relative,
             "seed": self.seed,
             "method": self.method,
+            "parameters": dict(self.parameters),
         }
 
 
@@ -194,11 +197,11 @@ _SIMULATORS: dict = {}
 class Simulator:
     """One design and controller, ready for many runs (compiled runner or CVODES)."""
 
-    def __init__(self, design_ref: str, controller: str, method: str = "compiled"):
+    def __init__(self, design_ref: str, controller: str, method: str = "compiled", parameters: tuple = ()):
         from usmc.synth.design.loader import load_design
         from usmc.synth.pipeline import synthesize
 
-        self.design = load_design(design_ref)
+        self.design = load_design(design_ref).with_plant_parameters(dict(parameters))
         self.kind, self.method = controller, method
         from dataclasses import replace
 
@@ -225,18 +228,23 @@ class Simulator:
         return simulate(self.design, self.kind, method="cvodes", **opts)
 
 
-def simulator(design_ref: str, controller: str, method: str = "compiled") -> Simulator:
-    key = (design_ref, controller, method)
+def simulator(design_ref: str, controller: str, method: str = "compiled", parameters: tuple = ()) -> Simulator:
+    key = (design_ref, controller, method, parameters)
     if key not in _SIMULATORS:
-        _SIMULATORS[key] = Simulator(design_ref, controller, method)
+        _SIMULATORS[key] = Simulator(design_ref, controller, method, parameters)
     return _SIMULATORS[key]
+
+
+def spec_simulator(spec: SweepSpec, controller: str) -> Simulator:
+    """The simulator of one controller of a sweep (its method and fixed parameter overrides)."""
+    return simulator(spec.design, controller, spec.method, tuple(sorted(spec.parameters.items())))
 
 
 def run_one(spec: SweepSpec, run: dict) -> dict:
     """The result row of one planned run (the planned columns, verdict, t_diverged, reason, metrics)."""
     from usmc.synth.sim.compiled import flatten
 
-    sim = simulator(spec.design, run["controller"], spec.method)
+    sim = spec_simulator(spec, run["controller"])
     values = {a.name: run[a.name] for a in spec.grid}
     params = {v.name: run[v.name] for v in spec.vary}
     res = sim.run(values, params, spec.t_end, spec.relative)

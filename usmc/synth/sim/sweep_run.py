@@ -57,7 +57,7 @@ def execute(
     """
     from usmc.synth.design.loader import load_design
 
-    design = load_design(spec.design)
+    design = load_design(spec.design).with_plant_parameters(dict(spec.parameters))
     runs = plan(spec, design)
     folder = Path(out)
     path = folder / "runs.csv"

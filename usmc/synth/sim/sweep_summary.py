@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from usmc.synth.sim.sweep import FIXED_COLUMNS, RESULT_COLUMNS, SweepSpec, csv_lines, read_runs, simulator
+from usmc.synth.sim.sweep import FIXED_COLUMNS, RESULT_COLUMNS, SweepSpec, csv_lines, read_runs, spec_simulator
 
 Z95 = 1.959963984540054
 REFINE = 10
@@ -42,7 +42,7 @@ def nominal_metric_names(spec: SweepSpec) -> list[str]:
     """Metric columns: the scalar metrics of a nominal run of each controller (sorted union)."""
     names: set[str] = set()
     for c in spec.controllers:
-        sim = simulator(spec.design, c, spec.method)
+        sim = spec_simulator(spec, c)
         res = sim.run({}, {}, spec.t_end, False)
         from usmc.synth.sim.compiled import flatten
 
@@ -56,7 +56,7 @@ def _float(text: str) -> float | None:
 
 def survival(spec: SweepSpec, controller: str, name: str, value: float) -> tuple[bool, float | None]:
     """One run along an axis (other axes and plant at nominal): (survived, t_diverged)."""
-    res = simulator(spec.design, controller, spec.method).run({name: value}, {}, spec.t_end, spec.relative)
+    res = spec_simulator(spec, controller).run({name: value}, {}, spec.t_end, spec.relative)
     return res.verdict == "ok", res.t_diverged
 
 
