@@ -117,7 +117,9 @@ def synthesize_cmd(
     else:
         _print_synthesis(d, data, result)
         if rate_scan:
-            typer.echo(f"  slowest stable sample rate: {data['sampled']['min_stable_rate']} Hz ({scan.reason})")
+            f_min = data["sampled"]["min_stable_rate"]
+            shown = "none in the scanned range" if f_min is None else f"{f_min:.5g} Hz"
+            typer.echo(f"  slowest stable sample rate: {shown} ({scan.reason})")
     if code:
         raise typer.Exit(code)
     files = _render(d, result, data, dt, with_report)

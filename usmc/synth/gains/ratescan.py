@@ -96,7 +96,9 @@ def min_stable_rate(rho, low: float = 1.0, high: float = 10000.0, points: int = 
             b = mid
         else:
             a = mid
-    return RateScan(b, stable_everywhere=False, reason=f"unstable at {a:.6g} Hz, stable at {b:.6g} Hz", **out)
+    return RateScan(
+        b, stable_everywhere=False, reason=f"bisected between {a:.8g} Hz (unstable) and {b:.8g} Hz (stable)", **out
+    )
 
 
 def synthesis_loop(syn):
