@@ -96,9 +96,7 @@ def min_stable_rate(rho, low: float = 1.0, high: float = 10000.0, points: int = 
             b = mid
         else:
             a = mid
-    return RateScan(
-        b, stable_everywhere=False, reason=f"bisected between {a:.8g} Hz (unstable) and {b:.8g} Hz (stable)", **out
-    )
+    return RateScan(b, stable_everywhere=False, reason=f"unstable just below, bisected to {b - a:.2g} Hz", **out)
 
 
 def synthesis_loop(syn):
