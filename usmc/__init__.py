@@ -19,15 +19,10 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-try:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        __version__ = version("usmc")
-    except PackageNotFoundError:
-        __version__ = "0.1.0"
-except ImportError:  # pragma: no cover - importlib.metadata is in every supported Python
-    __version__ = "0.1.0"
+#: The package version (the same string as ``[project] version`` in pyproject.toml; a test checks
+#: them equal).  A literal, not ``importlib.metadata``: reading the installed metadata costs about
+#: 0.1 s of every command's start-up.
+__version__ = "0.1.0"
 
 # Public name -> (module, attribute), imported on first use (tests/test_docs.py imports each).
 _EXPORTS: dict[str, tuple[str, str]] = {

@@ -27,6 +27,8 @@ from typing import Iterator, Optional
 import typer
 from typer.core import TyperGroup
 
+from usmc.commands import typer_compat
+
 try:  # typer >= 0.20 vendors click
     from typer._click import exceptions as _cx
 except ImportError:  # pragma: no cover - older typer on click
@@ -55,34 +57,7 @@ class _Group(TyperGroup):
         sys.exit(rv if isinstance(rv, int) else 0)
 
 
-def _flag_type(display):
-    """Flags show as flags (``--json``), not ``--json <bool>``: no type column for a boolean flag."""
-
-    @functools.wraps(display)
-    def wrapper(self, ctx):
-        return None if getattr(self, "is_flag", False) else display(self, ctx)
-
-    return wrapper
-
-
-try:
-    from typer.core import TyperOption as _TyperOption
-
-    _TyperOption.display_type_rich = _flag_type(_TyperOption.display_type_rich)  # type: ignore[method-assign]
-except (ImportError, AttributeError):  # pragma: no cover - other typer versions show no <bool>
-    pass
-
-try:  # typer's markdown help replaces ":b:" by an emoji: help text such as NAME=a:b:n stays literal
-    from typer import rich_utils as _rich_utils
-
-    class _LiteralEmoji:
-        @staticmethod
-        def replace(text: str) -> str:
-            return text
-
-    _rich_utils.Emoji = _LiteralEmoji  # type: ignore[assignment, misc]
-except (ImportError, AttributeError):  # pragma: no cover
-    pass
+typer_compat.install()  # flags shown as flags, literal help text, no pydantic at start-up
 
 # Markdown help: the lines of a docstring paragraph are joined and rewrapped, and [simulation]
 # or [s] stay text (rich markup would take them for style tags and drop them).
