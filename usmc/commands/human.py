@@ -1,12 +1,21 @@
-"""What the commands print for people: rounded numbers with units in tables, and ``--param`` on designs.
+"""What the commands print for people: rich tables of rounded numbers with units, and ``--param`` on designs.
 
-``--json`` prints the machine form unchanged; these helpers only shape the human form.
+``--json`` prints the machine form unchanged; these helpers only shape the human form. Rich is
+imported inside the functions that print, so that importing a command module stays light.
+
+Every table has a title, numbers rounded to a few significant digits (:func:`number`) and the
+units of the model (:mod:`usmc.models.units`): a matrix entry's unit follows from the units of
+its row and column (:class:`Dims`), e.g. M(q) of the cart-pole has kg, kg m and kg m^2 entries.
+When stdout is not a terminal the tables are plain text of a fixed width (:data:`PIPE_WIDTH`)
+without colour codes or trailing blanks.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Optional
+import sys
+from dataclasses import dataclass
+from typing import Iterable, Optional, Sequence
 
 import typer
 
@@ -18,6 +27,10 @@ PARAM_HELP_DESIGN = (
 
 #: Units of the metrics that are not per coordinate or input.
 METRIC_UNITS = {"t_end": "s", "energy_initial": "J", "energy_drift": "(relative)", "V_final": "J"}
+
+#: Width of the output when stdout is not a terminal (a pipe, a log, a test): fixed, so that
+#: what is printed does not depend on the environment's idea of a terminal width.
+PIPE_WIDTH = 100
 
 
 def number(value, digits: int = 4) -> str:
@@ -32,7 +45,26 @@ def number(value, digits: int = 4) -> str:
         return str(value)
     if not math.isfinite(v):
         return str(v)
+    if v == 0.0:
+        return "0"  # not "-0"
     return f"{v:.{digits}g}"
+
+
+def complex_number(pair, digits: int = 4) -> str:
+    """``[re, im]`` (the JSON form of a complex number) as ``-1.043 + 0.958j`` (``-4.76`` when real)."""
+    re, im = (float(v) for v in pair)
+    if im == 0.0:
+        return number(re, digits)
+    return f"{number(re, digits)} {'+' if im > 0 else '-'} {number(abs(im), digits)}j"
+
+
+def vector_text(values: dict, digits: int = 4) -> str:
+    """``{name: value}`` as ``theta 1, phi_dot 0.25`` (complex values as ``[re, im]`` pairs)."""
+    parts = []
+    for name, v in values.items():
+        shown = complex_number(v, digits) if isinstance(v, (list, tuple)) else number(v, digits)
+        parts.append(f"{name} {shown}")
+    return ", ".join(parts)
 
 
 def with_parameters(design, text: Optional[str]):
@@ -44,6 +76,186 @@ def with_parameters(design, text: Optional[str]):
     from usmc.commands.common import _assignments
 
     return design.with_plant_parameters(_assignments(text, "--param"))
+
+
+# --------------------------------------------------------------------------- units
+
+
+@dataclass(frozen=True)
+class Dims:
+    """SI dimension kg^kg m^m s^s (the radian counts as 1), for the units of matrix entries.
+
+    A coordinate in m or rad, an input in N or N m and everything derived from them (a mass
+    matrix entry M_ij = Q_i / (q_j / s^2) with Q_i the generalised force of q_i) has one.
+    """
+
+    kg: int = 0
+    m: int = 0
+    s: int = 0
+
+    def __add__(self, other: Dims) -> Dims:
+        return Dims(self.kg + other.kg, self.m + other.m, self.s + other.s)
+
+    def __sub__(self, other: Dims) -> Dims:
+        return Dims(self.kg - other.kg, self.m - other.m, self.s - other.s)
+
+    def text(self) -> str:
+        """``kg m^2/s``, ``1/s^2``, ``N``, ``N m``; empty when dimensionless."""
+        named = {Dims(1, 1, -2): "N", Dims(1, 2, -2): "N m"}
+        if self in named:
+            return named[self]
+
+        def power(name: str, e: int) -> str:
+            return name if e == 1 else f"{name}^{e}"
+
+        top = [power(n, e) for n, e in (("kg", self.kg), ("m", self.m), ("s", self.s)) if e > 0]
+        bottom = [power(n, -e) for n, e in (("kg", self.kg), ("m", self.m), ("s", self.s)) if e < 0]
+        if not bottom:
+            return " ".join(top)
+        under = bottom[0] if len(bottom) == 1 else f"({' '.join(bottom)})"
+        return f"{' '.join(top) or '1'}/{under}"
+
+
+#: Dimensions of the units a model may give its coordinates and inputs.
+UNIT_DIMS = {"m": Dims(m=1), "rad": Dims(), "N": Dims(1, 1, -2), "N m": Dims(1, 2, -2)}
+SECOND = Dims(s=1)
+ENERGY = Dims(1, 2, -2)
+
+
+def dims(unit: Optional[str]) -> Optional[Dims]:
+    """The dimension of a unit of :data:`UNIT_DIMS` (``m/s`` too), None for any other unit."""
+    if unit is None:
+        return None
+    unit = unit.strip()
+    if unit.endswith("/s") and unit[:-2] in UNIT_DIMS:
+        return UNIT_DIMS[unit[:-2]] - SECOND
+    return UNIT_DIMS.get(unit)
+
+
+def entry_units(rows: Sequence[Optional[Dims]], cols: Sequence[Optional[Dims]], shift: Dims = Dims()) -> list:
+    """Unit text of entry (i, j) of a matrix mapping column quantities to row quantities: rows_i - cols_j + shift."""
+    return [["" if r is None or c is None else (r - c + shift).text() for c in cols] for r in rows]
+
+
+def generalised_force(d: Optional[Dims]) -> Optional[Dims]:
+    """Generalised force Q_i = energy / q_i of a coordinate (N for a length, N m for an angle)."""
+    return None if d is None else ENERGY - d
+
+
+def rate_unit(unit: str) -> str:
+    """Unit of the time derivative: ``m`` -> ``m/s``, ``m/s`` -> ``m/s^2``."""
+    if not unit:
+        return ""
+    return unit + "^2" if unit.endswith("/s") else unit + "/s"
+
+
+def per(numerator: str, denominator: str) -> str:
+    """A gain's unit ``N/m``, ``N s/rad`` (a rate ``rad/s`` in the denominator moves s up)."""
+    if not numerator or not denominator:
+        return ""
+    if denominator.endswith("/s"):
+        return f"{numerator} s/{denominator[:-2]}"
+    return f"{numerator}/{denominator}"
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def table(title: str, *headers: str, right: Iterable[str] = (), wrap: Iterable[str] = ()):
+    """An empty rich table with a title: ``right`` columns right-aligned (numbers), ``wrap`` columns
+    wrapped at words when the table is too wide (the others never wrap)."""
+    from rich import box
+    from rich.table import Table
+
+    right, wrap = set(right), set(wrap)
+    t = Table(
+        title=title,
+        title_justify="left",
+        title_style="bold",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        pad_edge=False,
+        header_style="bold",
+    )
+    for h in headers:
+        t.add_column(h, justify="right" if h in right else "left", no_wrap=h not in wrap, overflow="fold")
+    return t
+
+
+def matrix_table(title: str, values, rows: Sequence[str], cols: Sequence[str], units=None, digits: int = 5):
+    """A matrix as a table with named rows and columns; ``units[i][j]`` (text) follows nonzero entries.
+
+    When every nonzero entry has the same unit, it goes into the title instead (``[kg m^2]``).
+    """
+    import numpy as np
+
+    a = np.atleast_2d(np.asarray(values, dtype=float))
+    shown = {units[i][j] for i in range(a.shape[0]) for j in range(a.shape[1]) if units and a[i, j] != 0.0}
+    common = next(iter(shown)) if len(shown) == 1 else None
+    t = table(title + (f" [{common}]" if common else ""), "", *cols, right=cols)
+    for i, name in enumerate(rows):
+        cells = []
+        for j in range(a.shape[1]):
+            text = number(a[i, j], digits)
+            if units and common is None and a[i, j] != 0.0 and units[i][j]:
+                text += f" {units[i][j]}"
+            cells.append(text)
+        t.add_row(name, *cells)
+    return t
+
+
+def values_table(title: str, values: dict, units: dict, digits: int = 4, header: str = "name"):
+    """``{name: value}`` as a table of name, value and unit (``units`` by name)."""
+    t = table(title, header, "value", "unit", right=("value",))
+    for name, v in values.items():
+        t.add_row(str(name), number(v, digits), units.get(name, ""))
+    return t
+
+
+def key_value_table(title: str, rows: Iterable[tuple[str, str]]):
+    """Facts as a two-column table (what, value), the value wrapped at words."""
+    t = table(title, "", "value", wrap=("value",))
+    for key, value in rows:
+        t.add_row(key, value)
+    return t
+
+
+def _tty() -> bool:
+    return sys.stdout.isatty()
+
+
+def show(*renderables) -> None:
+    """Print tables (and text) on stdout, a blank line between them.
+
+    On a terminal rich chooses width and colours; otherwise the width is :data:`PIPE_WIDTH`,
+    without colour codes, and the lines have no trailing blanks.
+    """
+    from rich.console import Console
+    from rich.table import Table
+    from rich.text import Text
+
+    tty = _tty()
+    console = Console(
+        file=sys.stdout,
+        width=None if tty else PIPE_WIDTH,
+        color_system="auto" if tty else None,
+        force_terminal=None if tty else False,
+        highlight=False,
+        markup=False,
+        emoji=False,
+        soft_wrap=False,
+    )
+    with console.capture() as captured:
+        for k, renderable in enumerate(renderables):
+            if k:
+                console.print()
+            title = getattr(renderable, "title", None)
+            if isinstance(renderable, Table) and title:
+                renderable.title = None  # a title line of its own, not wrapped to the table's width
+                console.print(Text(str(title), style="bold"), no_wrap=True, crop=False)
+            console.print(renderable)
+    text = captured.get()
+    typer.echo("\n".join(line.rstrip() for line in text.rstrip("\n").split("\n")))
 
 
 def _unit(key: str, name: str, units: dict) -> str:
@@ -67,21 +279,14 @@ def metric_rows(metrics: dict, units: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def print_rows(rows: list[tuple], headers: tuple[str, ...]) -> None:
-    """A table on stdout (rich, no colour when stdout is not a terminal)."""
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(*headers, box=None, pad_edge=False, header_style="bold")
+def print_rows(rows: list[tuple], headers: tuple[str, ...], title: Optional[str] = None) -> None:
+    """Rows of text as a table on stdout (see :func:`show`); columns named ``value`` right-aligned."""
+    t = table(title or "", *headers, right=[h for h in headers if h == "value"])
+    if not title:
+        t.title = None
     for row in rows:
-        table.add_row(*row)
-    Console(soft_wrap=False, width=160 if not _tty() else None).print(table)
-
-
-def _tty() -> bool:
-    import sys
-
-    return sys.stdout.isatty()
+        t.add_row(*row)
+    show(t)
 
 
 def echo(text: str) -> None:
