@@ -441,22 +441,31 @@ def singular_states(law, k, p, samples: int = 400, seed: int = 11) -> dict:
     z = np.zeros(law.nz)
     for j in law.state.indices(StateKind.ESTIMATE):
         z[j] = p[model.parameters.index(law.state.entries[j].target)]
-    dens = np.array([float(f(x=x, r=r, z=z, k=k, p=p)["den"]) for x in xs])
+    dens = _denominators(f, xs, r, z, k, p)
     med = float(np.median(np.abs(dens))) or 1.0
     out: dict = {"denominator_min_relative": float(np.min(np.abs(dens)) / med), "singular_states": []}
     pos, neg = np.where(dens > 0)[0], np.where(dens < 0)[0]
-    for a_i, b_i in list(zip(pos, neg))[:3]:
-        a, b = xs[a_i], xs[b_i]
-        fa = dens[a_i]
+    pairs = list(zip(pos, neg))[:3]
+    if pairs:
+        # The (at most three) bisections run side by side: one mapped evaluation per step.
+        a, b = xs[[i for i, _ in pairs]], xs[[j for _, j in pairs]]
+        fa = dens[[i for i, _ in pairs]]
         for _ in range(60):
             mid = 0.5 * (a + b)
-            fm = float(f(x=mid, r=r, z=z, k=k, p=p)["den"])
-            if np.sign(fm) == np.sign(fa):
-                a, fa = mid, fm
-            else:
-                b = mid
-        out["singular_states"].append({name: round(float(v), 6) for name, v in zip(model.state, 0.5 * (a + b))})
+            fm = _denominators(f, mid, r, z, k, p)
+            same = np.sign(fm) == np.sign(fa)
+            a, fa = np.where(same[:, None], mid, a), np.where(same, fm, fa)
+            b = np.where(same[:, None], b, mid)
+        for row in 0.5 * (a + b):
+            out["singular_states"].append({name: round(float(v), 6) for name, v in zip(model.state, row)})
     return out
+
+
+def _denominators(f, xs, r, z, k, p) -> np.ndarray:
+    """The law's ``den`` at each row of ``xs``, by one mapped call of ``f`` (same values as one call per row)."""
+    count = xs.shape[0]
+    out = f.map(count)(x=xs.T, r=np.tile(r, (count, 1)).T, z=np.tile(z, (count, 1)).T, k=k, p=p)["den"]
+    return np.array(out, dtype=float).reshape(-1)
 
 
 def with_gains(design, gains: dict, label: str = "gains.json"):

@@ -33,6 +33,8 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from usmc.synth.gains.expm import expm
+
 #: Relative tolerance of the verdicts (see module docstring).  Eigenvalues are computed to about
 #: eps ||A||; a double eigenvalue at the boundary (a position integrator behind a velocity one)
 #: is perturbed by about sqrt(eps ||A||), which 1e-6 of the largest |eigenvalue| covers.
@@ -190,16 +192,15 @@ class ControllerLinearization:
 def zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: (Phi, Gamma) = (e^{A dt}, int_0^dt e^{A s} ds B).
 
-    Both from one matrix exponential, expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]].
+    Both from one matrix exponential, expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]
+    (:func:`usmc.synth.gains.expm.expm`, scaling and squaring with a Pade approximant).
     """
     A = np.atleast_2d(np.asarray(A, float))
     B = np.asarray(B, float).reshape(A.shape[0], -1)
     n, m = B.shape
     Mx = np.zeros((n + m, n + m))
     Mx[:n, :n], Mx[:n, n:] = A, B
-    import scipy.linalg  # lazily: 180 ms of import time
-
-    E = scipy.linalg.expm(Mx * dt)
+    E = expm(Mx * dt)
     return E[:n, :n], E[:n, n:]
 
 

@@ -1,0 +1,123 @@
+"""The faster pipeline computes what the slower one did.
+
+- The numpy matrix exponential (scaling and squaring, Pade) against mpmath at 50 digits, a
+  rotation and a double integrator in closed form, and scipy.linalg.expm on the ZOH matrices of
+  the built-in designs (to 1e-12 relative).
+- Mapped (one-call) evaluations equal the per-sample loops they replace, bit for bit.
+"""
+
+from __future__ import annotations
+
+import mpmath
+import numpy as np
+import pytest
+import scipy.linalg
+
+from usmc.synth.design.loader import builtin_designs, load_design
+from usmc.synth.gains.expm import expm
+from usmc.synth.gains.stability import zoh
+
+# --------------------------------------------------------------------------- expm
+
+
+def _mp_expm(A) -> np.ndarray:
+    with mpmath.workdps(50):
+        return np.array(mpmath.expm(mpmath.matrix(np.asarray(A).tolist())).tolist(), dtype=float)
+
+
+@pytest.mark.parametrize("n, scale", [(1, 0.3), (2, 1e-3), (3, 0.05), (4, 0.5), (5, 2.0), (6, 8.0), (8, 30.0)])
+def test_expm_matches_mpmath_at_50_digits(n, scale):
+    """Every Pade order (3 ... 13) and the squaring branch: the norms span 1e-3 to ~100."""
+    A = np.random.default_rng(n).normal(size=(n, n)) * scale
+    ref = _mp_expm(A)
+    np.testing.assert_allclose(expm(A), ref, rtol=0, atol=1e-13 * np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("w", [1e-4, 0.7, 3.0, 40.0])
+def test_expm_of_a_rotation_generator_is_the_rotation(w):
+    E = expm(np.array([[0.0, -w], [w, 0.0]]))
+    np.testing.assert_allclose(E, [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]], rtol=0, atol=1e-13 * (1 + w))
+
+
+@pytest.mark.parametrize("dt", [1e-4, 0.002, 0.01, 1.0, 30.0])
+def test_zoh_of_a_double_integrator_in_closed_form(dt):
+    Phi, Gam = zoh([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], dt)
+    np.testing.assert_allclose(Phi, [[1.0, dt], [0.0, 1.0]], rtol=1e-14, atol=0)
+    np.testing.assert_allclose(Gam, [[dt**2 / 2], [dt]], rtol=1e-14, atol=0)
+
+
+def test_expm_edge_cases():
+    assert expm(np.zeros((0, 0))).shape == (0, 0)
+    np.testing.assert_array_equal(expm(np.zeros((3, 3))), np.eye(3))
+    with pytest.raises(ValueError, match="square"):
+        expm(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="not finite"):
+        expm(np.array([[np.nan]]))
+
+
+def _design_zoh_matrices():
+    from usmc.models.linearise import linearize
+    from usmc.synth.gains.lqr import motor_loop
+    from usmc.synth.pipeline import controller_rate, loop_operating_point
+
+    out = []
+    for name in builtin_designs():
+        design = load_design(name)
+        at = design.match.at if design.match else {}
+        plant = linearize(design.model, loop_operating_point(design, at))
+        motor = motor_loop(design, plant.x0)
+        A, B = motor.plant(plant.A, plant.B) if motor is not None else (plant.A, plant.B)
+        for rate in (controller_rate(design), 500.0, 5.0):
+            out.append((f"{name}@{rate:g}", A, B, 1.0 / rate))
+    return out
+
+
+def test_zoh_matches_scipy_on_the_builtin_designs():
+    cases = _design_zoh_matrices()
+    assert len(cases) >= 30
+    for label, A, B, dt in cases:
+        n, m = B.shape
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:] = A, B
+        ref = scipy.linalg.expm(M * dt)
+        Phi, Gam = zoh(A, B, dt)
+        scale = np.max(np.abs(ref[:n]))
+        assert np.max(np.abs(Phi - ref[:n, :n])) <= 1e-12 * scale, label
+        assert np.max(np.abs(Gam - ref[:n, n:])) <= 1e-12 * scale, label
+
+
+# --------------------------------------------------------------------------- mapped evaluations
+
+
+def test_singular_states_mapped_equals_one_call_per_state():
+    from usmc.synth.law.state import StateKind
+    from usmc.synth.pipeline import singular_states, synthesize
+
+    syn = synthesize(load_design("rolling-wheel"))
+    law, k, p = syn.law, syn.k, syn.p
+    got = singular_states(law, k, p)
+    # The loop it replaces: one call per sampled state, bisections one after the other.
+    model = law.model
+    rng = np.random.default_rng(11)
+    xs = np.c_[rng.uniform(-1.5, 1.5, (400, model.n)), rng.uniform(-3, 3, (400, model.n))]
+    r, z = np.zeros(law.nr), np.zeros(law.nz)
+    for j in law.state.indices(StateKind.ESTIMATE):
+        z[j] = p[model.parameters.index(law.state.entries[j].target)]
+
+    def den(x):
+        return float(law.function(x=x, r=r, z=z, k=k, p=p)["den"])
+
+    dens = np.array([den(x) for x in xs])
+    assert got["denominator_min_relative"] == float(np.min(np.abs(dens)) / np.median(np.abs(dens)))
+    pos, neg = np.where(dens > 0)[0], np.where(dens < 0)[0]
+    assert len(got["singular_states"]) == 3
+    for (i, j), state in zip(list(zip(pos, neg))[:3], got["singular_states"]):
+        a, b, fa = xs[i], xs[j], dens[i]
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            fm = den(mid)
+            if np.sign(fm) == np.sign(fa):
+                a, fa = mid, fm
+            else:
+                b = mid
+        assert state == {name: round(float(v), 6) for name, v in zip(model.state, 0.5 * (a + b))}
