@@ -4,15 +4,12 @@ from __future__ import annotations
 
 from typing import Optional
 
-import numpy as np
 import typer
 
 from usmc.commands.common import (
     DESIGN_HELP,
     JSON_HELP,
     _emit_json,
-    _fmt_matrix,
-    _print_table,
     _progress,
     _user_errors,
     app,
@@ -45,17 +42,12 @@ def designs_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
     if json_out:
         _emit_json(rows)
         return
-    _print_table(
-        rows,
-        {
-            "name": "name",
-            "model": "model",
-            "tracked": "tracked",
-            "free": "free",
-            "gains": "gains",
-            "reference": "thesis",
-        },
-    )
+    from usmc.commands.human import show, table
+
+    t = table("built-in designs", "name", "model", "tracked", "free", "gains", "thesis", wrap=["thesis"], leading=1)
+    for r in rows:
+        t.add_row(r["name"], r["model"], r["tracked"], r["free"], r["gains"], r["reference"])
+    show(t)
 
 
 @app.command("synthesize")
@@ -119,7 +111,7 @@ def synthesize_cmd(
         if rate_scan:
             f_min = data["sampled"]["min_stable_rate"]
             shown = "none in the scanned range" if f_min is None else f"{f_min:.5g} Hz"
-            typer.echo(f"  slowest stable sample rate: {shown} ({scan.reason})")
+            typer.echo(f"slowest stable sample rate: {shown} ({scan.reason})")
     if code:
         raise typer.Exit(code)
     files = _render(d, result, data, dt, with_report)
@@ -172,22 +164,87 @@ def _render(d, result, data, dt, with_report) -> dict:
 
 
 def _print_synthesis(d, data, result) -> None:
-    levels = ", ".join(f"{k} at {v} level" for k, v in data["underactuation"]["levels"].items())
-    typer.echo(
-        f"design {d.name}: model {data['model']}, tracked {', '.join(data['tracked'])}, "
-        f"free {', '.join(data['free'])} ({levels})"
+    """The design, Lambda, Kd, the linearised and LQR gains, the match and the loops' stability as tables."""
+    from usmc.commands.human import (
+        Dims,
+        dims,
+        entry_units,
+        generalised_force,
+        key_value_table,
+        matrix_table,
+        number,
+        per,
+        show,
+        values_table,
     )
-    typer.echo(f"  solved: {'; '.join(data['underactuation']['rows'])}")
-    typer.echo(f"  Lambda = {np.round(data['Lambda'], 6).tolist()}")
-    typer.echo("  Kd =\n" + _fmt_matrix(data["Kd"]))
-    typer.echo(f"  eig sym(Kd) = {np.round(data['sym_Kd_eigenvalues'], 6).tolist()}")
-    typer.echo("  K_linearized =\n" + _fmt_matrix(data["K_linearized"]))
+    from usmc.models.units import units_of
+
+    units = units_of(d.model)
+    q_names = list(d.model.coordinates)
+    q = [dims(units.get(n)) for n in q_names]
+    levels = ", ".join(f"{k} at {v} level" for k, v in data["underactuation"]["levels"].items())
+    facts = [
+        ("model", data["model"]),
+        ("tracked", ", ".join(data["tracked"])),
+        ("free", f"{', '.join(data['free'])} ({levels}; reference {data['free_reference']})"),
+        ("solved", "; ".join(data["underactuation"]["rows"])),
+    ]
+    parts: list = [key_value_table(f"design {d.name}", facts)]
+    if len(data["Lambda"]) == len(q_names):
+        lam = dict(zip(q_names, data["Lambda"]))
+        parts.append(values_table("Lambda: sliding surface", lam, dict.fromkeys(q_names, "1/s"), 6, "coordinate"))
+    kd_units = entry_units([generalised_force(x) for x in q], q, Dims(s=1))
+    parts.append(matrix_table("Kd: sliding gain", data["Kd"], q_names, q_names, kd_units))
+    eig = data["sym_Kd_eigenvalues"]
+    sign = "all positive" if min(eig) > 0 else "NOT all positive"
+    parts.append(f"eigenvalues of sym(Kd): {', '.join(number(v, 6) for v in eig)} ({sign})")
+    state = list(data["state"])
+    inputs = list(d.model.inputs)
+    for key, title in (("K_linearized", "K_linearized: the law linearised, u = -K x"), ("K_lqr", "K_lqr: LQR target")):
+        K = data.get(key)
+        if K is None:
+            continue
+        cols = state if len(K[0]) == len(state) else [f"x{j + 1}" for j in range(len(K[0]))]
+        gain_units = [[per(units.get(u, ""), units.get(c, "")) for c in cols] for u in inputs]
+        rows = inputs if len(K) == len(inputs) else [f"u{i + 1}" for i in range(len(K))]
+        parts.append(matrix_table(title, K, rows, cols, gain_units if rows == inputs else None))
     if data["K_lqr"] is not None:
-        typer.echo("  K_lqr =\n" + _fmt_matrix(data["K_lqr"]))
-        typer.echo(
-            f"  residual {data['residual']:.3e} on {', '.join(data['columns'])}: "
-            f"{'exact' if data['exact'] else 'NOT exact (best fit)'}"
+        verdict = "exact" if data["exact"] else "NOT exact (best fit)"
+        match = [("residual", number(data["residual"])), ("on", ", ".join(data["columns"])), ("match", verdict)]
+        parts.append(key_value_table("gain match (IPOPT)", match))
+    parts.extend(_loops_table(data))
+    show(*parts)
+
+
+def _loops_table(data: dict) -> list:
+    """The continuous and sampled loops: verdict, spectral radius, worst mode, then its eigenvector."""
+    from usmc.commands.human import complex_number, number, table
+
+    t = table(
+        "closed-loop stability (linearised at the operating point)",
+        *("loop", "verdict", "spectral radius", "worst mode", "frequency", "damping", "outer loop"),
+        right=("spectral radius", "frequency", "damping"),
+        wrap=("outer loop",),
+    )
+    vectors: dict = {}
+    for key in ("closed_loop", "sampled"):
+        loop = data.get(key)
+        if not loop:
+            continue
+        name = "continuous" if key == "closed_loop" else f"sampled at {number(loop['rate'])} Hz"
+        mode = loop.get("worst_mode") or {}
+        vectors[name] = mode.get("eigenvector") or {}
+        t.add_row(
+            name,
+            loop["verdict"],
+            number(loop.get("spectral_radius"), 6),
+            complex_number(mode["eigenvalue"]) if mode else "-",
+            "-" if mode.get("frequency") is None else f"{number(mode['frequency'])} rad/s",
+            number(mode.get("damping"), 3),
+            ", ".join(loop.get("passive_states") or []) or "-",
         )
-    for loop in (result.continuous, result.sampled):
-        if loop is not None:
-            typer.echo(f"  {loop.describe()}")
+    names = list(dict.fromkeys(n for v in vectors.values() for n in v))
+    e = table("eigenvector of the worst mode (largest entry 1; entries under 5 % left out)", "state", *vectors)
+    for n in names:
+        e.add_row(n, *(complex_number(v[n], 3) if n in v else "" for v in vectors.values()))
+    return [t, e] if names else [t]

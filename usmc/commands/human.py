@@ -161,9 +161,10 @@ def per(numerator: str, denominator: str) -> str:
 # --------------------------------------------------------------------------- tables
 
 
-def table(title: str, *headers: str, right: Iterable[str] = (), wrap: Iterable[str] = ()):
+def table(title: str, *headers: str, right: Iterable[str] = (), wrap: Iterable[str] = (), leading: int = 0):
     """An empty rich table with a title: ``right`` columns right-aligned (numbers), ``wrap`` columns
-    wrapped at words when the table is too wide (the others never wrap)."""
+    wrapped at words when the table is too wide (the others never wrap); ``leading`` blank lines
+    between rows (for rows of several lines)."""
     from rich import box
     from rich.table import Table
 
@@ -175,33 +176,90 @@ def table(title: str, *headers: str, right: Iterable[str] = (), wrap: Iterable[s
         box=box.SIMPLE_HEAD,
         show_edge=False,
         pad_edge=False,
+        padding=(0, 1, 0, 0),
         header_style="bold",
+        leading=leading,
     )
     for h in headers:
         t.add_column(h, justify="right" if h in right else "left", no_wrap=h not in wrap, overflow="fold")
     return t
 
 
-def matrix_table(title: str, values, rows: Sequence[str], cols: Sequence[str], units=None, digits: int = 5):
-    """A matrix as a table with named rows and columns; ``units[i][j]`` (text) follows nonzero entries.
+def output_width() -> int:
+    """Columns available to a table: the terminal's, else :data:`PIPE_WIDTH`."""
+    if _tty():
+        import shutil
 
-    When every nonzero entry has the same unit, it goes into the title instead (``[kg m^2]``).
+        return shutil.get_terminal_size((PIPE_WIDTH, 24)).columns
+    return PIPE_WIDTH
+
+
+def _placed_units(units, nonzero) -> tuple[str, list, list, list]:
+    """Where the units of a matrix go: (title unit, column units, row units, entry units); one is used.
+
+    One unit for every nonzero entry: in the title; one per column: under the column names; one
+    per row: in a unit column; else after each nonzero entry.
+    """
+    n_rows, n_cols = len(nonzero), len(nonzero[0]) if nonzero else 0
+    used = [[units[i][j] if nonzero[i][j] else None for j in range(n_cols)] for i in range(n_rows)]
+    found = {u for row in used for u in row if u is not None}
+    if not units or not found or found == {""}:
+        return "", [], [], []
+    if len(found) == 1:
+        return found.pop(), [], [], []
+    by_col = [{row[j] for row in used if row[j] is not None} for j in range(n_cols)]
+    if all(len(c) <= 1 for c in by_col):
+        return "", [next(iter(c), "") for c in by_col], [], []
+    by_row = [{u for u in row if u is not None} for row in used]
+    if all(len(r) <= 1 for r in by_row):
+        return "", [], [next(iter(r), "") for r in by_row], []
+    return "", [], [], used
+
+
+def matrix_table(title: str, values, rows: Sequence[str], cols: Sequence[str], units=None, digits: int = 5) -> list:
+    """A matrix as tables with named rows and columns, split by columns to fit :func:`output_width`.
+
+    ``units[i][j]`` is the unit text of entry (i, j); it is shown once where it can be (the
+    title, under the column names, or a unit column: :func:`_placed_units`), else after each
+    nonzero entry.
     """
     import numpy as np
 
     a = np.atleast_2d(np.asarray(values, dtype=float))
-    shown = {units[i][j] for i in range(a.shape[0]) for j in range(a.shape[1]) if units and a[i, j] != 0.0}
-    common = next(iter(shown)) if len(shown) == 1 else None
-    t = table(title + (f" [{common}]" if common else ""), "", *cols, right=cols)
-    for i, name in enumerate(rows):
-        cells = []
+    nonzero = (a != 0.0).tolist()
+    common, col_units, row_units, cell_units = _placed_units(units, nonzero)
+    cells = []
+    for i in range(a.shape[0]):
+        row = []
         for j in range(a.shape[1]):
             text = number(a[i, j], digits)
-            if units and common is None and a[i, j] != 0.0 and units[i][j]:
-                text += f" {units[i][j]}"
-            cells.append(text)
-        t.add_row(name, *cells)
-    return t
+            if cell_units and cell_units[i][j]:
+                text += f" {cell_units[i][j]}"
+            row.append(text)
+        cells.append(row)
+    heads = [f"{c}\n{col_units[j]}" if col_units else c for j, c in enumerate(cols)]
+    widths = [
+        max(len(line) for k in range(len(rows)) for line in [cells[k][j], *heads[j].split("\n")])
+        for j in range(len(cols))
+    ]
+    label = max((len(r) for r in rows), default=0) + (max(len(u) for u in row_units) + 2 if row_units else 0)
+    chunks, start, used = [], 0, label
+    for j, w in enumerate(widths):
+        if j > start and used + w + 2 > output_width():
+            chunks.append((start, j))
+            start, used = j, label
+        used += w + 2
+    chunks.append((start, len(cols)))
+    tables = []
+    for lo, hi in chunks:
+        part = f" (columns {lo + 1}-{hi} of {len(cols)})" if len(chunks) > 1 else ""
+        t = table(title + (f" [{common}]" if common else "") + part, "", *heads[lo:hi], right=heads[lo:hi])
+        if row_units:
+            t.add_column("unit")
+        for i, name in enumerate(rows):
+            t.add_row(name, *cells[i][lo:hi], *([row_units[i]] if row_units else []))
+        tables.append(t)
+    return tables
 
 
 def values_table(title: str, values: dict, units: dict, digits: int = 4, header: str = "name"):
@@ -245,8 +303,9 @@ def show(*renderables) -> None:
         emoji=False,
         soft_wrap=False,
     )
+    flat = [r for item in renderables for r in (item if isinstance(item, list) else [item])]
     with console.capture() as captured:
-        for k, renderable in enumerate(renderables):
+        for k, renderable in enumerate(flat):
             if k:
                 console.print()
             title = getattr(renderable, "title", None)
