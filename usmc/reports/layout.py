@@ -6,23 +6,21 @@ with its own parser), so nothing runs off a page: a block that does not fit star
 page, a table too wide for the page is set in a smaller font, a matrix entry too wide for its
 cell is named in the cell and written out below the matrix, broken across lines at its terms,
 and plot axes are shrunk until their labels lie inside the block (:meth:`Document.figure`).
-:func:`overflow` lists anything that still crosses a page edge (used by the tests).
+:func:`usmc.reports.typeset.overflow` lists anything that still crosses a page edge (used by the tests).
 """
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import re
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 
 from usmc.reports.latex import display_fractions
+from usmc.reports.typeset import is_math as _is_math
+from usmc.reports.typeset import layer, measure, wrap
 
 A4 = (8.27, 11.69)
 MARGIN_X = 0.75
@@ -33,96 +31,6 @@ SMALL = 7.5
 MIN_FONT = 5.5
 #: Fraction of the width that lines of estimated width may fill.
 SAFETY = 0.94
-
-_RENDERER = RendererAgg(10, 10, 72)
-_TOKEN = re.compile(r"(?:\$[^$]*\$|[^\s$])+")
-
-
-#: Parsed mathtext strings kept by matplotlib while a report is laid out and written: every
-#: string is measured once for the layout and drawn once, so no parse is repeated.
-MATHTEXT_CACHE = 4096
-
-
-_SHARED = {"depth": 0}
-
-
-@contextlib.contextmanager
-def mathtext_cache(size: int = MATHTEXT_CACHE):
-    """Share one large cache of parsed mathtext among matplotlib's parsers for the block.
-
-    matplotlib memoises 50 parses per parser instance, and every PDF page makes a new parser,
-    so each of a report's few hundred math strings would be parsed three times (measured for
-    the layout, measured again and drawn by the PDF backend).  Inside this block parses are
-    cached by output type, so a string measured by :func:`measure` (a vector parse at 72 dpi,
-    what the PDF backend does) is parsed once.  Reentrant; restores matplotlib on exit.
-    """
-    from matplotlib.mathtext import MathTextParser
-
-    original = MathTextParser.__dict__.get("_parse_cached")
-    inner = getattr(original, "__wrapped__", None)
-    if inner is None or _SHARED["depth"]:  # nested, or a matplotlib without the memoised method
-        _SHARED["depth"] += 1
-        try:
-            yield
-        finally:
-            _SHARED["depth"] -= 1
-        return
-    parsers: dict = {}
-
-    @functools.lru_cache(size)
-    def shared(output_type, s, dpi, prop, antialiased, load_glyph_flags):
-        return inner(parsers[output_type], s, dpi, prop, antialiased, load_glyph_flags)
-
-    def cached(self, s, dpi, prop, antialiased, load_glyph_flags):
-        parsers.setdefault(self._output_type, self)
-        return shared(self._output_type, s, dpi, prop, antialiased, load_glyph_flags)
-
-    MathTextParser._parse_cached = cached  # type: ignore[attr-defined]
-    _SHARED["depth"] += 1
-    try:
-        yield
-    finally:
-        _SHARED["depth"] -= 1
-        MathTextParser._parse_cached = original  # type: ignore[attr-defined]
-
-
-def _is_math(s: str) -> bool:
-    return s.count("$") >= 2 and s.count("$") % 2 == 0
-
-
-@functools.lru_cache(maxsize=8192)
-def measure(s: str, size: float, weight: str = "normal", family: str | None = None) -> tuple[float, float, float]:
-    """(width, height, descent) of a string in inches, mathtext if it has ``$...$`` pairs (memoised)."""
-    if not s:
-        return 0.0, 0.0, 0.0
-    prop = FontProperties(size=size, weight=weight, family=family)
-    if _is_math(s):  # the PDF backend's own measurement (vector parse at 72 dpi): parsed once
-        from matplotlib.textpath import text_to_path
-
-        parse = text_to_path.mathtext_parser.parse(s, 72, prop)
-        return parse.width / 72.0, parse.height / 72.0, parse.depth / 72.0
-    w, h, d = _RENDERER.get_text_width_height_descent(s, prop, ismath=False)
-    return w / 72.0, h / 72.0, d / 72.0
-
-
-def wrap(text: str, width: float, size: float, weight: str = "normal") -> list[str]:
-    """Greedy line breaking at spaces (never inside ``$...$``) to a width in inches.
-
-    A line's width is the sum of its words' widths and the spaces between them (each word
-    measured once), so that wrapping costs one measurement per distinct word.
-    """
-    lines, current, used = [], "", 0.0
-    space = measure("a a", size, weight)[0] - 2 * measure("a", size, weight)[0]
-    for word in _TOKEN.findall(text):
-        w = measure(word, size, weight)[0]
-        if current and used + space + w > width:
-            lines.append(current)
-            current, used = word, w
-        else:
-            current, used = (f"{current} {word}", used + space + w) if current else (word, w)
-    if current:
-        lines.append(current)
-    return lines or [""]
 
 
 @dataclass
@@ -191,7 +99,7 @@ class Document:
 
     def text_at(self, x: float, y: float, s: str, size: float = BODY, **kw):
         """Place text with its baseline at (x, y) inches from the page's top left."""
-        return self.page.text(self._fx(x), self._fy(y), s, fontsize=size, va="baseline", **kw)
+        return layer(self.page).add(x, y, s, size, **kw)
 
     # ------------------------------------------------------------------ text blocks
     def heading(self, text: str, level: int = 1, keep: float = 0.0):
@@ -628,13 +536,12 @@ class Document:
         """Add footers (``footer    page k / N``) and return the pages."""
         n = len(self.pages)
         for title, artist in self._contents:
-            artist.set_text(f"page {self.sections[title]}" if title in self.sections else "")
+            artist.text = f"page {self.sections[title]}" if title in self.sections else ""
+        y = A4[1] - 0.45
         for k, fig in enumerate(self.pages, 1):
-            y = 1.0 - (A4[1] - 0.45) / A4[1]
-            fig.text(MARGIN_X / A4[0], y, self.footer, fontsize=SMALL, color="0.4", va="baseline")
-            fig.text(
-                1.0 - MARGIN_X / A4[0], y, f"page {k} / {n}", fontsize=SMALL, color="0.4", va="baseline", ha="right"
-            )
+            texts = layer(fig)
+            texts.add(MARGIN_X, y, self.footer, SMALL, color="0.4")
+            texts.add(A4[0] - MARGIN_X, y, f"page {k} / {n}", SMALL, color="0.4", ha="right")
         return self.pages
 
 
@@ -668,24 +575,3 @@ def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 2):
         if np.allclose(new, box, atol=0.005):
             return
         ax.set_position([new[0] / W, new[1] / H, (new[2] - new[0]) / W, (new[3] - new[1]) / H])
-
-
-def overflow(fig, tolerance: float = 1.0) -> list[str]:
-    """Descriptions of the texts and axes of a page that cross its edges (pixels of slack)."""
-    renderer = fig.canvas.get_renderer() if hasattr(fig.canvas, "get_renderer") else FigureCanvasAgg(fig).get_renderer()
-    page = fig.bbox
-    out = []
-    artists = list(fig.texts) + list(fig.axes)
-    for a in artists:
-        bb = a.get_tightbbox(renderer) if hasattr(a, "get_tightbbox") else a.get_window_extent(renderer)
-        if bb is None:
-            continue
-        if (
-            bb.x0 < page.x0 - tolerance
-            or bb.y0 < page.y0 - tolerance
-            or bb.x1 > page.x1 + tolerance
-            or bb.y1 > page.y1 + tolerance
-        ):
-            label = a.get_text() if hasattr(a, "get_text") else f"axes {a.get_label() or ''}"
-            out.append(f"{label[:60]!r} at {bb.bounds}")
-    return out

@@ -36,7 +36,7 @@ import matplotlib
 from usmc.errors import InputError
 from usmc.reports import figures
 from usmc.reports.formatting import complex_number, number, scientific
-from usmc.reports.layout import BODY, SMALL, Column, Document, mathtext_cache
+from usmc.reports.layout import BODY, SMALL, Column, Document
 from usmc.reports.simulation import comparison_table, simulation_section
 from usmc.reports.summary import summary_lines, title_page
 from usmc.reports.text import FAIL, PASS, pretty_unit
@@ -44,6 +44,7 @@ from usmc.reports.text import math_list as _math_list
 from usmc.reports.text import matrix_rows as _matrix_rows
 from usmc.reports.text import tex as _tex
 from usmc.reports.text import unit as _unit
+from usmc.reports.typeset import mathtext_cache
 
 __all__ = ["comparison_table", "pretty_unit", "render_pages", "report", "report_files", "summary_lines", "write_pdf"]
 
@@ -393,7 +394,11 @@ def write_pdf(data, path) -> Path:
 
 def write_pages(pages, path, metadata: dict | None = None) -> Path:
     """Write figures (or a callable making them) as the pages of a PDF, atomically (see
-    :func:`write_pdf`); fonts are embedded as TrueType so that the text can be extracted."""
+    :func:`write_pdf`).
+
+    Fonts are embedded as Type 3 (glyph outlines with a Unicode map): the text can be
+    extracted, and embedding needs no font subsetting (TrueType subsetting by fontTools took
+    longer than the rest of writing)."""
     from matplotlib.backends.backend_pdf import PdfPages
 
     from usmc import interrupt
@@ -411,7 +416,7 @@ def write_pages(pages, path, metadata: dict | None = None) -> Path:
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        with mathtext_cache(), matplotlib.rc_context({"pdf.fonttype": 42}):
+        with mathtext_cache(), matplotlib.rc_context({"pdf.fonttype": 3}):
             figs = pages() if callable(pages) else pages
             with PdfPages(tmp, metadata=metadata or {"Creator": "usmc", "CreationDate": None}) as pdf:
                 for fig in figs:

@@ -1,0 +1,126 @@
+"""Parsed mathtext kept in the user cache folder, so that a report's formulas are parsed once.
+
+Parsing mathtext is most of the cost of typesetting a report (a symbolic matrix entry takes
+10-50 ms in matplotlib's parser), and a model's formulas are the same in every report of it.
+A parse is a pure function of the string, the font properties, the resolution and the
+matplotlib installation; its vector form (box size, glyphs as font file, size, character and
+position, and rules) is plain data.  :class:`ParseStore` keeps those in one JSON file per
+matplotlib installation in the ``mathtext`` folder of the user cache (:mod:`usmc.cache`); a
+stored parse is returned exactly as matplotlib made it, so the PDF is the same byte for byte
+with or without the store.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+#: Changes when what is stored for a key changes (1: exact box, baseline at y = 0).
+KEY_VERSION = 1
+
+#: Entries above which the store starts afresh (a few reports of every built-in model fit).
+MAX_ENTRIES = 50_000
+
+
+def _installation() -> str:
+    import matplotlib
+
+    return f"{matplotlib.__version__}|{matplotlib.get_data_path()}"
+
+
+def store_path() -> Path:
+    """The store of this matplotlib installation."""
+    from usmc.cache import cache_folder
+
+    tag = hashlib.sha256(_installation().encode()).hexdigest()[:16]
+    return cache_folder("mathtext") / f"{tag}.json"
+
+
+def parse_key(s: str, dpi: float, prop, antialiased, load_glyph_flags) -> str:
+    """Everything a vector parse depends on, as a string."""
+    fields = (
+        KEY_VERSION,
+        s,
+        float(dpi),
+        tuple(prop.get_family()) if prop is not None else None,
+        prop.get_style() if prop is not None else None,
+        prop.get_variant() if prop is not None else None,
+        prop.get_weight() if prop is not None else None,
+        prop.get_stretch() if prop is not None else None,
+        float(prop.get_size_in_points()) if prop is not None else None,
+        prop.get_file() if prop is not None else None,
+        prop.get_math_fontfamily() if prop is not None else None,
+        bool(antialiased),
+        str(load_glyph_flags),
+    )
+    return repr(fields)
+
+
+class ParseStore:
+    """Vector parses by :func:`parse_key`, read from and written to :func:`store_path`."""
+
+    def __init__(self, path: Path | None = None):
+        self.path = path if path is not None else store_path()
+        self.entries: dict = {}
+        self.added = 0
+        try:
+            data = json.loads(self.path.read_text())
+            if data.get("installation") == _installation():
+                self.entries = data["parses"]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            self.entries = {}
+
+    def get(self, key: str):
+        """The stored parse (a matplotlib ``VectorParse``), or None."""
+        raw = self.entries.get(key)
+        if raw is None:
+            return None
+        try:
+            return _restore(raw)
+        except (OSError, RuntimeError, ValueError, TypeError, IndexError):
+            return None
+
+    def put(self, key: str, parse) -> None:
+        raw = _plain(parse)
+        if raw is not None:
+            self.entries[key] = raw
+            self.added += 1
+
+    def save(self) -> None:
+        """Write the store atomically when parses were added (a read-only cache is skipped)."""
+        if not self.added:
+            return
+        entries = self.entries if len(self.entries) <= MAX_ENTRIES else {}
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+            with os.fdopen(fd, "w") as fh:
+                json.dump({"installation": _installation(), "parses": entries}, fh)
+            os.replace(tmp, self.path)
+        except OSError:
+            return
+        self.added = 0
+
+
+def _plain(parse):
+    """A VectorParse as JSON-plain lists; None when it holds something that is not plain data."""
+    glyphs = []
+    for glyph in parse.glyphs:
+        font, *rest = glyph
+        if getattr(font, "face_index", 0) != 0 or not getattr(font, "fname", None):
+            return None
+        glyphs.append([str(font.fname), *(v if isinstance(v, int) else float(v) for v in rest)])
+    rects = [[float(v) for v in r] for r in parse.rects]
+    return [float(parse.width), float(parse.height), float(parse.depth), glyphs, rects]
+
+
+def _restore(raw):
+    from matplotlib.font_manager import get_font
+    from matplotlib.mathtext import VectorParse
+
+    width, height, depth, glyphs, rects = raw
+    out = [(get_font(g[0]), *g[1:]) for g in glyphs]
+    return VectorParse(width, height, depth, out, [tuple(r) for r in rects])
