@@ -92,3 +92,48 @@ def test_plant_parameters_vary_controller_keeps_its_own():
     fast = runner.run(t_end=10.0, parameters={"Mm": 9.04})
     assert ref.verdict == fast.verdict == "diverged"
     assert abs(ref.t_diverged - fast.t_diverged) <= 0.02 + 1e-9
+
+
+def test_cache_hit_needs_no_assembly_and_a_changed_law_misses(tmp_path, monkeypatch):
+    """The key is taken from the loop's parts: a hit never assembles the chunk; new gains do."""
+    from dataclasses import replace
+
+    from usmc.synth.sim import compiled as compiled_module
+
+    monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path))
+    d = load_design("cart-pole-x")
+    before = cbuild.COMPILER_CALLS["count"]
+    r1 = CompiledRunner.build(d, "usmc", continuous=True, nsub=2)
+    assert cbuild.COMPILER_CALLS["count"] == before + 1
+
+    def no_assembly(*args, **kwargs):
+        raise AssertionError("the chunk was assembled on a cache hit")
+
+    with monkeypatch.context() as m:
+        m.setattr(compiled_module, "_body", no_assembly)
+        r2 = CompiledRunner.build(d, "usmc", continuous=True, nsub=2)
+    assert flatten(r1.run(t_end=1.0).metrics) == flatten(r2.run(t_end=1.0).metrics)
+    stiffer = replace(d, Lambda=2.0 * np.asarray(d.Lambda))
+    r3 = CompiledRunner.build(stiffer, "usmc", continuous=True, nsub=2)
+    assert cbuild.COMPILER_CALLS["count"] == before + 2
+    assert len(list((tmp_path / "compiled").glob("*.so"))) == 2
+    ref = simulate(stiffer, "usmc", t_end=1.0, method="cvodes")
+    fast = r3.run(t_end=1.0)
+    assert fast.metrics["rms_error"]["x"] == pytest.approx(ref.metrics["rms_error"]["x"], rel=1e-3)
+
+
+def test_spectral_radius_of_a_run_is_the_synthesis_loop(hw):
+    """At the synthesis' rate the run reports the synthesis' judged rho; at another rate its own ZOH."""
+    from usmc.synth.gains.ratescan import synthesis_loop
+    from usmc.synth.gains.stability import loop_spectral_radius
+    from usmc.synth.pipeline import synthesize
+    from usmc.synth.sim.setup import prepare, sampled_metrics
+
+    syn = synthesize(hw)
+    A, B, ctrl, motor, delay = synthesis_loop(syn)
+    for rate in (100.0, 40.0):
+        extra = sampled_metrics(prepare(hw, "usmc", synthesis=syn, rate=rate, t_end=0.1))
+        assert extra["rate"] == rate
+        rho = loop_spectral_radius(A, B, ctrl, rate, delay, motor)
+        assert extra["spectral_radius"] == pytest.approx(rho, abs=1e-12)
+    assert syn.rate == 100.0  # the first rate is the one the synthesis judged

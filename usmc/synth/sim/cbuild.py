@@ -1,7 +1,8 @@
 """CasADi Functions generated as C, compiled once and cached on disk by content hash.
 
 The cache key is the SHA-256 of the Functions (their CasADi serialisation, which fixes the
-generated C source), the compiler command and the CasADi version, so the same Function on
+generated C source; or, with :func:`compiled_by_key`, of the parts they are assembled from),
+the compiler command and the CasADi version, so the same Function on
 another process or machine (a Dask worker) finds the shared library already built or builds it
 once; a changed design changes the Functions and the key.
 
@@ -18,6 +19,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Callable, Sequence
 
 import casadi as ca
 
@@ -55,14 +57,33 @@ def generate(functions: list[ca.Function], name: str) -> str:
 
 def compiled(functions: list[ca.Function], name: str = "usmc_sim") -> dict[str, ca.Function]:
     """The ``functions`` as compiled external Functions, by name (built or taken from the cache)."""
+    parts = [fn.serialize() for fn in functions]
+    return compiled_by_key(parts, lambda: functions, [fn.name() for fn in functions], name)
+
+
+def compiled_by_key(
+    key_parts: Sequence[str | bytes],
+    make: Callable[[], list[ca.Function]],
+    names: Sequence[str],
+    name: str = "usmc_sim",
+) -> dict[str, ca.Function]:
+    """Compiled Functions ``names`` of a library keyed by ``key_parts``; ``make`` builds them on a miss.
+
+    ``key_parts`` must fix the generated C: the serialisations of the Functions, or of the
+    Functions they are assembled from together with everything else the assembly depends on
+    (so that a cache hit need not assemble them at all).
+    """
     cc = compiler()
     digest = hashlib.sha256("\0".join([name, cc, *CFLAGS, getattr(ca, "__version__", "")]).encode())
-    for fn in functions:
-        digest.update(fn.serialize().encode())
+    for part in key_parts:
+        digest.update(part.encode() if isinstance(part, str) else part)
     key = digest.hexdigest()[:32]
     folder = cache_dir()
     lib = folder / f"{key}.so"
     if not lib.exists():
+        functions = make()
+        if sorted(fn.name() for fn in functions) != sorted(names):
+            raise ValueError(f"{name}: built {[fn.name() for fn in functions]}, expected {list(names)}")
         source = generate(functions, name)
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -74,7 +95,7 @@ def compiled(functions: list[ca.Function], name: str = "usmc_sim") -> dict[str, 
             if proc.returncode != 0:
                 raise CompileError(f"{name}.c: compilation failed ({proc.stderr.strip().splitlines()[-1:]})")
             os.replace(out, lib)
-    return {fn.name(): _load(fn.name(), lib) for fn in functions}
+    return {fname: _load(fname, lib) for fname in names}
 
 
 def _load(fname: str, lib: Path) -> ca.Function:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -37,7 +38,7 @@ import numpy as np
 
 from usmc import progress
 from usmc.synth.law.controller import step_function
-from usmc.synth.sim.cbuild import compiled
+from usmc.synth.sim.cbuild import compiled_by_key
 from usmc.synth.sim.result import SimulationResult
 from usmc.synth.sim.setup import (
     BLOW_UP,
@@ -58,6 +59,7 @@ CHUNK = 100
 #: Default largest RK4 substep [s] (the halving check of tests/test_compiled.py holds with it).
 H_MAX = 2.5e-3
 FLAG_OK, FLAG_STATUS, FLAG_STATE, FLAG_DEAD = 0, 1, 2, 3
+CHUNK_NAME = "usmc_chunk"
 
 
 def _rk4(rhs: ca.Function, nw: int, m: int, npar: int, h: float) -> ca.Function:
@@ -87,13 +89,52 @@ def _check(setup: RunSetup) -> ca.Function:
     return ca.Function("check", [w, lim], [bad], ["w", "lim"], ["bad"])
 
 
-def _body(setup: RunSetup, nsub: int) -> ca.Function:
+@dataclass(frozen=True)
+class _Parts:
+    """The SX Functions one sample of the loop is assembled from (see :func:`_body`).
+
+    rhs, outputs: :func:`usmc.synth.sim.setup.rhs_function` and ``output_function``; step: the
+    controller step (sampled runs); duty: the controller's duty map of its motors, or None;
+    check: :func:`_check`.
+    """
+
+    rhs: ca.Function
+    outputs: ca.Function
+    check: ca.Function
+    step: ca.Function | None
+    duty: ca.Function | None
+
+    @classmethod
+    def of(cls, setup: RunSetup) -> "_Parts":
+        step = duty = None
+        if setup.rate is not None:
+            step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law)
+            if setup.act_ctrl is not None:
+                n, m = setup.model.n, setup.model.m
+                xs, ua, acs = ca.SX.sym("x", 2 * n), ca.SX.sym("u", m), ca.SX.sym("a", 4)
+                act = symbolic_actuator(setup.act_ctrl, acs)
+                duty = ca.Function("duty", [xs, ua, acs], [act.duty_cycle(ua, setup.act_ctrl.speed(xs))])
+        return cls(rhs_function(setup), output_function(setup), _check(setup), step, duty)
+
+    def key(self, setup: RunSetup, nsub: int) -> list[str | bytes]:
+        """What fixes the generated chunk: the parts, the step sizes and this module's assembly code."""
+        fns = [self.rhs, self.outputs, self.check, self.step, self.duty]
+        sizes = (setup.model.n, setup.model.m, len(setup.model.eliminated), setup.nw, len(setup.model.parameters))
+        numbers = f"nsub={nsub} dt={setup.dt!r} sampled={setup.rate is not None} sizes={sizes} chunk={CHUNK}"
+        return [_ASSEMBLY, numbers, *(fn.serialize() if fn is not None else "-" for fn in fns)]
+
+
+#: The source of this module: how the parts are assembled into a chunk is part of every cache key.
+_ASSEMBLY = Path(__file__).read_bytes()
+
+
+def _body(setup: RunSetup, nsub: int, parts: _Parts) -> ca.Function:
     """One sample of the loop on acc = (w, t, dead) (see module docstring)."""
     model = setup.model
     n, m, ne, nw, npar = model.n, model.m, len(model.eliminated), setup.nw, len(model.parameters)
     dt, h = setup.dt, setup.dt / nsub
     sampled = setup.rate is not None
-    rk4, check, outputs = _rk4(rhs_function(setup), nw, m, npar, h), _check(setup), output_function(setup)
+    rk4 = _rk4(parts.rhs, nw, m, npar, h)
     acc = ca.MX.sym("acc", nw + 2)
     e = ca.MX.sym("e", 2 * n if sampled else 0)
     pars = [ca.MX.sym(nm, k) for nm, k in zip(LOOP_ARGS[3:], (npar, npar, 4, 4))]
@@ -101,18 +142,11 @@ def _body(setup: RunSetup, nsub: int) -> ca.Function:
     lim = ca.MX.sym("lim", n)
     w, t, dead = acc[:nw], acc[nw], acc[nw + 1]
     x, qe = w[: 2 * n], w[2 * n : 2 * n + ne]
-    if sampled:
-        step = step_function(setup.syn, dt, setup.kind, setup.navigation, setup.adaptive_law)
+    if parts.step is not None:
         xm = x + e
-        res = step(t=t, x=xm, qe=qe, z=w[2 * n + ne :], p=pc)
+        res = parts.step(t=t, x=xm, qe=qe, z=w[2 * n + ne :], p=pc)
         status = res["status"]
-        hold = res["u"]
-        if setup.act_ctrl is not None:
-            xs = ca.SX.sym("x", 2 * n)
-            ua, acs = ca.SX.sym("u", m), ca.SX.sym("a", 4)
-            act = symbolic_actuator(setup.act_ctrl, acs)
-            duty = ca.Function("duty", [xs, ua, acs], [act.duty_cycle(ua, setup.act_ctrl.speed(xs))])
-            hold = duty(xm, hold, ac)
+        hold = res["u"] if parts.duty is None else parts.duty(xm, res["u"], ac)
         w_start = ca.vertcat(x, qe, res["z_next"])
     else:
         status = ca.MX(0)
@@ -121,15 +155,26 @@ def _body(setup: RunSetup, nsub: int) -> ca.Function:
     w_new = w_start
     for j in range(nsub):
         w_new = rk4(t + j * h, w_new, hold, *pars)
-    bad = check(w_new, lim)
+    bad = parts.check(w_new, lim)
     ok_ctrl = status == 0
     flag = ca.if_else(dead, FLAG_DEAD, ca.if_else(ok_ctrl, ca.if_else(bad, FLAG_STATE, FLAG_OK), FLAG_STATUS))
     advance = ca.logic_and(ca.logic_not(dead), ok_ctrl)
     acc_next = ca.if_else(advance, ca.vertcat(w_new, t + dt, bad), ca.vertcat(w, t, 1))
-    row = ca.densify(ca.vertcat(*outputs(t, w, hold, *pars), status, flag))  # dense: fixed offsets per row
+    row = ca.densify(ca.vertcat(*parts.outputs(t, w, hold, *pars), status, flag))  # dense: fixed offsets per row
     return ca.Function(
         "sample", [acc, e, *pars, lim], [acc_next, row], ["acc", "e", *LOOP_ARGS[3:], "lim"], ["acc_next", "row"]
     )
+
+
+def _chunk(setup: RunSetup, nsub: int, parts: _Parts) -> ca.Function:
+    """The compiled chunk of :data:`CHUNK` samples; assembled and compiled only when not cached."""
+
+    def make() -> list[ca.Function]:
+        inner = _body(setup, nsub, parts).mapaccum(CHUNK_NAME, CHUNK, [0], [0])  # CasADi names it sample_acc...
+        args = inner.mx_in()
+        return [ca.Function(CHUNK_NAME, args, inner.call(args), inner.name_in(), inner.name_out())]
+
+    return compiled_by_key(parts.key(setup, nsub), make, [CHUNK_NAME], CHUNK_NAME)[CHUNK_NAME]
 
 
 def _row_layout(setup: RunSetup) -> dict[str, slice]:
@@ -191,9 +236,8 @@ class CompiledRunner:
             design, controller, synthesis=synthesis, navigation=navigation, rate=rate, continuous=continuous, dt=dt
         )
         nsub = int(nsub) if nsub else max(1, math.ceil(base.dt / h_max - 1e-9))
-        acc = _body(base, nsub).mapaccum("usmc_chunk", CHUNK, [0], [0])
-        chunk = compiled([acc], "usmc_chunk")[acc.name()]
-        return cls(design, controller, navigation, base.rate, nsub, base, chunk, output_function(base))
+        parts = _Parts.of(base)
+        return cls(design, controller, navigation, base.rate, nsub, base, _chunk(base, nsub, parts), parts.outputs)
 
     @property
     def h(self) -> float:
@@ -315,5 +359,4 @@ def flatten(metrics: dict, prefix: str = "") -> dict:
 
 def with_nsub(runner: CompiledRunner, nsub: int) -> CompiledRunner:
     """The same loop with ``nsub`` substeps per sample (compiled if new)."""
-    acc = _body(runner.base, nsub).mapaccum("usmc_chunk", CHUNK, [0], [0])
-    return replace(runner, nsub=nsub, chunk=compiled([acc], "usmc_chunk")[acc.name()])
+    return replace(runner, nsub=nsub, chunk=_chunk(runner.base, nsub, _Parts.of(runner.base)))

@@ -322,6 +322,11 @@ def sampled_metrics(setup: RunSetup) -> dict:
     extra: dict = {"rate": float(setup.rate)}
     if setup.kind not in ("usmc", "adaptive", "linear") or syn.singular_reason is not None:
         return extra
+    judged = getattr(syn, "sampled", None)
+    if setup.kind != "linear" and judged is not None and judged.spectral_radius is not None and syn.rate == setup.rate:
+        # The synthesis judged this very loop at this rate (pipeline._judge): no second ZOH.
+        extra["spectral_radius"] = float(judged.spectral_radius)
+        return extra
     A, B, ctrl, motor, delay = synthesis_loop(syn)
     if setup.kind == "linear":
         K = design.linear_K if design.linear_K is not None else syn.K_linearized
