@@ -26,7 +26,20 @@ PARAM_HELP_DESIGN = (
 )
 
 #: Units of the metrics that are not per coordinate or input.
-METRIC_UNITS = {"t_end": "s", "energy_initial": "J", "energy_drift": "(relative)", "V_final": "J"}
+METRIC_UNITS = {
+    "t_end": "s",
+    "energy_initial": "J",
+    "energy_drift": "(relative)",
+    "V_final": "J",
+    "window": "s",
+    "rate": "Hz",
+    "t_diverged": "s",
+    "mean_position_error": "m",
+    "max_position_error": "m",
+}
+
+#: Units of the statistics of the metrics that are not per coordinate (``position_error.rms``).
+STATISTIC_UNITS = {"position_error": "m", "heading_error": "rad"}
 
 #: Width of the output when stdout is not a terminal (a pipe, a log, a test): fixed, so that
 #: what is printed does not depend on the environment's idea of a terminal width.
@@ -318,23 +331,48 @@ def show(*renderables) -> None:
 
 
 def _unit(key: str, name: str, units: dict) -> str:
-    if key == "peak_input_time" or key.endswith("_time"):
+    if key == "peak_input_time" or key.endswith("_time") or name == "period":
         return "s"
-    return units.get(name, "")
+    return STATISTIC_UNITS.get(key) or units.get(name, "")
 
 
 def metric_rows(metrics: dict, units: dict) -> list[tuple[str, str, str, str]]:
-    """(metric, of, value, unit) rows: a dict metric gives one row per coordinate or input."""
+    """(metric, of, value, unit) rows: a dict metric gives one row per coordinate or input (and per
+    statistic of a coordinate, ``psi_r_dot rms``); a list (a window t0, t1) one row ``t0 to t1``."""
     rows = []
     for key, value in metrics.items():
         label = key.replace("_", " ")
         if isinstance(value, dict):
             for name, v in value.items():
-                rows.append((label, str(name), number(v), _unit(key, str(name), units)))
+                unit = _unit(key, str(name), units)
+                if isinstance(v, dict):
+                    rows.extend((label, f"{name} {k}", number(x), unit) for k, x in v.items())
+                elif isinstance(v, (list, tuple)):
+                    rows.append((label, str(name), ", ".join(number(x) for x in v), unit))
+                else:
+                    rows.append((label, str(name), number(v), unit))
         elif isinstance(value, (list, tuple)):
-            rows.append((label, "", ", ".join(number(v) for v in value), ""))
+            rows.append((label, "", " to ".join(number(v) for v in value), METRIC_UNITS.get(key, "")))
         else:
             rows.append((label, "", number(value), METRIC_UNITS.get(key, "")))
+    return rows
+
+
+def estimation_rows(estimation: dict, units: dict, lean: str = "") -> list[tuple[str, str, str, str]]:
+    """(quantity, of, value, unit) rows of a run through the sensors: the lean error (rms, max),
+    each encoder's speed error (max) and the dead-reckoning drift of the position (final, max)."""
+    rows = []
+    for key, value in estimation.items():
+        label = key.replace("_", " ")
+        items = value.items() if isinstance(value, dict) else [("", value)]
+        for name, v in items:
+            if key == "lean_error":
+                unit = units.get(lean, "rad")
+            elif key == "drift":
+                unit = "m"
+            else:
+                unit = units.get(f"{name}_dot", "")
+            rows.append((label, str(name), number(v), unit))
     return rows
 
 

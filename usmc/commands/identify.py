@@ -42,7 +42,7 @@ def identify_cmd(
     from usmc.models import get_model
     from usmc.models.expr import parse_assignments
     from usmc.synth.identify import MOTOR_MODEL, FitSpec, dc_motor_model, identify, read_csv
-    from usmc.synth.identify.report import plot_fit, text_table, toml_snippet
+    from usmc.synth.identify.report import plot_fit, toml_snippet
     from usmc.writing import write_file
 
     names = tuple(n.strip() for n in fit.split(",") if n.strip())
@@ -70,9 +70,11 @@ def identify_cmd(
     if json_out:
         _emit_json(result.to_dict())
     else:
-        typer.echo(text_table(result))
-        typer.echo("")
-        typer.echo(snippet, nl=False)
+        _print_fit(result, m, spec)
+        if toml_out:
+            typer.echo(f"wrote {toml_out} (the [parameters] snippet, values to 12 significant digits)")
+        else:
+            typer.echo("--toml FILE writes these values as a [parameters] snippet (12 significant digits)")
     if not result.converged:
         raise typer.Exit(4)
 
@@ -128,3 +130,38 @@ def _split_top(text: str) -> list[str]:
             start = i + 1
     parts.append(text[start:])
     return [p for p in parts if p.strip()]
+
+
+def _print_fit(result, model, spec) -> None:
+    """The estimates with their units, and the quality of the fit, as tables."""
+    from usmc.commands.human import key_value_table, number, show, table
+    from usmc.models.units import units_of
+
+    data = result.to_dict()
+    units = {**units_of(model), **{k: str(v) for k, v in (model.units or {}).items()}}
+    t = table(
+        f"fitted parameters of {data['model']} ({data['kind']} data {data['data']})",
+        *("parameter", "value", "stderr", "95 % interval", "unit"),
+        right=("value", "stderr"),
+        wrap=("95 % interval",),
+    )
+    for name, e in data["parameters"].items():
+        if e["ci95"] is None:
+            ci = e.get("reason") or "-"
+        else:
+            ci = f"{number(e['ci95'][0], 6)} to {number(e['ci95'][1], 6)}"
+        t.add_row(name, number(e["value"], 6), number(e["stderr"]), ci, units.get(name, ""))
+    measured = {units.get(spec.outputs.get(c, c).strip(), "") for c in data["outputs"]}
+    unit = measured.pop() if len(measured) == 1 else ""
+    facts = [
+        ("rows", str(data["rows"])),
+        ("outputs", ", ".join(data["outputs"])),
+        ("SSR", number(data["residual"], 6) + (f" {unit}^2" if unit else "")),
+        ("sigma", number(data["sigma"]) + (f" {unit}" if unit and data["sigma"] is not None else "")),
+        ("degrees of freedom", str(data["dof"])),
+        ("converged", "yes" if data["converged"] else f"NO: {result.message}"),
+    ]
+    if data.get("integration_error") is not None:
+        change = number(data["integration_error"], 2) + (f" {unit}" if unit else "")
+        facts.append(("integration check", f"steps doubled: max output change {change}"))
+    show(t, key_value_table("fit", facts))

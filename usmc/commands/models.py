@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from usmc.commands.common import JSON_HELP, MODEL_HELP, _emit_json, _is_coordinate_like, _print_table, _user_errors, app
+from usmc.commands.common import JSON_HELP, MODEL_HELP, _emit_json, _is_coordinate_like, _user_errors, app
 
 #: Conventions shared by every model, built-in or from a file.
 COMMON_CONVENTIONS: tuple[str, ...] = (
@@ -151,9 +151,12 @@ def models_cmd(
     if json_out:
         _emit_json(rows)
         return
-    _print_table(
-        rows, {"name": "name", "coordinates": "coordinates (eliminated)", "inputs": "inputs", "reference": "thesis"}
-    )
+    from usmc.commands.human import show, table
+
+    t = table("built-in models", "name", "coordinates (eliminated)", "inputs", "thesis", wrap=["thesis"])
+    for r in rows:
+        t.add_row(r["name"], r["coordinates"], r["inputs"], r["reference"])
+    show(t)
 
 
 def _describe_one(model, json_out: bool) -> None:
@@ -161,23 +164,41 @@ def _describe_one(model, json_out: bool) -> None:
     if json_out:
         _emit_json(data)
         return
+    _print_description(data, model)
+
+
+def _print_description(data: dict, model) -> None:
+    """Coordinates, inputs and parameters with their units as tables, then the conventions."""
+    from usmc.commands.human import number, show, table
+    from usmc.models.units import units_of
+
+    units = units_of(model)
     typer.echo(f"{data['name']}: {data['description']}" + (f" ({data['reference']})" if data["reference"] else ""))
-    typer.echo(f"coordinates  {', '.join(data['coordinates'])}")
-    typer.echo(f"velocities   {', '.join(data['velocities'])}")
-    typer.echo(f"inputs       {', '.join(data['inputs'])}")
-    typer.echo(f"eliminated   {', '.join(data['eliminated']) or '(none)'}")
+    parts: list = []
+    coords = table(f"coordinates of {data['name']}", "coordinate", "unit", "velocity", "unit ")
+    for c, v in zip(data["coordinates"], data["velocities"]):
+        coords.add_row(c, units.get(c, ""), v, units.get(v, ""))
+    parts.append(coords)
+    inputs = table("inputs", "input", "unit")
+    for u in data["inputs"]:
+        inputs.add_row(u, units.get(u, ""))
+    parts.append(inputs)
+    if data["eliminated"]:
+        gone = table("eliminated coordinates", "coordinate", "unit")
+        for c in data["eliminated"]:
+            gone.add_row(c, units.get(c, ""))
+        parts.append(gone)
     if data["definitions"]:
-        typer.echo("definitions")
+        defs = table("definitions", "name", "expression", wrap=["expression"])
         for key, text in data["definitions"].items():
-            typer.echo(f"  {key} = {text}")
-    typer.echo("parameters")
-    rows = [
-        {"name": k, "default": f"{v['default']:g}", "unit": v["unit"] or "-"} for k, v in data["parameters"].items()
-    ]
-    if rows:
-        widths = {key: max(len(key), *(len(r[key]) for r in rows)) for key in ("name", "default", "unit")}
-        for r in rows:
-            typer.echo(f"  {r['name']:<{widths['name']}}  {r['default']:>{widths['default']}}  {r['unit']}")
+            defs.add_row(key, text)
+        parts.append(defs)
+    params = table("parameters (defaults)", "parameter", "default", "unit", right=["default"])
+    for k, v in data["parameters"].items():
+        params.add_row(k, number(v["default"], 6), v["unit"] or "-")
+    parts.append(params)
+    show(*parts)
+    typer.echo("")
     typer.echo("conventions")
     for line in data["conventions"]:
         typer.echo(f"  - {line}")

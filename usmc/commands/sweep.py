@@ -67,15 +67,54 @@ def sweep_cmd(
     if json_out:
         _emit_json(summary)
         return
-    for c, s in summary["controllers"].items():
-        lo, hi = s["ci95"]
-        typer.echo(f"{c}: {s['successes']}/{s['runs']} ok, success {s['success_fraction']:.3f} (95% {lo:.3f}-{hi:.3f})")
-        for name, b in s["boundaries"].items():
-            lo_b, hi_b = (_bound(b.get(k)) for k in ("lower", "upper"))
-            typer.echo(f"  {name}: survives from {lo_b} to {hi_b} (nominal {b['nominal']:.6g})")
+    _print_summary(summary, design)
     typer.echo(f"wrote {out}/runs.csv, summary.json, roa.png")
 
 
 def _bound(value) -> str:
     """A survival boundary rounded for reading (None: no boundary within the grid)."""
-    return "beyond the grid" if value is None else f"{value:.5g}"
+    from usmc.commands.human import number
+
+    return "beyond the grid" if value is None else number(value, 5)
+
+
+def _print_summary(summary: dict, design: str) -> None:
+    """Success by controller, survival boundaries and the worst run, as tables with units."""
+    from usmc.commands.human import number, show, table
+    from usmc.models.units import units_of
+    from usmc.synth.design.loader import load_design
+
+    model = load_design(design).model
+    units = {**units_of(model), **{k: str(v) for k, v in (model.units or {}).items()}}
+    ok = table(
+        f"sweep of {summary['design']}: runs that stay bounded",
+        *("controller", "runs", "ok", "success", "95 % interval"),
+        right=("runs", "ok", "success"),
+    )
+    bounds = table(
+        "survival boundaries along each grid axis (the others at nominal)",
+        *("controller", "axis", "nominal", "from", "to", "unit"),
+        right=("nominal", "from", "to"),
+    )
+    worst = table("worst run by metric", "controller", "run", "at", "verdict", "metric", "value", wrap=["at"])
+    for c, s in summary["controllers"].items():
+        lo, hi = s["ci95"]
+        ok.add_row(c, str(s["runs"]), str(s["successes"]), f"{s['success_fraction']:.3f}", f"{lo:.3f} to {hi:.3f}")
+        for name, b in s["boundaries"].items():
+            bounds.add_row(
+                c, name, number(b["nominal"], 6), _bound(b.get("lower")), _bound(b.get("upper")), units.get(name, "")
+            )
+        w = s.get("worst_case")
+        if w:
+            at = {k: v for k, v in w.items() if k not in ("run", "verdict", "metric", "value")}
+            where = ", ".join(f"{k} = {number(v, 5)} {units.get(k, '')}".rstrip() for k, v in at.items())
+            metric = str(w.get("metric", ""))
+            unit = units.get(metric.rpartition(".")[2], "")
+            value = number(w.get("value")) + (f" {unit}" if unit and w.get("value") is not None else "")
+            worst.add_row(c, str(w.get("run", "")), where, str(w.get("verdict", "")), metric, value)
+    parts = [ok]
+    if bounds.row_count:
+        parts.append(bounds)
+    if worst.row_count:
+        parts.append(worst)
+    show(*parts)
