@@ -339,7 +339,7 @@ def _unit(key: str, name: str, units: dict) -> str:
 def metric_rows(metrics: dict, units: dict) -> list[tuple[str, str, str, str]]:
     """(metric, of, value, unit) rows: a dict metric gives one row per coordinate or input (and per
     statistic of a coordinate, ``psi_r_dot rms``); a list (a window t0, t1) one row ``t0 to t1``."""
-    rows = []
+    rows: list[tuple[str, str, str, str]] = []
     for key, value in metrics.items():
         label = key.replace("_", " ")
         if isinstance(value, dict):
