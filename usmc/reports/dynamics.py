@@ -22,9 +22,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import casadi as ca
-import sympy as sp
 
-from usmc.reports.expressions import simplify, sx_to_sympy, tree_size
 from usmc.reports.latex import Expression, expression_latex, symbol_latex
 
 #: Bumped whenever the simplification or the typesetting changes what is cached.
@@ -96,6 +94,10 @@ class _Readable:
     """Converts and simplifies the SX entries of one model."""
 
     def __init__(self, model):
+        import sympy as sp
+
+        from usmc.reports.expressions import sx_to_sympy
+
         s = model.symbols
         names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
         names += list(model.parameters) + list(model.inputs) + list(s.definitions)
@@ -111,6 +113,8 @@ class _Readable:
         self._cache: dict = {}
 
     def entry(self, sx, fold: bool = True) -> Expression:
+        from usmc.reports.expressions import simplify, sx_to_sympy
+
         raw = sx_to_sympy(sx, self.symbols)[0, 0]
         key = (raw, fold)
         if key not in self._cache:
@@ -120,6 +124,10 @@ class _Readable:
 
     def velocity_grouped(self, sx) -> Expression:
         """An entry linear or quadratic in the rates, as sum over rate products of q-coefficients."""
+        import sympy as sp
+
+        from usmc.reports.expressions import simplify, sx_to_sympy, tree_size
+
         raw = sx_to_sympy(sx, self.symbols)[0, 0]
         result = simplify(raw, self.kinematic, self.definitions, ca.n_nodes(sx))
         if result.status == "too large":
@@ -174,11 +182,30 @@ def _compute(model, key: str) -> ReadableDynamics:
 # --------------------------------------------------------------------------- cache
 
 
+def sympy_version() -> str:
+    """The installed sympy's version, read without importing sympy (which takes most of a
+    second and is not needed when the expressions are cached)."""
+    import importlib.util
+    import re
+
+    spec = importlib.util.find_spec("sympy")
+    if spec is not None and spec.origin:
+        try:
+            found = re.search(r'__version__\s*=\s*"([^"]+)"', (Path(spec.origin).parent / "release.py").read_text())
+        except OSError:
+            found = None
+        if found:
+            return found.group(1)
+    import sympy
+
+    return sympy.__version__
+
+
 def model_key(model) -> str:
     """Hash of the model's serialised equations (M, C, G, B, Cd, constraints, definitions)."""
     d = model.dynamics
     h = hashlib.sha256()
-    h.update(f"usmc-readable-{CACHE_VERSION}-sympy-{sp.__version__}\n".encode())
+    h.update(f"usmc-readable-{CACHE_VERSION}-sympy-{sympy_version()}\n".encode())
     parts = [d.M, d.C, d.G, d.B, d.Cd, ca.SX(model.eliminated_rates), *model.symbols.definitions.values()]
     names = [*model.state, *model.eliminated, *model.parameters, *model.inputs, *model.symbols.definitions]
     h.update(" ".join(names).encode())

@@ -18,9 +18,10 @@ from __future__ import annotations
 import functools
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import sympy as sp
-from sympy.printing.latex import LatexPrinter
+if TYPE_CHECKING:  # sympy is imported where an expression is printed: a cached report needs none
+    import sympy as sp
 
 GREEK = (
     "alpha beta gamma delta epsilon zeta eta theta iota kappa lambda mu nu xi pi rho sigma tau upsilon phi chi "
@@ -77,17 +78,22 @@ def symbol_latex(name: str) -> str:
     return head_tex
 
 
-class _Printer(LatexPrinter):
+@functools.lru_cache(maxsize=1)
+def _printer_class():
     """sympy's LaTeX printer with mathtext-friendly function names."""
+    from sympy.printing.latex import LatexPrinter
 
-    def _print_atan2(self, expr, exp=None):
-        y, x = (self._print(a) for a in expr.args)
-        tex = rf"\mathrm{{atan2}}({y},\ {x})"
-        return f"{tex}^{{{exp}}}" if exp else tex
+    class Printer(LatexPrinter):
+        def _print_atan2(self, expr, exp=None):
+            y, x = (self._print(a) for a in expr.args)
+            tex = rf"\mathrm{{atan2}}({y},\ {x})"
+            return f"{tex}^{{{exp}}}" if exp else tex
 
-    def _print_sign(self, expr, exp=None):
-        tex = rf"\mathrm{{sign}}({self._print(expr.args[0])})"
-        return f"{tex}^{{{exp}}}" if exp else tex
+        def _print_sign(self, expr, exp=None):
+            tex = rf"\mathrm{{sign}}({self._print(expr.args[0])})"
+            return f"{tex}^{{{exp}}}" if exp else tex
+
+    return Printer
 
 
 def to_latex(expr: sp.Basic, names: dict | None = None) -> str:
@@ -99,9 +105,11 @@ def to_latex(expr: sp.Basic, names: dict | None = None) -> str:
     names : dict sympy.Symbol -> str, optional
         LaTeX per symbol; symbols not given use :func:`symbol_latex` of their name.
     """
+    import sympy as sp
+
     table = {s: symbol_latex(s.name) for s in expr.free_symbols if isinstance(s, sp.Symbol)}
     table.update(names or {})
-    printer = _Printer({"symbol_names": table, "mul_symbol": None, "fold_short_frac": False})
+    printer = _printer_class()({"symbol_names": table, "mul_symbol": None, "fold_short_frac": False})
     # Plain parentheses: mathtext's growing delimiters cost a parse several times longer and three
     # more embedded fonts, and the entries read as well without them.
     return printer.doprint(expr).replace(r"\left(", "(").replace(r"\right)", ")")
@@ -184,6 +192,8 @@ _SIMPLE = re.compile(r"[A-Za-z0-9_{}^ +\-.,]*")
 
 
 def _checked(tex: str, fallback, trusted: bool) -> str:
+    import sympy as sp
+
     if trusted or _SIMPLE.fullmatch(tex):
         return tex
     return mathtext_safe(tex, sp.sstr(fallback))
@@ -204,10 +214,12 @@ def _signed_terms(terms, names, trusted: bool) -> list[str]:
 
 def ordered_terms(expr: sp.Expr) -> list[sp.Expr]:
     """Terms of a sum in the order sympy's LaTeX printer writes them."""
+    import sympy as sp
+
     if not isinstance(expr, sp.Add):
         return [expr]
     try:
-        return list(_Printer()._as_ordered_terms(expr))
+        return list(_printer_class()()._as_ordered_terms(expr))
     except AttributeError:  # a sympy without the printer's helper: its default order
         return list(expr.as_ordered_terms())
 
@@ -232,6 +244,8 @@ def expression_latex(
     size : int, optional
         Tree size, if already known.
     """
+    import sympy as sp
+
     from usmc.reports.expressions import tree_size
 
     size = tree_size(expr) if size is None else size

@@ -555,7 +555,7 @@ class _Plain:
     omitted: int = 0
 
 
-def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 2):
+def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 1):
     """Shrink ``ax`` until its tight bounding box lies inside ``cell`` = (x, y_top, w, h) inches."""
     fig = ax.figure
     W, H = fig.get_size_inches()
