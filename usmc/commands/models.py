@@ -169,11 +169,14 @@ def _describe_one(model, json_out: bool) -> None:
 
 def _print_description(data: dict, model) -> None:
     """Coordinates, inputs and parameters with their units as tables, then the conventions."""
-    from usmc.commands.human import number, show, table
+    import textwrap
+
+    from usmc.commands.human import number, output_width, show, table
     from usmc.models.units import units_of
 
     units = units_of(model)
-    typer.echo(f"{data['name']}: {data['description']}" + (f" ({data['reference']})" if data["reference"] else ""))
+    head = f"{data['name']}: {data['description']}" + (f" ({data['reference']})" if data["reference"] else "")
+    typer.echo(textwrap.fill(head, output_width()))
     parts: list = []
     coords = table(f"coordinates of {data['name']}", "coordinate", "unit", "velocity", "unit ")
     for c, v in zip(data["coordinates"], data["velocities"]):
@@ -201,4 +204,4 @@ def _print_description(data: dict, model) -> None:
     typer.echo("")
     typer.echo("conventions")
     for line in data["conventions"]:
-        typer.echo(f"  - {line}")
+        typer.echo(textwrap.fill(line, output_width(), initial_indent="  - ", subsequent_indent="    "))
