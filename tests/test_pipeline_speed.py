@@ -121,3 +121,116 @@ def test_singular_states_mapped_equals_one_call_per_state():
             else:
                 b = mid
         assert state == {name: round(float(v), 6) for name, v in zip(model.state, 0.5 * (a + b))}
+
+
+@pytest.mark.parametrize("name", ["cart-pole", "rolling-wheel"])
+def test_verify_pointwise_checks_equal_one_call_per_sample(name):
+    from usmc.models import get_model
+    from usmc.models.verify import SAMPLES, SEED, _sample_states, check_euler_lagrange, check_mass_matrix
+
+    model = get_model(name)
+    p = model.p_vector()
+    q, qd, u = _sample_states(model, SAMPLES, np.random.default_rng(SEED))
+    fM = model.dynamics.functions["M"]
+    worst_eig = min(float(np.linalg.eigvalsh(np.array(fM(qi, p)))[0]) for qi in q)
+    assert check_mass_matrix(model, p, q).value == worst_eig
+    fdd = model.dynamics.functions["q_ddot"]
+    acc = [np.array(fdd(qi, qdi, ui, p)).ravel() for qi, qdi, ui in zip(q, qd, u)]
+    got = check_euler_lagrange(model, p, q, qd, u).value
+    if model.holonomic:
+        from usmc.models.verify import _lagrange_terms
+
+        el = _lagrange_terms(model)
+        ratios = []
+        for qi, qdi, ai, ui in zip(q, qd, acc, u):
+            res, scale = el(qi, qdi, ai, ui, p)
+            ratios.append(float(np.max(np.abs(np.array(res)))) / max(float(scale), 1e-12))
+    else:
+        from usmc.models.verify import _full_constrained
+
+        full, rates = _full_constrained(model), model.dynamics.functions["qe_dot"]
+        ratios = []
+        for qi, qdi, ai, ui in zip(q, qd, acc, u):
+            V = np.r_[qdi, np.array(rates(qi, qdi, p)).ravel()]
+            ref = np.array(full(qi, V, ui, p)).ravel()[: model.n]
+            ratios.append(float(np.max(np.abs(ai - ref))) / max(float(np.max(np.abs(ref))), 1.0))
+    assert got == max(ratios)
+
+
+# --------------------------------------------------------------------------- the result cache
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("USMC_RESULT_CACHE", raising=False)
+    return tmp_path / "results"
+
+
+def test_verify_from_the_cache_equals_the_computed_figures(cache_dir):
+    from usmc.models import get_model
+    from usmc.models.verify import verify
+
+    model = get_model("cart-pole")
+    computed = verify(model, cache=False)
+    first = verify(model)  # computed and stored
+    assert len(list(cache_dir.glob("verify-*.json"))) == 1
+    second = verify(model)  # read back
+    assert first == computed and second == computed  # Check values compare exactly (floats round-trip)
+    other = verify(model, parameters={"m_p": 0.3})
+    assert other != computed and len(list(cache_dir.glob("verify-*.json"))) == 2
+
+
+def test_verify_cache_tells_a_changed_model_apart(cache_dir):
+    """A model with another C (the transposed one fails Lagrange's equations) is not read as the true one."""
+    from dataclasses import replace
+
+    from usmc.models import get_model
+    from usmc.models.dynamics import Dynamics
+    from usmc.models.verify import verify
+
+    model = get_model("cart-pole")
+    assert verify(model).passed
+    d = model.dynamics
+    dyn = Dynamics.from_expressions(d.q, d.q_dot, d.u, d.p, d.M, d.C.T, d.G, d.B, d.Cd, d.energy, d.qe_rates)
+    assert not verify(replace(model, dynamics=dyn)).check("euler_lagrange").passed
+
+
+def test_a_damaged_cache_entry_is_recomputed(cache_dir):
+    from usmc.models import get_model
+    from usmc.models.verify import verify
+
+    model = get_model("cart-pole")
+    reference = verify(model)
+    (entry,) = cache_dir.glob("verify-*.json")
+    entry.write_text('{"key": "x", "value": NaN')
+    assert verify(model) == reference
+    entry.write_text(entry.read_text().replace('"checks"', '"checkz"'))
+    assert verify(model) == reference  # another form: computed again
+
+
+def test_nothing_non_finite_is_stored(cache_dir):
+    from usmc.models import memo
+
+    memo.remember("probe", "k1", {"value": float("inf")})
+    memo.remember("probe", "k2", {"value": [1.0, 2.0]})
+    assert memo.recall("probe", "k1") is None
+    assert memo.recall("probe", "k2") == {"value": [1.0, 2.0]}
+    assert not list(cache_dir.glob(".*"))  # no temporary files left behind
+
+
+def test_audit_deepened_equals_two_audits(cache_dir):
+    from usmc.models.accessibility import audit
+
+    design = load_design("rolling-wheel")
+    model, at = design.model, {}
+    shallow = audit(model, at, depth=3, cache=False)
+    assert shallow.accessibility_rank < len(shallow.state)  # depth 4 is needed here
+    deep = audit(model, at, depth=4, cache=False)
+    both = audit(model, at, depth=3, deepen_to=4, cache=False)
+    assert both == deep
+    assert audit(model, at, depth=3, deepen_to=4) == deep  # computed and stored
+    assert audit(model, at, depth=3, deepen_to=4) == deep  # read back
+    assert audit(model, {"psi_dot": 2.0}, depth=3, deepen_to=4) != deep
+    with pytest.raises(Exception, match="deepen_to"):
+        audit(model, at, depth=3, deepen_to=3)

@@ -1,4 +1,4 @@
-"""The user cache folder: compiled simulation loops and simplified report expressions.
+"""The user cache folder: compiled simulation loops, simplified report expressions, model results.
 
 ``$USMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/usmc``, else ``~/.cache/usmc``; one sub-folder per
 kind of entry.  Entries are keyed by content hashes and written atomically (temporary name,
@@ -12,7 +12,7 @@ from pathlib import Path
 
 
 def cache_folder(kind: str) -> Path:
-    """The cache sub-folder for one kind of entry (``compiled``, ``expressions``)."""
+    """The cache sub-folder for one kind of entry (``compiled``, ``expressions``, ``results``)."""
     root = os.environ.get("USMC_CACHE_DIR")
     if root:
         return Path(root) / kind

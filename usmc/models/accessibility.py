@@ -28,6 +28,7 @@ from typing import Mapping
 import numpy as np
 
 from usmc.errors import InputError
+from usmc.models import memo
 from usmc.models.brackets import (  # noqa: F401  (ControlAffine, lie_bracket, hall_words: public here too)
     ACCESS_RTOL,
     ZERO_RTOL,
@@ -42,6 +43,15 @@ from usmc.models.brackets import (  # noqa: F401  (ControlAffine, lie_bracket, h
 from usmc.models.controllability import RANK_RTOL, controllability_rank, uncontrollable_modes
 from usmc.models.linearise import operating_point
 
+#: The modules whose code decides the result (part of the cache key, :mod:`usmc.models.memo`).
+CODE = (
+    "usmc.models.accessibility",
+    "usmc.models.brackets",
+    "usmc.models.controllability",
+    "usmc.models.linearise",
+    "usmc.models.dynamics",
+    "usmc.models.memo",
+)
 #: Generic rank: the maximum rank over this many seeded states x0 + N(0, GENERIC_SIGMA^2 I).
 GENERIC_SAMPLES = 8
 GENERIC_SIGMA = 0.1
@@ -114,6 +124,24 @@ class AuditResult:
             "tolerance": dict(self.tolerance),
         }
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "AuditResult":
+        """The result of :meth:`to_dict` (the stored form of the cache)."""
+        return cls(
+            model=str(data["model"]),
+            state=list(data["state"]),
+            linear_rank=int(data["linear_rank"]),
+            uncontrollable_modes=list(data["uncontrollable_modes"]),
+            accessibility_rank=int(data["accessibility_rank"]),
+            brackets=list(data["brackets"]),
+            generic_rank=int(data["generic_rank"]),
+            depth=int(data["depth"]),
+            verdict=str(data["verdict"]),
+            tolerance=dict(data["tolerance"]),
+            rank_by_depth=[int(r) for r in data["rank_by_depth"]],
+            stopped=str(data["stopped"]),
+        )
+
 
 def audit(
     model,
@@ -121,6 +149,8 @@ def audit(
     depth: int | None = None,
     full: bool = False,
     parameters: Mapping[str, float] | None = None,
+    deepen_to: int | None = None,
+    cache: bool = True,
 ) -> AuditResult:
     """Controllability audit of a model at an operating point (``usmc audit``).
 
@@ -138,19 +168,53 @@ def audit(
         Include the eliminated coordinates of a non-holonomic model in the state.
     parameters : mapping, optional
         Parameter overrides.
+    deepen_to : int, optional
+        With a fixed ``depth``: when the rank is not full there, the audit at this greater
+        depth instead (the same result as a second call with ``depth=deepen_to``; the
+        brackets of the lower degrees are built once for both).
+    cache : bool
+        Read and write the result in the user cache folder (:mod:`usmc.models.memo`): it
+        depends only on the model's equations, the arguments and this code.
 
     Returns
     -------
     AuditResult
         See :func:`audit_system`; f in the bracket names is the drift at the operating input.
     """
+    if deepen_to is not None and (depth is None or deepen_to <= depth):
+        raise InputError(f"deepen_to must exceed a fixed depth, got depth {depth} and deepen_to {deepen_to}")
+    if depth is not None and depth < 1:
+        raise InputError(f"depth must be at least 1, got {depth}")
 
+    def compute() -> AuditResult:
+        return _audit_model(model, at, depth, full, parameters, deepen_to)
+
+    if not cache:
+        return compute()
+    try:
+        point = {str(k): float(v) for k, v in (at or {}).items()}
+        overrides = {str(k): float(v) for k, v in (parameters or {}).items()}
+    except (TypeError, ValueError):
+        return compute()  # not numbers: the audit names what is wrong
+    arguments = dict(at=point, depth=depth, full=bool(full), parameters=overrides, deepen_to=deepen_to)
+    name = memo.key("audit", model, CODE, **arguments)
+    return memo.cached("audit", name, compute, AuditResult.to_dict, AuditResult.from_dict)
+
+
+def _audit_model(model, at, depth, full, parameters, deepen_to) -> AuditResult:
+    """:func:`audit` without the cache."""
     system = ControlAffine.from_model(model, full=full, parameters=parameters)
     values = dict(at or {})
     elim = {k: float(values.pop(k)) for k in model.eliminated if full and k in values}
     x, u = operating_point(model, values)
     x0 = np.concatenate([x[: model.n], [elim.get(k, 0.0) for k in (model.eliminated if full else ())], x[model.n :]])
-    return audit_system(system, x0, depth=depth, u0=u)
+    if deepen_to is None:
+        return audit_system(system, x0, depth=depth, u0=u)
+    table = _Brackets(system, system.drift_at(u), deepen_to)
+    result = _audit(system, table, system.state_vector(x0), depth, u)
+    if result.accessibility_rank < system.n_states:
+        result = _audit(system, table, system.state_vector(x0), deepen_to, u)
+    return result
 
 
 def audit_system(system: ControlAffine, x0, depth: int | None = None, u0=None) -> AuditResult:
@@ -195,8 +259,15 @@ def audit_system(system: ControlAffine, x0, depth: int | None = None, u0=None) -
     if depth is not None and depth < 1:
         raise InputError(f"depth must be at least 1, got {depth}")
     x0 = system.state_vector(x0)
-    N = system.n_states
     u0 = np.zeros(len(system.g)) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
+    table = _Brackets(system, system.drift_at(u0), DEPTH_CAP if depth is None else depth)
+    return _audit(system, table, x0, depth, u0)
+
+
+def _audit(system: ControlAffine, table: _Brackets, x0: np.ndarray, depth: int | None, u0) -> AuditResult:
+    """:func:`audit_system` with the brackets of ``table`` (built to at least ``depth`` letters)."""
+    N = system.n_states
+    u0 = np.asarray(u0, dtype=float).reshape(-1)
     drift = system.drift_at(u0)
 
     A, B = system.linearize(x0, u0)
@@ -204,7 +275,6 @@ def audit_system(system: ControlAffine, x0, depth: int | None = None, u0=None) -
     modes = [mode.describe(system.names) for mode in uncontrollable_modes(A, B)]
 
     limit = DEPTH_CAP if depth is None else depth
-    table = _Brackets(system, drift, limit)
     selected, names, generated, by_depth, generic = _search(table, x0, N, limit, adaptive=depth is None)
     rank = len(selected)
     reached = len(by_depth)

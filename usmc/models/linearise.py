@@ -89,9 +89,29 @@ def operating_point(model, values: Mapping[str, float]) -> tuple[np.ndarray, np.
     return x, u
 
 
+#: :func:`jacobians` of the last few forward-dynamics Functions: {id(f): (f, lin)}.  The entry
+#: holds f itself, so its id is not reused while the entry lives.
+_JACOBIANS: dict[int, tuple[ca.Function, ca.Function]] = {}
+_JACOBIANS_KEPT = 16
+
+
 def jacobians(model) -> ca.Function:
-    """Function ``lin(x, u, p) -> (A, B, f)`` built by AD of the model's forward dynamics."""
+    """Function ``lin(x, u, p) -> (A, B, f)`` built by AD of the model's forward dynamics.
+
+    Built once per forward-dynamics Function (a model linearised at several points reuses it).
+    """
     f = model.dynamics.functions["f"]
+    hit = _JACOBIANS.get(id(f))
+    if hit is not None and hit[0] is f:
+        return hit[1]
+    lin = _jacobians(model, f)
+    if len(_JACOBIANS) >= _JACOBIANS_KEPT:
+        _JACOBIANS.pop(next(iter(_JACOBIANS)))
+    _JACOBIANS[id(f)] = (f, lin)
+    return lin
+
+
+def _jacobians(model, f: ca.Function) -> ca.Function:
     X, U, P = ca.MX.sym("x", 2 * model.n), ca.MX.sym("u", model.m), ca.MX.sym("p", len(model.parameters))
     out = f(X, U, P)
     return ca.Function(

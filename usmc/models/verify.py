@@ -31,11 +31,14 @@ import casadi as ca
 import numpy as np
 
 from usmc import interrupt, progress
+from usmc.models import memo
 from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
 from usmc.models.integrator import REFERENCE, cvodes
 
 SEED = 20261212
 SAMPLES = 200
+#: The modules whose code decides the figures (part of the cache key, :mod:`usmc.models.memo`).
+CODE = ("usmc.models.verify", "usmc.models.integrator", "usmc.models.dynamics", "usmc.models.memo")
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,15 @@ class VerifyReport:
     def to_dict(self) -> dict:
         return {"model": self.model, "passed": self.passed, "checks": [c.to_dict() for c in self.checks]}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "VerifyReport":
+        """The report of :meth:`to_dict` (the stored form of the cache)."""
+        checks = [
+            Check(str(c["name"]), bool(c["passed"]), float(c["value"]), float(c["tolerance"]), str(c["detail"]))
+            for c in data["checks"]
+        ]
+        return cls(str(data["model"]), checks)
+
 
 def _sample_states(model, count, rng):
     n, m = model.n, model.m
@@ -84,9 +96,23 @@ def _sample_states(model, count, rng):
     return q, qd, u
 
 
+def _mapped(fun: ca.Function, *columns) -> list[np.ndarray]:
+    """Every output of ``fun`` at each sample, by one mapped call (the values of one call per sample).
+
+    ``columns`` are (count, size) arrays of per-sample inputs or (size,) arrays shared by all
+    samples.  Returns one (count, rows, cols) array per output.
+    """
+    count = max(np.shape(c)[0] for c in columns if np.ndim(c) == 2)
+    args = [np.asarray(c, float).T if np.ndim(c) == 2 else np.tile(np.reshape(c, (-1, 1)), (1, count)) for c in columns]
+    outs = fun.map(count)(*args)
+    outs = outs if isinstance(outs, (list, tuple)) else [outs]
+    shapes = [fun.size_out(i) for i in range(fun.n_out())]
+    return [np.array(o, dtype=float).reshape(r, count, c).transpose(1, 0, 2) for o, (r, c) in zip(outs, shapes)]
+
+
 def check_mass_matrix(model, p, q) -> Check:
-    fM = model.dynamics.functions["M"]
-    worst = min(float(np.linalg.eigvalsh(np.array(fM(qi, p)))[0]) for qi in q)
+    (M,) = _mapped(model.dynamics.functions["M"], q, p)
+    worst = float(np.min(np.linalg.eigvalsh(M)[:, 0]))
     return Check("mass_matrix_pd", worst > 0.0, worst, 0.0, "min eigenvalue of M (must be > tolerance)")
 
 
@@ -94,11 +120,9 @@ def check_skew(model, p, q, qd) -> Check:
     d = model.dynamics
     S = time_derivative(d.M, d.q, d.q_dot) - 2 * d.C
     fun = ca.Function("skew", [d.q, d.q_dot, d.p], [S + S.T, time_derivative(d.M, d.q, d.q_dot)])
-    worst, scale = 0.0, 0.0
-    for qi, qdi in zip(q, qd):
-        a, md = (np.array(v) for v in fun(qi, qdi, p))
-        worst = max(worst, float(np.max(np.abs(a))))
-        scale = max(scale, float(np.max(np.abs(md))))
+    sym, md = _mapped(fun, q, qd, p)
+    worst = float(np.max(np.abs(sym), initial=0.0))
+    scale = float(np.max(np.abs(md), initial=0.0))
     tol = 1e-9 * max(scale, 1e-12)
     return Check("skew_symmetry", worst <= tol, worst, tol, "max |(M_dot-2C) + (M_dot-2C)^T|")
 
@@ -146,24 +170,20 @@ def _full_constrained(model) -> ca.Function:
 
 
 def check_euler_lagrange(model, p, q, qd, u, dynamics=None) -> Check:
-    fdd = model.dynamics.functions["q_ddot"]
-    worst = 0.0
+    (acc,) = _mapped(model.dynamics.functions["q_ddot"], q, qd, u, p)
+    acc = acc[:, :, 0]
     if model.holonomic:
-        el = _lagrange_terms(model)
-        for qi, qdi, ui in zip(q, qd, u):
-            acc = np.array(fdd(qi, qdi, ui, p)).ravel()
-            res, scale = el(qi, qdi, acc, ui, p)
-            worst = max(worst, float(np.max(np.abs(np.array(res)))) / max(float(scale), 1e-12))
+        res, scale = _mapped(_lagrange_terms(model), q, qd, acc, u, p)
+        per_sample = np.max(np.abs(res), axis=(1, 2)) / np.maximum(scale[:, 0, 0], 1e-12)
         detail = "relative residual of the model's q_ddot in d/dt dL/dq_dot - dL/dq = B u - Cd q_dot"
     else:
-        full = _full_constrained(model)
-        rates = model.dynamics.functions["qe_dot"]
-        for qi, qdi, ui in zip(q, qd, u):
-            acc = np.array(fdd(qi, qdi, ui, p)).ravel()
-            V = np.r_[qdi, np.array(rates(qi, qdi, p)).ravel()]
-            ref = np.array(full(qi, V, ui, p)).ravel()[: model.n]
-            worst = max(worst, float(np.max(np.abs(acc - ref))) / max(float(np.max(np.abs(ref))), 1.0))
+        (rates,) = _mapped(model.dynamics.functions["qe_dot"], q, qd, p)
+        V = np.c_[qd, rates[:, :, 0]]
+        (full,) = _mapped(_full_constrained(model), q, V, u, p)
+        ref = full[:, : model.n, 0]
+        per_sample = np.max(np.abs(acc - ref), axis=1) / np.maximum(np.max(np.abs(ref), axis=1), 1.0)
         detail = "relative difference of q_ddot from the full Lagrangian with multipliers (KKT solve)"
+    worst = max(0.0, float(np.max(per_sample, initial=0.0)))
     tol = 1e-8
     return Check("euler_lagrange", worst <= tol, worst, tol, detail)
 
@@ -185,12 +205,16 @@ def _free_rhs(model):
     return X, P, ca.vertcat(X[n:], ca.solve(fM(X[:n], P), r, "qr"), qe)
 
 
-def _integrate(x, p, ode, x0, pv, t_end, extra=0):
-    """Integrate z_dot = ode(z[:len(x)], p) with CVODES at tight tolerances; returns z(t_end)."""
+def _free_integrator(x, p, ode, t_end) -> ca.Function:
+    """CVODES at tight tolerances for z_dot = ode(z[:len(x)], p) over [0, t_end]; call with x0, p -> xf."""
     sym = ca.MX if isinstance(x, ca.MX) else ca.SX
     z = sym.sym("z", ode.shape[0])
     body = ca.Function("f", [x, p], [ode])(z[: x.shape[0]], p)
-    F = cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], REFERENCE)
+    return cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], REFERENCE)
+
+
+def _integrate(F: ca.Function, x0, pv, extra=0):
+    """z(t_end) from z(0) = (x0, 0 ... 0) (``extra`` zeros: the eliminated coordinates) with ``F``."""
     return np.array(F(x0=np.r_[x0, np.zeros(extra)], p=pv)["xf"]).ravel()
 
 
@@ -199,11 +223,12 @@ def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
     ne = len(model.eliminated)
     fE = model.dynamics.functions["energy"]
     worst = 0.0
+    F = _free_integrator(x, P, ode, t_end)
     for _ in range(runs):
         q0 = rng.uniform(-0.5, 0.5, model.n)
         qd0 = rng.uniform(-1.0, 1.0, model.n)
         try:
-            xf = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+            xf = _integrate(F, np.r_[q0, qd0], p, extra=ne)
         except RuntimeError:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
             return Check("energy_drift", False, float("inf"), 1e-6, "the free motion could not be integrated")
@@ -225,13 +250,14 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     Pw = ca.SX.sym("p", len(model.parameters))
     ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
     F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], REFERENCE)
+    reduced = _free_integrator(x, P, ode, t_end)
     worst = 0.0
     for _ in range(2):
         q0 = rng.uniform(-0.5, 0.5, n)
         qd0 = rng.uniform(-1.0, 1.0, n)
         rate0 = np.array(model.dynamics.functions["qe_dot"](q0, qd0, p)).ravel()
         try:
-            red = _integrate(x, P, ode, np.r_[q0, qd0], p, t_end, extra=ne)
+            red = _integrate(reduced, np.r_[q0, qd0], p, extra=ne)
             wf = np.array(F(x0=np.r_[q0, np.zeros(ne), qd0, rate0], p=p)["xf"]).ravel()
         except RuntimeError:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
@@ -258,7 +284,7 @@ def check_power_neutral(model) -> Check:
     return Check("power_neutral", d.power_residual <= tol, d.power_residual, tol, detail)
 
 
-def verify(model, parameters=None, samples: int = SAMPLES, seed: int = SEED) -> VerifyReport:
+def verify(model, parameters=None, samples: int = SAMPLES, seed: int = SEED, cache: bool = True) -> VerifyReport:
     """Run every check on a model (see module docstring).
 
     Parameters
@@ -270,9 +296,21 @@ def verify(model, parameters=None, samples: int = SAMPLES, seed: int = SEED) -> 
         Number of seeded random states per pointwise check.
     seed : int
         Seed of the sample generator (results are reproducible).
+    cache : bool
+        Read and write the figures in the user cache folder (:mod:`usmc.models.memo`): they
+        depend only on the model's equations, the parameters, ``samples``, ``seed`` and this code.
     """
-    rng = np.random.default_rng(seed)
     p = model.p_vector(parameters)
+    if not cache:
+        return _verify(model, p, samples, seed)
+    name = memo.key("verify", model, CODE, p=p, samples=int(samples), seed=int(seed))
+    return memo.cached(
+        "verify", name, lambda: _verify(model, p, samples, seed), VerifyReport.to_dict, VerifyReport.from_dict
+    )
+
+
+def _verify(model, p, samples: int, seed: int) -> VerifyReport:
+    rng = np.random.default_rng(seed)
     q, qd, u = _sample_states(model, samples, rng)
     progress.stage(f"checking M, the skew symmetry and Lagrange's equations at {samples} states")
     checks = [check_mass_matrix(model, p, q), check_skew(model, p, q, qd), check_euler_lagrange(model, p, q, qd, u)]

@@ -278,9 +278,7 @@ def run(design, synthesis=None, controllers=None, sweep=None, t_end: float | Non
     lap("verify")
     at = dict(design.match.at) if design.match is not None else {}
     lin = linearize(model, at)
-    aud = audit(model, at, depth=3)
-    if aud.accessibility_rank < len(aud.state) and len(aud.state) <= AUDIT_DEPTH4_MAX_STATES:
-        aud = audit(model, at, depth=4)
+    aud = audit(model, at, depth=3, deepen_to=4 if 2 * model.n <= AUDIT_DEPTH4_MAX_STATES else None)
     lap("linearise and audit")
     if synthesis is None:
         synthesis = synthesize(design)

@@ -10,7 +10,7 @@ from usmc.errors import ExportError
 from usmc.synth.export.c import CExporter
 from usmc.synth.export.common import EXPORTERS, Exporter, ExportInfo, export_info, register
 from usmc.synth.export.python import PYTHON_OPERATIONS, PythonExporter
-from usmc.synth.law.controller import step_function
+from usmc.synth.law.controller import build_controller, step_function
 
 __all__ = [
     "EXPORTERS",
@@ -41,8 +41,9 @@ def render_all(syn, dt: float = 0.01) -> dict[str, str]:
         ``controller.c``, ``controller.h``, ``controller_main.c``, ``controller.py`` -> content, and
         ``update.h``, ``update.c``, ``update.py`` for a design with ``[estimation]``.
     """
-    function = step_function(syn, dt)
-    info = export_info(syn, dt)
+    controller = build_controller(syn)
+    function = step_function(syn, dt, controller=controller)
+    info = export_info(syn, dt, controller=controller)
     files: dict[str, str] = {}
     for name, cls in EXPORTERS.items():
         rendered = cls(function, info).render()

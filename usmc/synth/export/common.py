@@ -91,7 +91,7 @@ class ExportInfo(TypedDict):
     z0: list[float]
 
 
-def export_info(syn, dt: float = 0.01) -> ExportInfo:
+def export_info(syn, dt: float = 0.01, controller=None) -> ExportInfo:
     """The metadata of a synthesis result's step Function (:func:`step_function` defaults).
 
     Parameters
@@ -99,13 +99,15 @@ def export_info(syn, dt: float = 0.01) -> ExportInfo:
     syn : SynthesisResult
     dt : float
         Sample time in s.
+    controller : Controller, optional
+        ``build_controller(syn)`` when already built (the step Function's).
 
     Returns
     -------
     ExportInfo
     """
     design = syn.design
-    ctrl = build_controller(syn)
+    ctrl = controller if controller is not None else build_controller(syn)
     model = ctrl.law.model
     z0 = ctrl.initial_state(syn.x0, syn.p, design.free_value)
     return ExportInfo(
@@ -145,7 +147,7 @@ class Exporter(ABC):
 
     def __init__(self, function: ca.Function, info: ExportInfo):
         self.info = _checked_info(info)
-        self.function = _canonical(function, self.info)
+        self.function = _canonical_once(function, self.info)
 
     @abstractmethod
     def render(self) -> dict[str, str]:
@@ -187,6 +189,24 @@ def _checked_info(info: Mapping) -> ExportInfo:
     if not (math.isfinite(info["dt"]) and info["dt"] > 0):
         raise ExportError(f"export metadata: dt must be a positive number of seconds, got {info['dt']!r}")
     return ExportInfo(**{k: info[k] for k in ExportInfo.__annotations__})  # type: ignore[typeddict-item]
+
+
+#: The last canonical forms: {id(function): (function, info, canonical)}; every exporter of one
+#: :func:`usmc.synth.export.render_all` shares one (the merge of common subexpressions is the
+#: costly part).  An entry holds its function, so the id is not reused while it lives.
+_CANONICAL: dict[int, tuple[ca.Function, ExportInfo, ca.Function]] = {}
+
+
+def _canonical_once(function: ca.Function, info: ExportInfo) -> ca.Function:
+    """:func:`_canonical`, computed once for the same Function object and metadata."""
+    hit = _CANONICAL.get(id(function))
+    if hit is not None and hit[0] is function and hit[1] == info:
+        return hit[2]
+    canonical = _canonical(function, info)
+    if len(_CANONICAL) >= 4:
+        _CANONICAL.pop(next(iter(_CANONICAL)))
+    _CANONICAL[id(function)] = (function, info, canonical)
+    return canonical
 
 
 def _canonical(function: ca.Function, info: ExportInfo) -> ca.Function:
