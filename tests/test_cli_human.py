@@ -32,6 +32,11 @@ HUMAN = [
     (["synthesize", "cart-pole-x", "--out", "{tmp}/gains"], "N/rad"),
     (["simulate", "cart-pole-theta", "--t-end", "1"], "rad"),
     (["simulate", "segbot-hw-figure8", "--t-end", "0.5"], "rad/s"),
+    pytest.param(  # about 9 s: the sensor loop runs usmc_update in Python
+        ["simulate", "examples/designs/segbot-hw-figure8-sensors.toml", "--sensors", "--t-end", "0.3"],
+        "rad/s",
+        marks=pytest.mark.slow,
+    ),
     (["simulate", "chain-2", "--controller", "none", "--t-end", "0.5", "--initial", "theta1=0.2"], "J"),
     (["identify", *IDENTIFY], "kg m^2"),
     (["sweep", *SWEEP, "--out", "{tmp}/sweep"], "rad"),
