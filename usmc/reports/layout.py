@@ -12,6 +12,7 @@ and plot axes are shrunk until their labels lie inside the block (:meth:`Documen
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -495,14 +496,15 @@ class Document:
         draw,
         ncols: int = 1,
         nrows: int = 1,
-        caption: str = "",
+        caption: str | Callable[[], str] = "",
         hspace: float = 0.12,
         wspace: float = 0.2,
     ):
         """A block of ``nrows x ncols`` axes, ``draw(axes_list)`` fills them.
 
         Each axes is then shrunk so that its tight bounding box (tick labels, axis labels,
-        legend) lies inside its cell: nothing is clipped by the page or by a neighbour.
+        legend) lies inside its cell: nothing is clipped by the page or by a neighbour.  A
+        callable ``caption`` is called after ``draw`` (a caption that says what was drawn).
         """
         total = height + (0.3 if caption else 0.0)
         self.need(total)
@@ -522,6 +524,8 @@ class Document:
             if ax.get_visible():
                 fit_axes(ax, cell, renderer)
         self.y = top + height
+        if callable(caption):  # a caption that depends on what was drawn
+            caption = caption()
         if caption:
             self.paragraph(caption, SMALL, color="0.25", gap=0.02)
         self.y += 0.1

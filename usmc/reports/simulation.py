@@ -15,14 +15,41 @@ from usmc.reports.text import unit as _unit
 def _panels(doc, panels, caption: str, height_per_row: float = 2.3):
     """Panels (callables taking an ``ax``) two per row, in one figure block with a caption."""
     nrows = (len(panels) + 1) // 2
+    notes: list[str] = []
 
     def draw(axes):
         for ax, fn in zip(axes, panels):
             fn(ax)
         for ax in axes[len(panels) :]:
             ax.set_visible(False)
+        if _one_legend(axes[: len(panels)]):
+            notes.append(" The key is in the first panel.")
 
-    doc.figure(height_per_row * nrows, draw, ncols=2, nrows=nrows, hspace=0.15, wspace=0.25, caption=caption)
+    doc.figure(
+        height_per_row * nrows,
+        draw,
+        ncols=2,
+        nrows=nrows,
+        hspace=0.15,
+        wspace=0.25,
+        caption=lambda: caption + "".join(notes),
+    )
+
+
+def _one_legend(axes) -> bool:
+    """Keep the legend of the first panel only where a panel's legend lists no run the first
+    one does not (the same controllers in the same colours): one key per figure, not one per
+    panel.  Returns whether any legend was removed."""
+    legends = [ax.get_legend() for ax in axes]
+    if len(legends) < 2 or legends[0] is None:
+        return False
+    first = {t.get_text() for t in legends[0].get_texts()}
+    removed = False
+    for lg in legends[1:]:
+        if lg is not None and {t.get_text() for t in lg.get_texts()} <= first:
+            lg.remove()
+            removed = True
+    return removed
 
 
 def _runs(data) -> list:
