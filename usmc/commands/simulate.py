@@ -16,7 +16,7 @@ from usmc.commands.common import (
     _user_errors,
     app,
 )
-from usmc.commands.human import PARAM_HELP_DESIGN, metric_rows, print_rows, with_parameters
+from usmc.commands.human import PARAM_HELP_DESIGN, estimation_rows, metric_rows, print_rows, with_parameters
 from usmc.models.units import units_of
 
 
@@ -113,9 +113,11 @@ def simulate_cmd(
         tail = f" at t = {data['t_diverged']:.3f} s ({data['reason']})" if data["verdict"] != "ok" else ""
         flag = f"; peak input over its limit: {'; '.join(f'{k} {v}' for k, v in over.items())}" if over else ""
         typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}{flag}")
-        print_rows(metric_rows(data["metrics"], units_of(d.model)), ("metric", "of", "value", "unit"))
+        units = units_of(d.model)
+        print_rows(metric_rows(data["metrics"], units), ("metric", "of", "value", "unit"), title="metrics of the run")
         if estimation is not None:
-            typer.echo(f"  estimation: {estimation}")
+            rows = estimation_rows(estimation, units, d.estimation.lean)
+            print_rows(rows, ("estimate", "of", "value", "unit"), title="estimation through the sensors")
     if data["verdict"] != "ok":
         raise typer.Exit(4)  # diverged: the JSON and CSV are still written
 
@@ -147,7 +149,7 @@ def _free(model_name, param, inputs, initial, t_end, csv, plot, json_out):
         _emit_json(data)
     else:
         typer.echo(f"model {model.name}, free motion (no controller): {data['verdict']}")
-        print_rows(metric_rows(data["metrics"], units_of(model)), ("metric", "of", "value", "unit"))
+        print_rows(metric_rows(data["metrics"], units_of(model)), ("metric", "of", "value", "unit"), title="metrics")
     if data["verdict"] != "ok":
         raise typer.Exit(4)
 
