@@ -155,10 +155,11 @@ def _render(d, result, data, dt, with_report) -> dict:
 
     files: dict = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
     if with_report:
-        from usmc.reports.pdf import report_files
-        from usmc.synth.run import run
-
         with _progress(f"simulating and writing the report of {d.name}"):
+            # Imported here, so that the stage log counts the plotting library's import to the report.
+            from usmc.reports.pdf import report_files
+            from usmc.synth.run import run
+
             files.update(report_files(run(d, synthesis=result)))  # the synthesis above: no second match
     return files
 

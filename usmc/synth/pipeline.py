@@ -306,6 +306,8 @@ def synthesize(
     rate = controller_rate(design) if rate is None else float(rate)
     progress.stage("judging the closed loop (continuous and sampled)")
     continuous, sampled, loop_at = _judge(design, law, columns, k, p, x0, at, rate)
+    progress.stage("locating the states where the law is singular")
+    singular = singular_states(law, k, p)
     return Synthesis(
         design=design,
         law=law,
@@ -322,7 +324,7 @@ def synthesize(
         residual=residual,
         closed_loop=closed,
         warnings=warnings,
-        singular=singular_states(law, k, p),
+        singular=singular,
         match_stats=stats,
         continuous=continuous,
         sampled=sampled,

@@ -6,6 +6,7 @@ registry of :mod:`usmc.synth.export.common`; :func:`render_all` renders every re
 
 from __future__ import annotations
 
+from usmc import progress
 from usmc.errors import ExportError
 from usmc.synth.export.c import CExporter
 from usmc.synth.export.common import EXPORTERS, Exporter, ExportInfo, export_info, register
@@ -41,6 +42,7 @@ def render_all(syn, dt: float = 0.01) -> dict[str, str]:
         ``controller.c``, ``controller.h``, ``controller_main.c``, ``controller.py`` -> content, and
         ``update.h``, ``update.c``, ``update.py`` for a design with ``[estimation]``.
     """
+    progress.stage("generating the C and Python code of the controller step")
     controller = build_controller(syn)
     function = step_function(syn, dt, controller=controller)
     info = export_info(syn, dt, controller=controller)
