@@ -4,7 +4,7 @@ Parsing mathtext is most of the cost of typesetting a report (a symbolic matrix 
 10-50 ms in matplotlib's parser), and a model's formulas are the same in every report of it.
 A parse is a pure function of the string, the font properties, the resolution and the
 matplotlib installation; its vector form (box size, glyphs as font file, size, character and
-position, and rules) is plain data.  :class:`ParseStore` keeps those in one JSON file per
+position, and rules) is plain data.  :class:`ParseStore` keeps those in one JSON-lines file per
 matplotlib installation in the ``mathtext`` folder of the user cache (:mod:`usmc.cache`); a
 stored parse is returned exactly as matplotlib made it, so the PDF is the same byte for byte
 with or without the store.
@@ -18,8 +18,8 @@ import os
 import tempfile
 from pathlib import Path
 
-#: Changes when what is stored for a key changes (1: exact box, baseline at y = 0).
-KEY_VERSION = 1
+#: Changes when what is stored for a key changes (2: exact box, baseline at y = 0; font table).
+KEY_VERSION = 2
 
 #: Entries above which the store starts afresh (a few reports of every built-in model fit).
 MAX_ENTRIES = 50_000
@@ -36,7 +36,7 @@ def store_path() -> Path:
     from usmc.cache import cache_folder
 
     tag = hashlib.sha256(_installation().encode()).hexdigest()[:16]
-    return cache_folder("mathtext") / f"{tag}.json"
+    return cache_folder("mathtext") / f"{tag}.jsonl"
 
 
 def parse_key(s: str, dpi: float, prop, antialiased, load_glyph_flags) -> str:
@@ -60,17 +60,29 @@ def parse_key(s: str, dpi: float, prop, antialiased, load_glyph_flags) -> str:
 
 
 class ParseStore:
-    """Vector parses by :func:`parse_key`, read from and written to :func:`store_path`."""
+    """Vector parses by :func:`parse_key`, read from and appended to :func:`store_path`.
+
+    The store is a JSON-lines file, one ``[key, parse]`` per line, appended with one write per
+    report (concurrent reports append whole lines; a damaged line is skipped on reading).
+    """
 
     def __init__(self, path: Path | None = None):
         self.path = path if path is not None else store_path()
         self.entries: dict = {}
-        self.added = 0
+        self.new: dict = {}
+        self._fonts: dict = {}
         try:
-            data = json.loads(self.path.read_text())
-            if data.get("installation") == _installation():
-                self.entries = data["parses"]
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            with open(self.path, encoding="utf-8") as fh:
+                header = json.loads(fh.readline() or "null")
+                if header != {"installation": _installation()}:
+                    return
+                for line in fh:
+                    try:
+                        key, raw = json.loads(line)
+                    except ValueError:
+                        continue
+                    self.entries[key] = raw
+        except (OSError, ValueError):
             self.entries = {}
 
     def get(self, key: str):
@@ -79,48 +91,64 @@ class ParseStore:
         if raw is None:
             return None
         try:
-            return _restore(raw)
+            return self._restore(raw)
         except (OSError, RuntimeError, ValueError, TypeError, IndexError):
             return None
 
     def put(self, key: str, parse) -> None:
         raw = _plain(parse)
         if raw is not None:
-            self.entries[key] = raw
-            self.added += 1
+            self.entries[key] = self.new[key] = raw
 
     def save(self) -> None:
-        """Write the store atomically when parses were added (a read-only cache is skipped)."""
-        if not self.added:
+        """Append the parses added since the last save (a read-only cache folder is skipped)."""
+        if not self.new:
             return
-        entries = self.entries if len(self.entries) <= MAX_ENTRIES else {}
+        lines = [json.dumps([k, v], separators=(",", ":")) for k, v in self.new.items()]
+        self.new = {}
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-            with os.fdopen(fd, "w") as fh:
-                json.dump({"installation": _installation(), "parses": entries}, fh)
-            os.replace(tmp, self.path)
+            fresh = not self.path.exists() or len(self.entries) > MAX_ENTRIES
+            if fresh:  # a new store, or one grown too large: start it afresh, atomically
+                fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+                with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                    fh.write(json.dumps({"installation": _installation()}) + "\n" + "\n".join(lines) + "\n")
+                os.replace(tmp, self.path)
+                return
+            fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+            try:
+                os.write(fd, ("\n".join(lines) + "\n").encode())
+            finally:
+                os.close(fd)
         except OSError:
             return
-        self.added = 0
+
+    def _restore(self, raw):
+        from matplotlib.font_manager import get_font
+        from matplotlib.mathtext import VectorParse
+
+        width, height, depth, paths, glyphs, rects = raw
+        fonts = []
+        for path in paths:
+            if path not in self._fonts:
+                self._fonts[path] = get_font(path)
+            fonts.append(self._fonts[path])
+        out = [(fonts[g[0]], *g[1:]) for g in glyphs]
+        return VectorParse(width, height, depth, out, [tuple(r) for r in rects])
 
 
 def _plain(parse):
-    """A VectorParse as JSON-plain lists; None when it holds something that is not plain data."""
+    """A VectorParse as JSON-plain lists (the glyphs' fonts as indices into a list of font
+    files); None when it holds something that is not plain data."""
+    paths: list[str] = []
     glyphs = []
     for glyph in parse.glyphs:
         font, *rest = glyph
         if getattr(font, "face_index", 0) != 0 or not getattr(font, "fname", None):
             return None
-        glyphs.append([str(font.fname), *(v if isinstance(v, int) else float(v) for v in rest)])
+        path = str(font.fname)
+        if path not in paths:
+            paths.append(path)
+        glyphs.append([paths.index(path), *(v if isinstance(v, int) else float(v) for v in rest)])
     rects = [[float(v) for v in r] for r in parse.rects]
-    return [float(parse.width), float(parse.height), float(parse.depth), glyphs, rects]
-
-
-def _restore(raw):
-    from matplotlib.font_manager import get_font
-    from matplotlib.mathtext import VectorParse
-
-    width, height, depth, glyphs, rects = raw
-    out = [(get_font(g[0]), *g[1:]) for g in glyphs]
-    return VectorParse(width, height, depth, out, [tuple(r) for r in rects])
+    return [float(parse.width), float(parse.height), float(parse.depth), paths, glyphs, rects]
