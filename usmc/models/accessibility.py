@@ -182,7 +182,7 @@ def audit(
         See :func:`audit_system`; f in the bracket names is the drift at the operating input.
     """
     if deepen_to is not None and (depth is None or deepen_to <= depth):
-        raise InputError(f"deepen_to must exceed a fixed depth, got depth {depth} and deepen_to {deepen_to}")
+        raise InputError(f"audit: deepen_to {deepen_to} (expected it greater than a fixed depth; depth is {depth})")
     if depth is not None and depth < 1:
         raise InputError(f"depth must be at least 1, got {depth}")
 
