@@ -5,8 +5,15 @@ up here, so the tolerances and the solver options live in one place.
 
 * :data:`REFERENCE`: abstol = reltol = 1e-12, for verification, where the integration error
   must stay far below the checked tolerances (energy drift 1e-6, constraint 1e-6 m).
-* :data:`SIMULATION`: abstol 1e-9, reltol 1e-8, functional iteration (the plants are not stiff:
-  3x cheaper than Newton), solver warnings silenced (a divergence is reported as a verdict).
+* :data:`SIMULATION`: abstol 1e-9, reltol 1e-8, functional iteration, solver warnings silenced
+  (a divergence is reported as a verdict).  For integrations restarted at every control sample
+  (the sampled loop, 10 ms apart): there the Newton iteration's Jacobian at each restart costs
+  more than it saves (Segbot hardware figure-8: 2.7 s functional, 4.0 s Newton).
+* :data:`CONTINUOUS`: the same tolerances with BDF and Newton iteration (CVODES' default), for
+  long continuous stretches (seconds between restarts).  The closed loops with a sliding-mode
+  law are mildly stiff: functional iteration limits the step to its convergence region (planar
+  Segbot over 25 s: 13,000 steps and 21,000 right-hand sides) where Newton takes 2,100 steps
+  and 2,400 right-hand sides, 6x faster, at the same error against a 1e-13 reference.
 """
 
 from __future__ import annotations
@@ -25,6 +32,9 @@ SIMULATION: Mapping[str, Any] = {
     "nonlinear_solver_iteration": "functional",
     "show_eval_warnings": False,
 }
+CONTINUOUS: Mapping[str, Any] = {
+    key: value for key, value in SIMULATION.items() if key != "nonlinear_solver_iteration"
+} | {"nonlinear_solver_iteration": "newton"}
 
 
 def cvodes(
@@ -44,7 +54,7 @@ def cvodes(
     grid : sequence of float
         Output times after t0 = 0 [s].
     profile : dict
-        :data:`SIMULATION` (default) or :data:`REFERENCE`.
+        :data:`SIMULATION` (default), :data:`CONTINUOUS` or :data:`REFERENCE`.
     **options
         Overrides of single options.
     """

@@ -28,21 +28,28 @@ spectral radius of the sampled linearised loop.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 
 from usmc import interrupt
 from usmc.errors import DesignError
-from usmc.models.integrator import SIMULATION, cvodes
+from usmc.models.integrator import CONTINUOUS, SIMULATION, cvodes
 from usmc.synth.law.controller import KINDS, step_function
-from usmc.synth.sim.cbuild import compiled
+from usmc.synth.sim.cbuild import compiled_by_key
 from usmc.synth.sim.result import SimulationResult
 from usmc.synth.sim.setup import (
     LOOP_ARGS,
     RunSetup,
     finish,
+    first_bad_row,
     integration_failure,
     loop_parameters,
+    mapped_outputs,
+    output_function,
     prepare,
     rhs_function,
     state_check,
@@ -132,32 +139,56 @@ def simulate(
                 _RUNNERS.pop(next(iter(_RUNNERS)))
             hit = _RUNNERS[key] = (design, setup.syn, runner)
         return hit[2].run_setup(setup)
-    dae = _dae(setup)
+    loop = compiled_loop(setup)
     if setup.rate is not None:
-        return _sampled(setup, dae)
-    return _continuous(setup, dae, chunk)
+        return _sampled(setup, loop)
+    return _continuous(setup, loop, chunk)
+
+
+@dataclass(frozen=True)
+class CompiledLoop:
+    """The compiled right-hand side of a run and its per-sample outputs (one shared library).
+
+    dae: ``w_dot = rhs(t0 + t, w, hold, ...)`` as a CVODES DAE Function, p = (t0, hold,
+    parameters), with its forward derivative (from which CasADi forms the Jacobian of the
+    Newton iteration); outputs: :func:`usmc.synth.sim.setup.output_function`, compiled.
+    """
+
+    dae: ca.Function
+    outputs: ca.Function
+
+
+#: This module's source: how the library is assembled from its parts is part of its cache key.
+_ASSEMBLY = Path(__file__).read_bytes()
+
+
+def compiled_loop(setup: RunSetup) -> CompiledLoop:
+    """The :class:`CompiledLoop` of a run, built or taken from the cache by the hash of its parts."""
+    rhs, outputs = rhs_function(setup), output_function(setup)
+
+    def make() -> list[ca.Function]:
+        t, w = ca.SX.sym("t"), ca.SX.sym("x", setup.nw)
+        sizes = [1] + [rhs.size1_in(i) for i in range(2, rhs.n_in())]
+        p = ca.SX.sym("p", sum(sizes))
+        parts = ca.vertsplit(p, list(np.cumsum([0, *sizes])))
+        none = ca.SX(0, 1)
+        fn = ca.Function(
+            "usmc_dae",
+            [t, w, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
+            [rhs(parts[0] + t, w, *parts[1:]), none, none, none],
+            ["t", "x", "z", "p", "u"],
+            ["ode", "alg", "quad", "zero"],
+        )
+        return [fn, fn.forward(1), outputs]
+
+    names = ["usmc_dae", "fwd1_usmc_dae", outputs.name()]
+    lib = compiled_by_key([_ASSEMBLY, rhs.serialize(), outputs.serialize()], make, names, "usmc_dae")
+    return CompiledLoop(lib["usmc_dae"], lib[outputs.name()])
 
 
 def _dae(setup: RunSetup) -> ca.Function:
-    """w_dot = rhs(t0 + t, w, hold, ...) as a compiled CVODES right-hand side, p = (t0, hold, parameters).
-
-    The library holds the forward derivative too, from which CasADi forms the Jacobian it
-    asks for at initialisation (functional iteration never evaluates it).
-    """
-    rhs = rhs_function(setup)
-    t, w = ca.SX.sym("t"), ca.SX.sym("x", setup.nw)
-    sizes = [1] + [rhs.size1_in(i) for i in range(2, rhs.n_in())]
-    p = ca.SX.sym("p", sum(sizes))
-    parts = ca.vertsplit(p, list(np.cumsum([0, *sizes])))
-    none = ca.SX(0, 1)
-    fn = ca.Function(
-        "usmc_dae",
-        [t, w, ca.SX.sym("z", 0), p, ca.SX.sym("u", 0)],
-        [rhs(parts[0] + t, w, *parts[1:]), none, none, none],
-        ["t", "x", "z", "p", "u"],
-        ["ode", "alg", "quad", "zero"],
-    )
-    return compiled([fn, fn.forward(1)], "usmc_dae")["usmc_dae"]
+    """The compiled CVODES right-hand side of a run (:attr:`CompiledLoop.dae`)."""
+    return compiled_loop(setup).dae
 
 
 def _p(setup: RunSetup, t0: float, hold) -> np.ndarray:
@@ -165,11 +196,11 @@ def _p(setup: RunSetup, t0: float, hold) -> np.ndarray:
     return np.r_[t0, hold, *(pars[k] for k in LOOP_ARGS[3:])]
 
 
-def _sampled(setup: RunSetup, dae: ca.Function) -> SimulationResult:
+def _sampled(setup: RunSetup, loop: CompiledLoop) -> SimulationResult:
     """The sampled loop with CVODES between samples (the reference of the compiled runner)."""
     model, n, m = setup.model, setup.model.n, setup.model.m
     ne = len(model.eliminated)
-    F = cvodes("zoh", dae, [setup.dt])
+    F = cvodes("zoh", loop.dae, [setup.dt])
     step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law)
     act = setup.act_ctrl
     grid = setup.time_grid()
@@ -203,55 +234,77 @@ def _sampled(setup: RunSetup, dae: ca.Function) -> SimulationResult:
             break
     holds.append(holds[-1] if holds else np.zeros(m))
     W = np.array(ws)
-    return finish(setup, grid[: len(W)], W, np.array(holds), verdict, t_div, reason)
+    return _finish(setup, loop, grid[: len(W)], W, np.array(holds), verdict, t_div, reason)
 
 
-def _continuous(setup: RunSetup, dae: ca.Function, chunk: float) -> SimulationResult:
-    """Plant and controller in one ODE, integrated by CVODES in chunks with a check per sample."""
+def _finish(setup: RunSetup, loop: CompiledLoop, T, W, holds, verdict, t_div, reason) -> SimulationResult:
+    """:func:`usmc.synth.sim.setup.finish` with the outputs from the compiled library (one mapped call)."""
+    outputs = mapped_outputs(setup, T, W, holds, loop.outputs)
+    return finish(setup, T, W, holds, verdict, t_div, reason, outputs)
+
+
+#: Longest stretch of one continuous CVODES call [s]: the chunks double from ``chunk`` up to it.
+MAX_CHUNK = 4.0
+
+
+def _continuous(setup: RunSetup, loop: CompiledLoop, chunk: float) -> SimulationResult:
+    """Plant and controller in one ODE, integrated by CVODES in chunks with a check per sample.
+
+    Chunks of ``chunk`` seconds at first, doubling up to :data:`MAX_CHUNK` (an early divergence
+    is caught within a short chunk; a long run restarts CVODES rarely).  A chunk whose
+    integration fails is redone sample by sample up to the failure.
+    """
     m, dt = setup.model.m, setup.dt
-    local = np.arange(0.0, chunk + 1e-12, dt)
-    F = cvodes("sim", dae, local[1:])
-    F1 = cvodes("step", dae, [dt])
     zero = np.zeros(m)
+    integrators: dict[int, ca.Function] = {}
     state = setup.w0()
-    ts, ws = [0.0], [state]
+    ts: list[np.ndarray] = [np.zeros(1)]
+    ws: list[np.ndarray] = [state.reshape(1, -1)]
     verdict, t_div, reason = "ok", None, ""
-    t_now = 0.0
+    t_now, k = 0.0, max(1, int(round(chunk / dt)))
     while t_now < setup.t_end - 1e-12:
+        k_run = max(1, min(k, math.ceil((setup.t_end - t_now) / dt - 1e-9)))  # the last chunk ends at t_end
+        local = dt * np.arange(1, k_run + 1)
+        if k_run not in integrators:
+            integrators[k_run] = cvodes("sim", loop.dae, local, CONTINUOUS)
         try:
-            res = F(x0=state, p=_p(setup, t_now, zero))["xf"].full().T
+            res = integrators[k_run](x0=state, p=_p(setup, t_now, zero))["xf"].full().T
         except RuntimeError as err:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
-            failure = integration_failure(err)
-            res = []
-            for j in range(len(local) - 1):
-                try:
-                    prev = res[-1] if res else state
-                    res.append(F1(x0=prev, p=_p(setup, t_now + j * dt, zero))["xf"].full().ravel())
-                except RuntimeError:
-                    interrupt.check()
-                    break
-            res = np.array(res).reshape(-1, len(state))
-            ts += list(t_now + local[1 : 1 + len(res)])
-            ws += list(res)
+            res = _sample_by_sample(setup, loop, state, t_now, k_run)
+            bad, why = first_bad_row(setup, res)  # a limit crossed before the failure ends the run there
+            res = res if bad is None else res[: bad + 1]
+            ts.append(t_now + local[: len(res)])
+            ws.append(res)
+            failure = integration_failure(err) if bad is None else why
             verdict, t_div, reason = "diverged", float(t_now + len(res) * dt), failure
             break
-        bad = None
-        for i_row, row in enumerate(res):
-            why = state_check(setup, row)
-            if why:
-                bad, reason = i_row, why
-                break
+        bad, why = first_bad_row(setup, res)
         keep = res if bad is None else res[: bad + 1]
-        tk = t_now + local[1 : 1 + len(keep)]
-        ts += list(tk)
-        ws += list(keep)
+        ts.append(t_now + local[: len(keep)])
+        ws.append(keep)
         if bad is not None:
-            verdict, t_div = "diverged", float(tk[-1])
+            verdict, t_div, reason = "diverged", float(t_now + local[bad]), why
             break
         state = res[-1]
-        t_now += chunk
-    T, W = np.array(ts), np.array(ws)
+        t_now += k_run * dt
+        k = min(2 * k, max(1, int(round(MAX_CHUNK / dt))))
+    T, W = np.concatenate(ts), np.vstack(ws)
     mask = T <= setup.t_end + 1e-9
     T, W = T[mask], W[mask]
-    return finish(setup, T, W, np.zeros((len(T), m)), verdict, t_div, reason)
+    return _finish(setup, loop, T, W, np.zeros((len(T), m)), verdict, t_div, reason)
+
+
+def _sample_by_sample(setup: RunSetup, loop: CompiledLoop, state, t_now: float, k: int) -> np.ndarray:
+    """The rows of a failed chunk, one output sample per CVODES call, up to the first failure."""
+    F1 = cvodes("step", loop.dae, [setup.dt])
+    zero = np.zeros(setup.model.m)
+    rows: list = []
+    for j in range(k):
+        try:
+            prev = rows[-1] if rows else state
+            rows.append(F1(x0=prev, p=_p(setup, t_now + j * setup.dt, zero))["xf"].full().ravel())
+        except RuntimeError:
+            interrupt.check()
+            break
+    return np.array(rows).reshape(-1, len(state))

@@ -299,9 +299,11 @@ def loop_parameters(setup: RunSetup) -> dict:
     }
 
 
-def mapped_outputs(setup: RunSetup, T: np.ndarray, W: np.ndarray, holds: np.ndarray) -> dict:
-    """The outputs of :func:`output_function` at every sample, in one mapped call."""
-    fn = output_function(setup).map(len(T))
+def mapped_outputs(
+    setup: RunSetup, T: np.ndarray, W: np.ndarray, holds: np.ndarray, fn: ca.Function | None = None
+) -> dict:
+    """The outputs of :func:`output_function` (or of ``fn``, its compiled form) at every sample, in one mapped call."""
+    fn = (fn if fn is not None else output_function(setup)).map(len(T))
     res = fn(t=T.reshape(1, -1), w=W.T, hold=holds.T, **loop_parameters(setup))
     return {k: np.array(v).T for k, v in res.items()}
 
@@ -334,6 +336,20 @@ def sampled_metrics(setup: RunSetup) -> dict:
     if ctrl.finite:
         extra["spectral_radius"] = loop_spectral_radius(A, B, ctrl, float(setup.rate), delay, motor)
     return extra
+
+
+def first_bad_row(setup: RunSetup, rows: np.ndarray) -> tuple[int | None, str]:
+    """(index, reason) of the first row of ``rows`` that ends the run (:func:`state_check`), or (None, "")."""
+    n = setup.model.n
+    rows = np.atleast_2d(rows)
+    with np.errstate(invalid="ignore"):
+        x = np.abs(rows[:, : 2 * n])
+        bad = ~np.all(np.isfinite(rows), axis=1) | np.any(x > BLOW_UP, axis=1)
+        bad |= np.any(x[:, :n] > setup.limit_vector(), axis=1)
+    hits = np.flatnonzero(bad)
+    if not hits.size:
+        return None, ""
+    return int(hits[0]), state_check(setup, rows[hits[0]])
 
 
 def state_check(setup: RunSetup, row: np.ndarray) -> str:
