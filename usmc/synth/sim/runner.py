@@ -13,7 +13,8 @@ Two integrators, chosen by ``method``:
 * ``"cvodes"`` (the default for continuous runs, and the reference): plant, eliminated
   coordinates (X, Y, reconstructed by integrating their rolling constraints) and controller
   state integrated by CVODES (abstol 1e-9, reltol 1e-8) with a compiled right-hand side.
-  Continuous: the controller inside the ODE, integrated in chunks of ``chunk`` seconds.
+  Continuous: the controller inside the ODE, Newton iteration, integrated in chunks of
+  ``chunk`` seconds doubling up to :data:`MAX_CHUNK`, each checked sample by sample.
   Sampled at ``rate`` Hz: the exported step Function is called at each sample on the
   (optionally noisy) measured state and its output held (zero-order hold) over the sample.
 
@@ -103,6 +104,8 @@ def simulate(
         Time window of the position-error metrics.
     dt : float
         Output sample time [s] (the control period when sampled).
+    chunk : float
+        First CVODES stretch of a continuous run [s]; later ones double up to :data:`MAX_CHUNK`.
     limits : dict, optional
         |coordinate| limits that end the run; default {"theta": pi/2} if the model has theta.
     parameters : dict, optional
