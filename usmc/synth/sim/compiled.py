@@ -235,9 +235,16 @@ class CompiledRunner:
         base = prepare(
             design, controller, synthesis=synthesis, navigation=navigation, rate=rate, continuous=continuous, dt=dt
         )
+        return cls.from_setup(base, h_max=h_max, nsub=nsub)
+
+    @classmethod
+    def from_setup(cls, base: RunSetup, h_max: float = H_MAX, nsub: int | None = None) -> "CompiledRunner":
+        """The runner of a resolved run's loop (its design, controller, rate and step; the run's own
+        initial values, parameters and span do not enter the compiled loop)."""
         nsub = int(nsub) if nsub else max(1, math.ceil(base.dt / h_max - 1e-9))
         parts = _Parts.of(base)
-        return cls(design, controller, navigation, base.rate, nsub, base, _chunk(base, nsub, parts), parts.outputs)
+        chunk = _chunk(base, nsub, parts)
+        return cls(base.design, base.kind, base.navigation, base.rate, nsub, base, chunk, parts.outputs)
 
     @property
     def h(self) -> float:

@@ -177,7 +177,7 @@ def _heading_error(res: SimulationResult, model, design):
         return None
     f = ca.Function("h", [s.q, s.p], [s[name]])
     p = model.p_vector()
-    h = np.array(f.map(len(res.x))(res.x[:, : model.n].T, p)).ravel()  # one mapped call, not one per sample
+    h = np.array(f(res.x[:, : model.n].T, p)).ravel()  # one call over all columns, not one per sample
     phid = res.z[:, res.z_names.index("nav:phi_d")]
     return (h - phid + np.pi) % (2 * np.pi) - np.pi
 

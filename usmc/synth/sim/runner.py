@@ -136,8 +136,7 @@ def simulate(
         key = (id(design), controller, navigation, setup.rate, dt, id(setup.syn))
         hit = _RUNNERS.get(key)
         if hit is None or hit[0] is not design or hit[1] is not setup.syn:
-            opts = {"rate": setup.rate, "continuous": setup.rate is None, "synthesis": setup.syn, "dt": dt}
-            runner = CompiledRunner.build(design, controller, navigation, **opts)
+            runner = CompiledRunner.from_setup(setup)  # the run's own set-up: no second prepare
             if len(_RUNNERS) >= 8:
                 _RUNNERS.pop(next(iter(_RUNNERS)))
             hit = _RUNNERS[key] = (design, setup.syn, runner)
