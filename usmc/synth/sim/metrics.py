@@ -147,7 +147,7 @@ def planar_metrics(res: SimulationResult, model, design, window=None) -> dict:
     if omega:
         period = 2 * np.pi / abs(float(omega))
         k = 0
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        dt = _median(np.diff(t)) if len(t) > 1 else 0.0
         while (k + 1) * period <= t[-1] + dt:
             lap = (t >= k * period - 1e-9) & (t <= (k + 1) * period + 1e-9)
             laps.append(float(np.mean(d[lap])))
@@ -189,3 +189,10 @@ def _nav(nav, key: str, default):
     if isinstance(nav, dict):
         return nav.get(key, default)
     return getattr(nav, key, default)
+
+
+def _median(values: np.ndarray) -> float:
+    """The median (as ``np.median``, whose NaN check imports ``numpy.ma``: 25 ms of every run)."""
+    v = np.sort(np.asarray(values, dtype=float).ravel())
+    k = len(v) // 2
+    return float(v[k]) if len(v) % 2 else float((v[k - 1] + v[k]) / 2)
