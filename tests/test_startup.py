@@ -1,4 +1,4 @@
-"""Start-up of the command line: what importing it loads, and the plain parameter conversion.
+"""Start-up of the command line: what importing it loads, the plain parameter conversion, its error wrapper.
 
 Which modules a fresh interpreter holds after ``import usmc.cli`` is checked in a subprocess
 (``sys.modules``); no time is measured here (bench/simulate.py measures the whole process).
@@ -77,3 +77,30 @@ def test_a_list_option_reaches_the_command(tmp_path):
     result = _invoke("sweep", "segbot", "--grid", "foo", "--grid", "bar", "--out", str(tmp_path / "out"))
     assert result.exit_code == 2
     assert "--grid 'foo'" in result.output  # the list reached the command, first item first
+
+
+def test_an_error_after_a_signal_is_the_interrupt():
+    """A CasADi call that drops the handler's exception returns None; the caller's error reads as the signal."""
+    import signal
+
+    import typer
+
+    from usmc import interrupt
+    from usmc.commands.common import _user_errors
+
+    @_user_errors
+    def command():
+        with interrupt.deferred():  # the handler records the signal without raising, as inside C code
+            interrupt._handler(signal.SIGINT, None)
+        return None.T  # type: ignore[attr-defined]  # what the caller does with the dropped result
+
+    with pytest.raises(typer.Exit) as exit_info:
+        command()
+    assert exit_info.value.exit_code == 130
+
+    @_user_errors
+    def plain_bug():
+        return None.T  # type: ignore[attr-defined]
+
+    with pytest.raises(AttributeError):  # without a signal an internal error stays one (exit 1)
+        plain_bug()

@@ -154,8 +154,10 @@ def _user_errors(fn):
             with interrupt.handling(), _quiet_libraries():
                 try:
                     return fn(*args, **kwargs)
-                except RuntimeError:
-                    interrupt.check()  # a solver that swallowed the interrupt reports a failure
+                except Exception:
+                    # A solver that swallowed the interrupt reports a failure; a CasADi call
+                    # that dropped it returns None and the caller fails on it: the signal wins.
+                    interrupt.check()
                     raise
         except Interrupted as err:
             raise _fail(str(err), err.exit_code) from None

@@ -193,6 +193,22 @@ def _dae(setup: RunSetup) -> ca.Function:
     return compiled_loop(setup).dae
 
 
+def integrate(F: ca.Function, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``F(x0=x0, p=p)["xf"]`` as an array; an interrupt during the call raises :class:`~usmc.errors.Interrupted`.
+
+    A signal handled inside a CasADi call can leave it returning None with the handler's
+    exception dropped: the flag the handler set is checked before the result is used.
+
+    Raises
+    ------
+    RuntimeError
+        The integration failed (CVODES' flag in the message).
+    """
+    xf = F(x0=x0, p=p)["xf"].full()
+    interrupt.check()
+    return xf
+
+
 def _p(setup: RunSetup, t0: float, hold) -> np.ndarray:
     pars = loop_parameters(setup)
     return np.r_[t0, hold, *(pars[k] for k in LOOP_ARGS[3:])]
@@ -222,7 +238,7 @@ def _sampled(setup: RunSetup, loop: CompiledLoop) -> SimulationResult:
             break
         state = np.r_[state[: 2 * n + ne], out["z_next"].full().ravel()]
         try:
-            new = F(x0=state, p=_p(setup, t_now, u_k))["xf"].full().ravel()
+            new = integrate(F, state, _p(setup, t_now, u_k)).ravel()
         except RuntimeError as err:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
             verdict, t_div, reason = "diverged", float(t_now), integration_failure(err)
@@ -270,7 +286,7 @@ def _continuous(setup: RunSetup, loop: CompiledLoop, chunk: float) -> Simulation
         if k_run not in integrators:
             integrators[k_run] = cvodes("sim", loop.dae, local, CONTINUOUS)
         try:
-            res = integrators[k_run](x0=state, p=_p(setup, t_now, zero))["xf"].full().T
+            res = integrate(integrators[k_run], state, _p(setup, t_now, zero)).T
         except RuntimeError as err:
             interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
             res = _sample_by_sample(setup, loop, state, t_now, k_run)
@@ -305,7 +321,7 @@ def _sample_by_sample(setup: RunSetup, loop: CompiledLoop, state, t_now: float, 
     for j in range(k):
         try:
             prev = rows[-1] if rows else state
-            rows.append(F1(x0=prev, p=_p(setup, t_now + j * setup.dt, zero))["xf"].full().ravel())
+            rows.append(integrate(F1, prev, _p(setup, t_now + j * setup.dt, zero)).ravel())
         except RuntimeError:
             interrupt.check()
             break

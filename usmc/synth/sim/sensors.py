@@ -150,7 +150,7 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
     """
     from usmc.models.integrator import cvodes
     from usmc.synth.estimate.loop import build_update
-    from usmc.synth.sim.runner import _dae, _p
+    from usmc.synth.sim.runner import _dae, _p, integrate
     from usmc.synth.sim.setup import finish, integration_failure, prepare, state_check
 
     seed = opts.pop("seed", None)
@@ -185,7 +185,7 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
             verdict, t_div, reason = "diverged", float(t_now), f"controller status {status}"
             break
         try:
-            new = F(x0=state, p=_p(setup, t_now, duty))["xf"].full().ravel()
+            new = integrate(F, state, _p(setup, t_now, duty)).ravel()
         except RuntimeError as err:
             interrupt.check()
             verdict, t_div, reason = "diverged", float(t_now), integration_failure(err)
