@@ -29,6 +29,18 @@ def test_cli_import_loads_no_heavy_library():
     assert [name for name in HEAVY if name in loaded] == []
 
 
+def test_help_loads_no_numerical_library():
+    code = (
+        "import contextlib, io, usmc.cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    usmc.cli.app(['--help'], standalone_mode=False)"
+    )
+    loaded = _modules_after(code)
+    assert "typer.rich_utils" in loaded  # the help was formatted
+    numerical = ("sympy", "matplotlib", "scipy", "dask", "pandas", "pydantic", "casadi", "numpy")
+    assert [name for name in numerical if name in loaded] == []
+
+
 def test_version_is_the_project_version():
     import usmc
 

@@ -17,7 +17,6 @@ from usmc.commands.common import (
     app,
 )
 from usmc.commands.human import PARAM_HELP_DESIGN, estimation_rows, metric_rows, print_rows, with_parameters
-from usmc.models.units import units_of
 
 
 @app.command("simulate")
@@ -62,6 +61,7 @@ def simulate_cmd(
 
     Example: usmc simulate chain-3 --controller none --initial theta1=0.3 --t-end 2
     """
+    from usmc.models.units import units_of
     from usmc.synth.design.loader import load_design
     from usmc.synth.sim.runner import simulate
     from usmc.writing import write_file
@@ -126,6 +126,7 @@ def _free(model_name, param, inputs, initial, t_end, csv, plot, json_out):
     """``--controller none``: free motion of a model (or of a design's plant)."""
     from usmc.commands.common import _load, _number
     from usmc.models import is_builtin
+    from usmc.models.units import units_of
     from usmc.synth.sim.free import free_motion
     from usmc.writing import write_file
 
