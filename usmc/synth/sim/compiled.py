@@ -108,7 +108,9 @@ class _Parts:
     def of(cls, setup: RunSetup) -> "_Parts":
         step = duty = None
         if setup.rate is not None:
-            step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law)
+            step = step_function(
+                setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law, controller=setup.ctrl
+            )
             if setup.act_ctrl is not None:
                 n, m = setup.model.n, setup.model.m
                 xs, ua, acs = ca.SX.sym("x", 2 * n), ca.SX.sym("u", m), ca.SX.sym("a", 4)

@@ -219,7 +219,7 @@ def _sampled(setup: RunSetup, loop: CompiledLoop) -> SimulationResult:
     model, n, m = setup.model, setup.model.n, setup.model.m
     ne = len(model.eliminated)
     F = cvodes("zoh", loop.dae, [setup.dt])
-    step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law)
+    step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law, controller=setup.ctrl)
     act = setup.act_ctrl
     grid = setup.time_grid()
     noise = setup.noise()
