@@ -77,9 +77,11 @@ def synthesize_cmd(
     Example: usmc synthesize segbot-matched --out build/segbot
     """
     from usmc.commands.common import _number
+    from usmc.reports import worker
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
 
+    renderer = worker.start() if with_report else None  # imports the plotting library meanwhile
     dt = float(_number(dt, "--dt", low=0.0, low_open=True) or dt)
     d = with_parameters(load_design(design), param)
     if match_rate is not None:
@@ -114,7 +116,7 @@ def synthesize_cmd(
             typer.echo(f"slowest stable sample rate: {shown} ({scan.reason})")
     if code:
         raise typer.Exit(code)
-    files = _render(d, result, data, dt, with_report)
+    files = _render(d, result, data, dt, with_report, renderer)
     from usmc.writing import write_folder
 
     write_folder(out, files, label="--out")
@@ -149,18 +151,19 @@ def _verdict_messages(d, result, data) -> int:
     return code
 
 
-def _render(d, result, data, dt, with_report) -> dict:
+def _render(d, result, data, dt, with_report, renderer=None) -> dict:
     from usmc.jsonio import dumps
     from usmc.synth.export import render_all
 
     files: dict = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
     if with_report:
-        with _progress(f"simulating and writing the report of {d.name}"):
-            # Imported here, so that the stage log counts the plotting library's import to the report.
-            from usmc.reports.pdf import report_files
-            from usmc.synth.run import run
+        from usmc.reports import worker
+        from usmc.synth.run import run
 
-            files.update(report_files(run(d, synthesis=result)))  # the synthesis above: no second match
+        with _progress(f"simulating {d.name} for the report"):
+            the_run = run(d, synthesis=result)  # the synthesis above: no second match
+        with _progress(f"writing the report of {d.name}"):
+            files.update(worker.report_files(renderer, the_run, "report.pdf"))
     return files
 
 

@@ -11,7 +11,8 @@ made (and tested) from it alone.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -592,3 +593,16 @@ def collect(run, version: str = "") -> ReportData:
         ),
         timings=dict(run.timings),
     )
+
+
+def appendix_path(pdf_path) -> Path:
+    """Where the ``dynamics.json`` appendix of a report goes: ``dynamics.json`` beside ``report.pdf``,
+    ``NAME.dynamics.json`` beside any other ``NAME.pdf``."""
+    pdf_path = Path(pdf_path)
+    name = "dynamics.json" if pdf_path.stem == "report" else f"{pdf_path.stem}.dynamics.json"
+    return pdf_path.with_name(name)
+
+
+def report_data(run, pdf_name: str = "report.pdf") -> ReportData:
+    """:func:`collect` of a Run, its appendix named after the PDF's file name (:func:`appendix_path`)."""
+    return replace(collect(run), appendix_name=appendix_path(pdf_name).name)

@@ -314,13 +314,6 @@ class Document:
             )
         )
 
-    # ------------------------------------------------------------------ symbolic matrices
-    def matrix(self, name_tex: str, entries, **options):
-        """Typeset a matrix of readable expressions (:func:`usmc.reports.matrix.typeset_matrix`)."""
-        from usmc.reports.matrix import typeset_matrix
-
-        typeset_matrix(self, name_tex, entries, **options)
-
     # ------------------------------------------------------------------ plots
     def figure(
         self,

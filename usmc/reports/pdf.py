@@ -28,15 +28,16 @@ from __future__ import annotations
 
 import os
 import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
 
 from usmc.errors import InputError
 from usmc.reports import figures
+from usmc.reports.data import appendix_path, report_data
 from usmc.reports.formatting import complex_number, number, scientific
 from usmc.reports.layout import BODY, SMALL, Column, Document
+from usmc.reports.matrix import typeset_matrix
 from usmc.reports.simulation import comparison_table, simulation_section
 from usmc.reports.summary import summary_lines, title_page
 from usmc.reports.text import FAIL, PASS, pretty_unit
@@ -46,7 +47,17 @@ from usmc.reports.text import tex as _tex
 from usmc.reports.text import unit as _unit
 from usmc.reports.typeset import mathtext_cache
 
-__all__ = ["comparison_table", "pretty_unit", "render_pages", "report", "report_files", "summary_lines", "write_pdf"]
+__all__ = [
+    "appendix_path",
+    "comparison_table",
+    "files_of",
+    "pretty_unit",
+    "render_pages",
+    "report",
+    "report_files",
+    "summary_lines",
+    "write_pdf",
+]
 
 
 def _point_text(data) -> str:
@@ -114,7 +125,7 @@ def _model(doc, data):
     for key, title in (("M", "M"), ("C", "C"), ("G", "G"), ("B", "B"), ("Cd", "C_{d}")):
         if key in data.matrices:
             mat = data.matrices[key]
-            doc.matrix(title, mat.entries, symmetric=mat.symmetric, appendix=appendix)
+            typeset_matrix(doc, title, mat.entries, symmetric=mat.symmetric, appendix=appendix)
         if key == "C" and data.coriolis is not None:
             doc.paragraph(
                 "The Coriolis and centrifugal vector, grouped by products of rates (the same for every "
@@ -122,7 +133,7 @@ def _model(doc, data):
                 SMALL,
                 color="0.3",
             )
-            doc.matrix(r"C\,\dot{q}", data.coriolis.entries, appendix=appendix)
+            typeset_matrix(doc, r"C\,\dot{q}", data.coriolis.entries, appendix=appendix)
     doc.paragraph(
         f"Every entry above, in plain sympy syntax and in LaTeX, is in {appendix} next to this PDF.",
         SMALL,
@@ -429,12 +440,17 @@ def write_pages(pages, path, metadata: dict | None = None) -> Path:
     return path
 
 
-def appendix_path(pdf_path) -> Path:
-    """Where the ``dynamics.json`` appendix of a report goes: ``dynamics.json`` beside ``report.pdf``,
-    ``NAME.dynamics.json`` beside any other ``NAME.pdf``."""
-    pdf_path = Path(pdf_path)
-    name = "dynamics.json" if pdf_path.stem == "report" else f"{pdf_path.stem}.dynamics.json"
-    return pdf_path.with_name(name)
+def files_of(data, pdf_name: str = "report.pdf") -> dict:
+    """The report of ``data`` as files: ``{pdf_name: bytes, appendix name: text}`` (nothing written).
+
+    ``data`` comes from :func:`usmc.reports.data.report_data` (its appendix named after
+    ``pdf_name``).
+    """
+    import json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        body = write_pdf(data, Path(tmp) / pdf_name).read_bytes()
+    return {pdf_name: body, data.appendix_name: json.dumps(data.appendix, indent=1) + "\n"}
 
 
 def report_files(run, pdf_name: str = "report.pdf") -> dict:
@@ -445,16 +461,7 @@ def report_files(run, pdf_name: str = "report.pdf") -> dict:
     run : usmc.synth.run.Run
     pdf_name : str
     """
-    import json
-
-    from usmc.reports.data import collect
-
-    appendix = appendix_path(pdf_name).name
-    data = replace(collect(run), appendix_name=appendix)
-    with tempfile.TemporaryDirectory() as tmp:
-        pdf = write_pdf(data, Path(tmp) / pdf_name)
-        body = pdf.read_bytes()
-    return {pdf_name: body, appendix: json.dumps(data.appendix, indent=1, sort_keys=False) + "\n"}
+    return files_of(report_data(run, pdf_name), pdf_name)
 
 
 def report(run, out) -> Path:
@@ -471,12 +478,11 @@ def report(run, out) -> Path:
     Path
         The PDF.
     """
-    from usmc.reports.data import collect
     from usmc.writing import write_file
 
     out = Path(out)
     appendix = appendix_path(out)
-    data = replace(collect(run), appendix_name=appendix.name)
+    data = report_data(run, out.name)
     write_pdf(data, out)
     import json
 
