@@ -324,12 +324,16 @@ class Document:
         caption: str | Callable[[], str] = "",
         hspace: float = 0.12,
         wspace: float = 0.2,
+        fit: str = "tight",
     ):
         """A block of ``nrows x ncols`` axes, ``draw(axes_list)`` fills them.
 
-        Each axes is then shrunk so that its tight bounding box (tick labels, axis labels,
-        legend) lies inside its cell: nothing is clipped by the page or by a neighbour.  A
-        callable ``caption`` is called after ``draw`` (a caption that says what was drawn).
+        Each axes is then shrunk so that its labels lie inside its cell: nothing is clipped by
+        the page or by a neighbour.  ``fit="tight"`` measures the axes' tight bounding box
+        (:func:`fit_axes`: anything drawn outside the axes counts); ``fit="ticks"`` computes the
+        margins from the tick labels and axis labels alone (:func:`fit_to_ticks`, for plots
+        with nothing else outside the axes: several times cheaper).  A callable ``caption`` is
+        called after ``draw`` (a caption that says what was drawn).
         """
         total = height + (0.3 if caption else 0.0)
         self.need(total)
@@ -347,7 +351,7 @@ class Document:
         renderer = self.page.canvas.get_renderer()  # type: ignore[attr-defined]
         for ax, cell in zip(axes, cells):
             if ax.get_visible():
-                fit_axes(ax, cell, renderer)
+                fit_to_ticks(ax, cell) if fit == "ticks" else fit_axes(ax, cell, renderer)
         self.y = top + height
         if callable(caption):  # a caption that depends on what was drawn
             caption = caption()
@@ -394,3 +398,53 @@ def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 1):
         if np.allclose(new, box, atol=0.005):
             return
         ax.set_position([new[0] / W, new[1] / H, (new[2] - new[0]) / W, (new[3] - new[1]) / H])
+
+
+def _tick_labels(axis) -> tuple[list[str], str]:
+    """The major tick labels an axis will draw in its view interval, and its offset text."""
+    lo, hi = sorted(axis.get_view_interval())
+    slack = 1e-9 * max(hi - lo, 1e-300)
+    locs = [v for v in axis.get_majorticklocs() if lo - slack <= v <= hi + slack]
+    formatter = axis.get_major_formatter()
+    labels = [t for t in formatter.format_ticks(locs) if t]
+    offset = formatter.get_offset() if hasattr(formatter, "get_offset") else ""
+    return labels, offset
+
+
+def _extent(strings, size) -> tuple[float, float]:
+    """Largest width and height (inches) of some strings at a size."""
+    sizes = [measure(s, size) for s in strings if s]
+    return max((w for w, _, _ in sizes), default=0.0), max((h for _, h, _ in sizes), default=0.0)
+
+
+def fit_to_ticks(ax, cell, pad: float = 0.04, slack: float = 1.06, rounds: int = 2):
+    """Place ``ax`` in ``cell`` = (x, y_top, w, h) inches with margins for its tick labels,
+    offset texts and axis labels, computed from their measured sizes (:func:`measure`, with
+    ``slack`` for the difference between text and mathtext metrics) and matplotlib's tick
+    lengths and paddings.  Ticks depend on the axes' size, so the margins are computed again
+    for the placed axes (``rounds``)."""
+    import matplotlib as mpl
+
+    fig = ax.figure
+    W, H = fig.get_size_inches()
+    x0, y0, w, h = cell
+    rc = mpl.rcParams
+    gap_x = (rc["xtick.major.size"] + rc["xtick.major.pad"] + rc["axes.labelpad"]) / 72.0
+    gap_y = (rc["ytick.major.size"] + rc["ytick.major.pad"] + rc["axes.labelpad"]) / 72.0
+    for _ in range(rounds):
+        ylabels, yoffset = _tick_labels(ax.yaxis)
+        xlabels, xoffset = _tick_labels(ax.xaxis)
+        yw, yh = _extent(ylabels, rc["ytick.labelsize"])
+        xw, xh = _extent(xlabels, rc["xtick.labelsize"])
+        ylabel_h = measure(ax.get_ylabel(), rc["axes.labelsize"])[1] if ax.get_ylabel() else 0.0
+        xlabel_h = measure(ax.get_xlabel(), rc["axes.labelsize"])[1] if ax.get_xlabel() else 0.0
+        left = slack * yw + gap_y + ylabel_h
+        bottom = slack * xh + gap_x + xlabel_h
+        top = 0.5 * yh + (measure(yoffset, rc["ytick.labelsize"])[1] + 0.05 if yoffset else 0.0)
+        right = 0.5 * slack * xw
+        if xoffset:
+            bottom += measure(xoffset, rc["xtick.labelsize"])[1] + 0.03
+        box = (x0 + pad + left, H - (y0 + h) + pad + bottom, x0 + w - pad - right, H - y0 - pad - top)
+        if box[2] - box[0] < 0.3 or box[3] - box[1] < 0.3:
+            return
+        ax.set_position([box[0] / W, box[1] / H, (box[2] - box[0]) / W, (box[3] - box[1]) / H])
