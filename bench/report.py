@@ -1,9 +1,10 @@
 """Report timings: ``usmc synthesize segbot --out D --report`` and ``usmc report rolling-wheel``.
 
-Each command runs as a fresh process, twice: with an empty expression cache (the first report
-of a model) and with the cache the first run left (every later report).  Wall time and the
-process's CPU time are printed; the CPU time is the figure to compare on a shared machine
-(the wall time grows with the load of other processes, the CPU time much less).
+Each command runs as a fresh process: once with an empty user cache (the first report of a
+model: sympy simplification, compiled loops, mathtext parses), then repeatedly with the cache
+that run left (every later report), also with Python's bytecode files written.  Wall time and the CPU time of
+the process and its children are printed; on a shared machine compare the CPU time (the wall
+time grows with the load of other processes, the CPU time much less).
 
     .venv/bin/python bench/report.py            # both commands
     .venv/bin/python bench/report.py --only report
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -54,21 +56,32 @@ def segbot_design(folder: Path) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=("synthesize", "report"))
+    parser.add_argument("--repeat", type=int, default=3, help="warm runs per variant (fastest and median shown)")
     opts = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, XDG_CACHE_HOME=str(Path(tmp) / "cache"), USMC_PROGRESS="0")
+        env.pop("USMC_CACHE_DIR", None)
         commands = {
             "synthesize": [USMC, "synthesize", segbot_design(Path(tmp)), "--out", str(Path(tmp) / "seg"), "--report"],
             "report": [USMC, "report", "rolling-wheel", "--out", str(Path(tmp) / "wheel.pdf")],
         }
-        print(f"{'command':<40} {'cache':<6} {'wall s':>8} {'CPU s':>8}")
+        # Python's bytecode files as the environment has them, and written
+        # (PYTHONDONTWRITEBYTECODE unset: an installed package has them).
+        variants = {"warm cache": {}, "warm cache, bytecode": {"PYTHONDONTWRITEBYTECODE": ""}}
+        print(f"{'command':<34} {'variant':<26} {'wall s (fastest, median)':>26} {'CPU s':>7}")
         for name, args in commands.items():
             if opts.only and name != opts.only:
                 continue
-            for cache in ("cold", "warm"):
-                wall, cpu = timed(args, env)
-                label = " ".join(Path(a).name if a.startswith(tmp) else a for a in args[1:4])
-                print(f"{label:<40} {cache:<6} {wall:8.2f} {cpu:8.2f}")
+            label = " ".join(Path(a).name if a.startswith(tmp) else a for a in args[1:4])
+            wall, cpu = timed(args, env)
+            print(f"{label:<34} {'cold cache':<26} {wall:26.2f} {cpu:7.2f}")
+            for variant, extra in variants.items():
+                venv = {k: v for k, v in {**env, **extra}.items() if v != ""}
+                timed(args, venv)  # writes the bytecode files of the variant that keeps them
+                runs = sorted(timed(args, venv) for _ in range(opts.repeat))
+                walls = [w for w, _ in runs]
+                shown = f"{walls[0]:.2f}, {statistics.median(walls):.2f}"
+                print(f"{label:<34} {variant:<26} {shown:>26} {statistics.median(c for _, c in runs):7.2f}")
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
         print(f"load average (1 min) at the end: {load:.2f} on {os.cpu_count()} CPUs")
 

@@ -118,24 +118,3 @@ def test_report_modules_do_not_import_sympy():
     code = "import sys, usmc.reports.pdf, usmc.reports.data; print('sympy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
     assert out.strip() == "False"
-
-
-@pytest.mark.slow
-def test_report_process_writes_the_same_bytes_as_one_process(tmp_path):
-    """``usmc report`` renders in a second process while it computes the run; with
-    USMC_REPORT_PROCESS=0 it renders in its own: the files are the same bytes."""
-    outs = {}
-    for flag in ("1", "0"):
-        folder = tmp_path / flag
-        folder.mkdir()
-        env = dict(os.environ, USMC_REPORT_PROCESS=flag)
-        done = subprocess.run(
-            [sys.executable, "-m", "usmc", "report", "cart-pole-theta", "--out", str(folder / "r.pdf")],
-            env=env,
-            capture_output=True,
-            text=True,
-        )
-        assert done.returncode == 0, done.stderr
-        outs[flag] = {p.name: p.read_bytes() for p in folder.iterdir()}
-    assert sorted(outs["1"]) == ["r.dynamics.json", "r.pdf"]
-    assert outs["1"] == outs["0"]

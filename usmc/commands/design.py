@@ -77,11 +77,9 @@ def synthesize_cmd(
     Example: usmc synthesize segbot-matched --out build/segbot
     """
     from usmc.commands.common import _number
-    from usmc.reports import worker
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
 
-    renderer = worker.start() if with_report else None  # imports the plotting library meanwhile
     dt = float(_number(dt, "--dt", low=0.0, low_open=True) or dt)
     d = with_parameters(load_design(design), param)
     if match_rate is not None:
@@ -116,7 +114,7 @@ def synthesize_cmd(
             typer.echo(f"slowest stable sample rate: {shown} ({scan.reason})")
     if code:
         raise typer.Exit(code)
-    files = _render(d, result, data, dt, with_report, renderer)
+    files = _render(d, result, data, dt, with_report)
     from usmc.writing import write_folder
 
     write_folder(out, files, label="--out")
@@ -151,19 +149,20 @@ def _verdict_messages(d, result, data) -> int:
     return code
 
 
-def _render(d, result, data, dt, with_report, renderer=None) -> dict:
+def _render(d, result, data, dt, with_report) -> dict:
     from usmc.jsonio import dumps
     from usmc.synth.export import render_all
 
     files: dict = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
     if with_report:
-        from usmc.reports import worker
         from usmc.synth.run import run
 
         with _progress(f"simulating {d.name} for the report"):
             the_run = run(d, synthesis=result)  # the synthesis above: no second match
         with _progress(f"writing the report of {d.name}"):
-            files.update(worker.report_files(renderer, the_run, "report.pdf"))
+            from usmc.reports.pdf import report_files  # the plotting library's import counts to this stage
+
+            files.update(report_files(the_run))
     return files
 
 

@@ -36,26 +36,17 @@ def report_cmd(
     from pathlib import Path
 
     from usmc.errors import InputError
-    from usmc.reports import worker
-    from usmc.reports.data import appendix_path
     from usmc.synth.design.loader import load_design
     from usmc.synth.run import run
-    from usmc.writing import write_file
 
     path = Path(out)
     if not path.parent.is_dir():  # before the run, not after it
         raise InputError(f"--out {path}: the folder {path.parent} does not exist")
-    renderer = worker.start()  # imports the plotting library while the run is computed
-    try:
-        d = with_parameters(load_design(design), param)
-        with _progress(f"verifying, synthesising and simulating {d.name}"):
-            result = run(d, sweep=sweep)
-        appendix = appendix_path(path)
-        with _progress(f"writing the report of {d.name}"):
-            files = worker.report_files(renderer, result, path.name)
-            write_file(path, files[path.name], "--out")
-            write_file(appendix, files[appendix.name])
-    finally:
-        if renderer is not None:
-            renderer.close()
+    d = with_parameters(load_design(design), param)
+    with _progress(f"verifying, synthesising and simulating {d.name}"):
+        result = run(d, sweep=sweep)
+    with _progress(f"writing the report of {d.name}"):
+        from usmc.reports.pdf import report  # the plotting library's import counts to this stage
+
+        report(result, path)
     typer.echo(f"wrote {path}")
