@@ -29,8 +29,8 @@ from usmc.reports.data import ReportData, collect  # noqa: E402
 from usmc.reports.expressions import constant, simplify, sx_to_sympy, tree_size  # noqa: E402
 from usmc.reports.formatting import number, scientific  # noqa: E402
 from usmc.reports.latex import display_fractions, expression_latex, renders, symbol_latex  # noqa: E402
-from usmc.reports.typeset import overflow  # noqa: E402
 from usmc.reports.pdf import comparison_table, render_pages, report, report_files, write_pdf  # noqa: E402
+from usmc.reports.typeset import overflow  # noqa: E402
 from usmc.synth.run import read_sweep, run  # noqa: E402
 
 REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
