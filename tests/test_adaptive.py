@@ -95,8 +95,12 @@ def test_holonomic_segbot_usmc_survives_70_degrees_linear_does_not():
     assert np.max(np.abs(usmc.x[late, 1])) < 0.2  # lean bounded after the recovery
     assert np.max(np.abs(usmc.x[late, 0] - usmc.desired[late, 0])) < 2.0  # psi tracks within 2 rad
     linear = simulate(design, "linear")
-    assert linear.verdict == "diverged" and linear.t_diverged < 0.5
-    assert linear.metrics["max_abs"]["psi"] > 1e4  # "reaches a magnitude of 10^4 in less than 0.1 s"
+    # The thesis's linear run "reaches a magnitude of 10^4 in less than 0.1 s" (psi, integrated
+    # past the fall).  Here the run ends where the robot falls over: |theta| passes pi/2 (the
+    # model's lean limit) between 0.07 and 0.08 s, while psi is still below 20 rad.
+    assert linear.verdict == "diverged" and linear.t_diverged < 0.1
+    assert "theta" in linear.reason
+    assert np.max(np.abs(linear.x[:, 1])) > np.pi / 2 > np.max(np.abs(linear.x[linear.t < 0.07, 1]))
 
 
 def test_exact_free_acceleration_keeps_v_decreasing():
