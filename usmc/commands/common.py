@@ -375,19 +375,4 @@ def _is_coordinate_like(model, expr) -> bool:
     )
 
 
-def _print_table(rows: list, headers: dict) -> None:
-    """Rows of dicts as left-aligned columns; ``headers`` maps keys to column titles."""
-    widths = {k: max(len(h), *(len(str(r[k])) for r in rows)) for k, h in headers.items()}
-    typer.echo("  ".join(h.ljust(widths[k]) for k, h in headers.items()).rstrip())
-    for r in rows:
-        typer.echo("  ".join(str(r[k]).ljust(widths[k]) for k in headers).rstrip())
-
-
-def _fmt_matrix(rows, width=11) -> str:
-    import numpy as np
-
-    a = np.atleast_2d(np.asarray(rows, dtype=float))
-    return "\n".join("  " + " ".join(f"{v:{width}.5g}" for v in row) for row in a)
-
-
 DESIGN_HELP = "Built-in design name (see `usmc designs`) or path to a design TOML file."

@@ -30,27 +30,6 @@ def toml_snippet(result: FitResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def text_table(result: FitResult) -> str:
-    """A human-readable summary of the estimates and the residual."""
-    out = [
-        f"model {result.model}, {result.kind} data {result.data}: {result.rows} rows, outputs "
-        f"{', '.join(result.outputs)}"
-    ]
-    out.append(f"  {'parameter':<12} {'value':>14} {'stderr':>12}  95 % interval")
-    for e in result.estimates:
-        se = "-" if e.stderr is None else f"{e.stderr:.4g}"
-        ci = (e.reason or "") if e.ci95 is None else f"[{e.ci95[0]:.6g}, {e.ci95[1]:.6g}]"
-        out.append(f"  {e.name:<12} {e.value:>14.8g} {se:>12}  {ci}")
-    sigma = "-" if result.sigma is None else f"{result.sigma:.4g}"
-    out.append(
-        f"  SSR {result.residual:.6g}, sigma {sigma} over {result.dof} degrees of freedom"
-        + ("" if result.converged else f"; NOT CONVERGED: {result.message}")
-    )
-    if result.integration_error is not None:
-        out.append(f"  integration check (steps doubled): max output change {result.integration_error:.2g}")
-    return "\n".join(out)
-
-
 def plot_fit(result: FitResult) -> bytes:
     """PNG of measured (markers) against fitted (lines) per output over time or row, residuals below."""
     import io
