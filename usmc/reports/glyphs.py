@@ -25,6 +25,10 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
+
+if TYPE_CHECKING:
+    from matplotlib.ft2font import GlyphIndexType
 
 #: Changes when what is stored for a key changes.
 KEY_VERSION = 1
@@ -142,7 +146,7 @@ def read_outline(font_file: str, glyph_index: int) -> Outline:
 
     font = get_font(font_file)
     conv = 1000.0 / font.units_per_EM
-    g = font.load_glyph(glyph_index, LoadFlags.NO_SCALE)
+    g = font.load_glyph(cast("GlyphIndexType", glyph_index), LoadFlags.NO_SCALE)
     advance = round(g.horiAdvance * conv)
     llx, lly, urx, ury = g.bbox
     bbox = (math.floor(llx * conv), math.floor(lly * conv), math.ceil(urx * conv), math.ceil(ury * conv))
