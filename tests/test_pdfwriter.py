@@ -30,10 +30,10 @@ from usmc.reports.glyphs import GlyphOutlines, Outline, read_outline  # noqa: E4
 from usmc.reports.pdfwriter import PdfWriter, pdf_string  # noqa: E402
 
 TTF = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
-SENTENCE = r"Gain $k_\theta = -3.5$ for $\alpha \leq \sum_i x_i$ and Old Italic \U00010300 end."
-SENTENCE = SENTENCE.replace(r"\U00010300", "\U00010300")
+#: Minus U+2212, Greek, math symbols, and U+10300 (above U+FFFF: a UTF-16 surrogate pair).
+SENTENCE = r"Gain $k_\theta = -3.5$ for $\alpha \leq \sum_i x_i$ and Old Italic " + "\U00010300 end."
 #: What pypdf extracts: mathtext's sub/superscripts come out on their own lines.
-EXPECTED_WORDS = ["Gain", "kθ", "=", "\u22123.5", "for", "α", "≤", "∑", "i", "xi", "and", "Old", "Italic", "\U00010300", "end."]
+EXPECTED_WORDS = "Gain kθ = \u22123.5 for α ≤ ∑ i xi and Old Italic \U00010300 end.".split()
 
 
 @pytest.fixture
