@@ -40,7 +40,7 @@ def _views(n: int, seed: int) -> list[tuple[float, float]]:
     rng = np.random.default_rng(seed)
     views: list[tuple[float, float]] = [(1000.001, 1000.002), (0.0, 1.0), (-1.0, 1.0), (1e6, 1e6 + 1.5)]
     while len(views) < n:
-        kind = rng.integers(4)
+        kind = rng.integers(5)
         centre = 10 ** rng.uniform(-8, 8)
         if kind == 0:  # one sign, width comparable to the value
             lo = centre * rng.uniform(-1, 1)
@@ -50,14 +50,19 @@ def _views(n: int, seed: int) -> list[tuple[float, float]]:
         elif kind == 2:  # tiny width around a large value (offset notation)
             lo = centre * (1 + rng.uniform(0, 1))
             hi = lo + lo * 10 ** rng.uniform(-9, -3)
-        else:  # entirely negative
+        elif kind == 3:  # entirely negative
             hi = -centre * rng.uniform(0.5, 1)
             lo = hi - centre * 10 ** rng.uniform(-5, 0.5)
+        else:  # round ends at a large round value: ticks land on the edges up to rounding
+            base, unit = float(10 ** rng.integers(3, 9)), float(10.0 ** rng.integers(-3, 1))
+            lo = base + unit * int(rng.integers(1, 5))
+            hi = lo + unit * int(rng.integers(1, 10))
         views.append((float(lo), float(hi)))
     return views
 
 
-def _close(actual: np.ndarray, expected: np.ndarray) -> None:
+def _close(actual: np.ndarray, expected) -> None:
+    expected = np.asarray(expected)
     assert actual.shape == expected.shape, (actual, expected)
     scale = float(np.max(np.abs(expected))) if len(expected) else 1.0
     np.testing.assert_allclose(actual, expected, rtol=RTOL, atol=RTOL * scale)
@@ -95,7 +100,7 @@ def test_tick_space_matches_axis() -> None:
         for name, axis, length in (("x", ax.xaxis, 0.8 * w * 72), ("y", ax.yaxis, 0.7 * h * 72)):
             n = ticks.tick_space(length, size, name)
             assert n == int(np.clip(axis.get_tick_space(), 1, 9)), (name, w, h, size)
-            _close(ticks.linear_ticks(lo, hi, n), np.asarray(axis.get_majorticklocs()))
+            _close(ticks.linear_ticks(lo, hi, n), axis.get_majorticklocs())
 
 
 def test_format_linear_matches_scalar_formatter() -> None:
@@ -135,21 +140,26 @@ def test_auto_limits_match_autoscale(scale: str) -> None:
         else:
             lo, hi = _views(5, seed=int(rng.integers(1 << 30)))[-1]
             cases.append((lo, hi))
+    ax = _axes()
+    if scale == "symlog":
+        ax.set_xscale("symlog", linthresh=1.0)
+    else:
+        ax.set_xscale(scale)
     for dmin, dmax in cases:
         if scale == "log" and dmin <= 0:
             continue
-        ax = _axes()
-        if scale == "symlog":
-            ax.set_xscale("symlog", linthresh=1.0)
-        else:
-            ax.set_xscale(scale)
+        for line in list(ax.lines):
+            line.remove()
+        ax.relim()
         ax.plot([dmin, dmax], [1.0, 2.0])
         _close(np.array(ticks.auto_limits(dmin, dmax, scale)), np.array(ax.get_xlim()))
 
 
 def _log_views(n: int, seed: int) -> list[tuple[float, float]]:
     rng = np.random.default_rng(seed)
-    views = [(1.0, 10.0), (2.1, 2.9), (0.5, 0.9), (1e-3, 1e3), (1e-12, 1e12), (3.0, 3.5)]
+    # (2.1, 2.9) and (0.95, 1.05): the minor ticks fall back to linear ones (one of them on the
+    # major tick 1, which is removed).
+    views = [(1.0, 10.0), (2.1, 2.9), (0.95, 1.05), (9.8, 10.3), (0.5, 0.9), (1e-3, 1e3), (1e-12, 1e12)]
     while len(views) < n:
         lo = 10 ** rng.uniform(-10, 10)
         views.append((lo, lo * 10 ** rng.choice([rng.uniform(0.02, 1), rng.uniform(1, 30)])))
@@ -161,10 +171,11 @@ def test_log_ticks_and_labels_match_log_axis() -> None:
     view to 1e-12 relative (few and many decades, the linear fallback inside one decade), and
     format_log(major) == its LogFormatterSciNotation labels exactly."""
     rng = np.random.default_rng(13)
+    ax = _axes()
+    ax.set_xscale("log")
     for lo, hi in _log_views(150, seed=4):
         w = float(rng.uniform(1.0, 9.0))
-        ax = _axes(width_in=w)
-        ax.set_xscale("log")
+        ax.get_figure().set_size_inches(w, 4.8)
         ax.set_xlim(lo, hi)
         n = ticks.tick_space(0.775 * w * 72, 10.0, "x")
         major, minor = ticks.log_ticks(lo, hi, n)
@@ -187,7 +198,7 @@ def test_format_log_examples() -> None:
 def test_symlog_matches_symlog_axis(linthresh: float) -> None:
     """symlog_ticks(view, linthresh) == get_majorticklocs of a symlog Axes (ticks beyond the view
     included, 1e-12 relative); format_symlog of those inside the view == its formatter's labels;
-    symlog_transform == the axis transform (1e-12 relative)."""
+    symlog_transform and symlog_inverse == the axis transform and its inverse (1e-12 relative)."""
     ax = _axes()
     ax.set_xscale("symlog", linthresh=linthresh)
     rng = np.random.default_rng(17)
@@ -203,7 +214,10 @@ def test_symlog_matches_symlog_axis(linthresh: float) -> None:
         inside = expected[(expected >= lo) & (expected <= hi)]
         assert ticks.format_symlog(inside) == ax.xaxis.get_major_formatter().format_ticks(inside), (lo, hi)
         x = np.linspace(lo, hi, 7)
-        _close(ticks.symlog_transform(x, linthresh), ax.xaxis.get_transform().transform(x))
+        transform = ax.xaxis.get_transform()
+        _close(ticks.symlog_transform(x, linthresh), transform.transform(x))
+        y = transform.transform(x)
+        _close(ticks.symlog_inverse(y, linthresh), transform.inverted().transform(y))
 
 
 def test_symlog_transform_closed_form() -> None:

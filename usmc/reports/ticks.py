@@ -1,21 +1,14 @@
 """Axis ticks and tick labels for the report's figures, as matplotlib's defaults place them.
 
 The report's plotting layer draws its axes itself; this module decides where the ticks go and
-what their labels say.  Each function reproduces one default matplotlib component (its 3.x
-algorithm, step for step, so that the floating-point results agree and a figure drawn here has
-the ticks a matplotlib figure of the same size would have):
-
-============================  =================================================================
-:func:`tick_space`            ``Axis.get_tick_space`` (ticks that fit one axis)
-:func:`linear_ticks`          ``MaxNLocator(nbins, steps=[1, 2, 2.5, 5, 10])`` (``AutoLocator``)
-:func:`auto_limits`           ``Axes.autoscale_view`` with ``axes.xmargin`` 0.05, mode ``data``
-:func:`format_linear`         ``ScalarFormatter`` (offset and order of magnitude)
-:func:`log_ticks`             ``LogLocator`` major and ``subs='auto'`` minor ticks
-:func:`format_log`            ``LogFormatterSciNotation`` (mathtext ``10^{k}``)
-:func:`symlog_ticks`          ``SymmetricalLogLocator`` (base 10, linscale 1)
-:func:`symlog_transform`      ``SymmetricalLogTransform`` (base 10, linscale 1)
-:func:`format_symlog`         ``LogFormatterSciNotation`` on a symlog axis
-============================  =================================================================
+what their labels say.  Each function reproduces one default matplotlib (3.x) component step
+for step, so that the floating-point results agree and a figure drawn here has the ticks a
+matplotlib figure of the same size would have: ``Axis.get_tick_space`` (:func:`tick_space`),
+``AutoLocator`` (:func:`linear_ticks`), ``Axes.autoscale_view`` (:func:`auto_limits`),
+``ScalarFormatter`` (:func:`format_linear`), ``LogLocator`` (:func:`log_ticks`),
+``LogFormatterSciNotation`` (:func:`format_log`, :func:`format_symlog`),
+``SymmetricalLogLocator`` and ``SymmetricalLogTransform`` (:func:`symlog_ticks`,
+:func:`symlog_transform`, :func:`symlog_inverse`).
 
 Only numpy and the standard library are imported: matplotlib's import alone costs a second.
 """
@@ -38,6 +31,7 @@ __all__ = [
     "linear_ticks",
     "log_ticks",
     "symlog_ticks",
+    "symlog_inverse",
     "symlog_transform",
     "tick_space",
 ]
@@ -76,6 +70,11 @@ def _nonsingular(vmin: float, vmax: float, expander: float = 0.001, tiny: float 
     return vmin, vmax
 
 
+def _check_linthresh(where: str, linthresh: float) -> None:
+    if not (linthresh > 0 and math.isfinite(linthresh)):
+        raise InputError(f"{where}: linthresh {linthresh!r} (expected a positive number)")
+
+
 def tick_space(length_pt: float, label_size_pt: float, axis: str) -> int:
     """Number of tick intervals the 'auto' locator allows on an axis of that length.
 
@@ -85,18 +84,15 @@ def tick_space(length_pt: float, label_size_pt: float, axis: str) -> int:
 
     Parameters
     ----------
-    length_pt : float
-        Length of the axis, points (1/72 inch).
-    label_size_pt : float
-        Font size of the tick labels, points (> 0).
+    length_pt, label_size_pt : float
+        Length of the axis and font size of its tick labels, points (1/72 inch).
     axis : {"x", "y"}
         Which axis.
 
     Returns
     -------
     int
-        Intervals, 1..9.  (A log axis clips the same number to ``[2, 9]``; :func:`log_ticks`
-        does that itself.)
+        Intervals, 1..9 (a log axis clips it to ``[2, 9]``: :func:`log_ticks` does that).
     """
     if axis not in ("x", "y"):
         raise InputError(f"tick_space: axis {axis!r} is not an axis (expected 'x' or 'y')")
@@ -146,7 +142,7 @@ def linear_ticks(lo: float, hi: float, nbins: int) -> np.ndarray:
     Parameters
     ----------
     lo, hi : float
-        The view interval (either order; a zero-width interval is widened by 1e-13 relative).
+        The view (either order; a zero-width view is widened by 1e-13 relative).
     nbins : int
         Maximum number of intervals (>= 1).
 
@@ -193,16 +189,11 @@ def _exp10(values: np.ndarray) -> np.ndarray:
     return np.exp(values * np.log(10.0))
 
 
-def _decade_below(x: float) -> float:
-    """Largest power of ten strictly below ``x > 0``."""
+def _decades_around(x: float) -> tuple[float, float]:
+    """The powers of ten strictly below and strictly above ``x > 0``."""
     less = float(10 ** np.floor(np.log(x) / np.log(10)))
-    return less / 10 if less == x else less
-
-
-def _decade_above(x: float) -> float:
-    """Smallest power of ten strictly above ``x > 0``."""
     greater = float(10 ** np.ceil(np.log(x) / np.log(10)))
-    return greater * 10 if greater == x else greater
+    return (less / 10 if less == x else less), (greater * 10 if greater == x else greater)
 
 
 def auto_limits(
@@ -219,8 +210,7 @@ def auto_limits(
     Parameters
     ----------
     dmin, dmax : float
-        Smallest and largest data value (finite; on a log axis positive: pass the smallest
-        positive value).
+        Smallest and largest data value (finite; on a log axis the smallest *positive* value).
     scale : {"linear", "log", "symlog"}
         Axis scale.
     margin : float
@@ -243,7 +233,7 @@ def auto_limits(
         if dmin <= 0:
             raise InputError(f"auto_limits: data minimum {dmin!r} on a log axis (expected a positive number)")
         if dmin == dmax:
-            dmin, dmax = _decade_below(dmin), _decade_above(dmax)
+            dmin, dmax = _decades_around(dmin)
         t0, t1 = _log10([dmin, dmax])
         delta = (t1 - t0) * margin
         x0, x1 = _exp10(np.array([t0 - delta, t1 + delta]))
@@ -256,7 +246,7 @@ def auto_limits(
         return _nonsingular(x0 - delta, x1 + delta, expander=1e-12, tiny=1e-13)
     t0, t1 = symlog_transform(np.array([x0, x1]), linthresh)
     delta = (t1 - t0) * margin
-    y0, y1 = _symlog_inverse(np.array([t0 - delta, t1 + delta]), linthresh)
+    y0, y1 = symlog_inverse(np.array([t0 - delta, t1 + delta]), linthresh)
     return _nonsingular(float(y0), float(y1))
 
 
@@ -305,11 +295,7 @@ def _order_of_magnitude(locs: np.ndarray, lo: float, hi: float, offset: float) -
 def _decimals(locs: np.ndarray, lo: float, hi: float, offset: float, oom: int) -> int:
     """Fewest decimals that show every tick (after offset and scaling) to 1e-3 of their range."""
     scaled = (np.asarray([*locs, lo, hi] if len(locs) < 2 else locs) - offset) / 10.0**oom
-    loc_range = np.ptp(scaled)
-    if loc_range == 0:
-        loc_range = np.max(np.abs(scaled))
-    if loc_range == 0:
-        loc_range = 1
+    loc_range = float(np.ptp(scaled)) or float(np.max(np.abs(scaled))) or 1.0
     if len(locs) < 2:
         scaled = scaled[:-2]
     loc_range_oom = int(math.floor(math.log10(loc_range)))
@@ -469,39 +455,19 @@ def _log_label(x: float) -> str:
 
 
 def format_log(locs: Iterable[float]) -> list[str]:
-    r"""Mathtext labels of major ticks of a log axis, as ``LogFormatterSciNotation`` gives them.
+    r"""Mathtext labels of major log-axis ticks, as ``LogFormatterSciNotation`` gives them.
 
-    A decade ``10^k`` becomes ``$\mathdefault{10^{k}}$`` (``1`` is ``10^{0}``); any other value
-    ``c x 10^k`` becomes ``$\mathdefault{c\times10^{k}}$``.  The hyphen-minus inside the
-    exponent is kept: mathtext renders it as a minus sign.
-
-    Parameters
-    ----------
-    locs : iterable of float
-        Tick locations (positive).
-
-    Returns
-    -------
-    list of str
+    A decade ``10^k`` becomes ``$\mathdefault{10^{k}}$`` (``1`` is ``10^{0}``), any other value
+    ``c x 10^k`` becomes ``$\mathdefault{c\times10^{k}}$``.  The exponent keeps its hyphen-minus:
+    mathtext renders it as a minus sign.
     """
     return [_log_label(float(x)) for x in locs]
 
 
 def format_symlog(locs: Iterable[float]) -> list[str]:
-    r"""Mathtext labels of major ticks of a symlog axis (``LogFormatterSciNotation``).
-
-    ``0`` is ``$\mathdefault{0}$``; ``-10`` is ``$\mathdefault{-10^{1}}$``; other values as in
-    :func:`format_log`, with their sign.
-
-    Parameters
-    ----------
-    locs : iterable of float
-        Tick locations, as :func:`symlog_ticks` gives them.
-
-    Returns
-    -------
-    list of str
-    """
+    r"""Mathtext labels of major symlog-axis ticks (``LogFormatterSciNotation``): as
+    :func:`format_log` with the sign, and ``0`` as ``$\mathdefault{0}$`` (``-10`` is
+    ``$\mathdefault{-10^{1}}$``)."""
     return [_log_label(float(x)) for x in locs]
 
 
@@ -509,24 +475,13 @@ def symlog_ticks(lo: float, hi: float, linthresh: float) -> np.ndarray:
     """Major ticks of a symlog axis (base 10, linscale 1) with view ``(lo, hi)``.
 
     matplotlib's ``SymmetricalLogLocator``: ``0`` when the view reaches into the linear band
-    ``|x| <= linthresh``, and ``+-10^k`` for the decades of the logarithmic parts (from the
-    decade at or below the band's edge up to the one above the view end), every ``stride``-th
-    one when there are more than 14.  A view entirely inside the band gets ``lo, 0, hi``.
+    ``|x| <= t`` (``t = linthresh``), and ``10^k`` for ``floor(log10 max(t, lo)) <= k <
+    ceil(log10(hi + 1))`` (mirrored for the negative side), every ``stride``-th one when there
+    would be more than 14 ticks.  A view entirely inside the band gets ``lo, 0, hi``.
 
-    Parameters
-    ----------
-    lo, hi : float
-        The view.
-    linthresh : float
-        Half-width of the linear band (> 0).
-
-    Returns
-    -------
-    numpy.ndarray
-        Tick locations, increasing; they may extend beyond the view.
+    Returns increasing tick locations; they may extend beyond the view ``(lo, hi)``.
     """
-    if not (linthresh > 0 and math.isfinite(linthresh)):
-        raise InputError(f"symlog_ticks: linthresh {linthresh!r} (expected a positive number)")
+    _check_linthresh("symlog_ticks", linthresh)
     vmin, vmax = sorted((float(lo), float(hi)))
     if -linthresh <= vmin < vmax <= linthresh:
         return np.array(sorted({vmin, 0.0, vmax}))
@@ -563,20 +518,9 @@ def symlog_transform(x: Iterable[float] | float, linthresh: float) -> np.ndarray
     with ``t = linthresh``: linear inside the band, logarithmic outside, continuous at
     ``+-t`` (a decade outside the band is one unit of ``y`` per ``t``).
 
-    Parameters
-    ----------
-    x : float or array_like
-        Data values.
-    linthresh : float
-        Half-width ``t`` of the linear band (> 0).
-
-    Returns
-    -------
-    numpy.ndarray
-        Transformed values, same shape as ``x``.
+    ``x`` is a float or array; the result has its shape.
     """
-    if not (linthresh > 0 and math.isfinite(linthresh)):
-        raise InputError(f"symlog_transform: linthresh {linthresh!r} (expected a positive number)")
+    _check_linthresh("symlog_transform", linthresh)
     given = np.asarray(x, dtype=float)
     values = np.atleast_1d(given)
     a = 1.0 / (1.0 - 1.0 / 10.0)
@@ -590,15 +534,20 @@ def symlog_transform(x: Iterable[float] | float, linthresh: float) -> np.ndarray
     return out.reshape(given.shape)
 
 
-def _symlog_inverse(y: np.ndarray, linthresh: float) -> np.ndarray:
-    """Inverse of :func:`symlog_transform` (``InvertedSymmetricalLogTransform``)."""
+def symlog_inverse(y: Iterable[float] | float, linthresh: float) -> np.ndarray:
+    r"""Inverse of :func:`symlog_transform` (``InvertedSymmetricalLogTransform``):
+    :math:`x = y / a` for :math:`|y| \le a t`, else :math:`\operatorname{sign}(y)\, t\,
+    10^{|y|/t - a}`; same shape as ``y``."""
+    _check_linthresh("symlog_inverse", linthresh)
+    given = np.asarray(y, dtype=float)
+    values = np.atleast_1d(given)
     a = 1.0 / (1.0 - 1.0 / 10.0)
-    inv_thresh = symlog_transform(np.array([linthresh]), linthresh)[0]
-    abs_y = np.abs(y)
+    inv_thresh = linthresh * a
+    abs_y = np.abs(values)
     inside = abs_y <= inv_thresh
     if np.all(inside):
-        return y / a
+        return (values / a).reshape(given.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.sign(y) * linthresh * np.exp((abs_y / linthresh - a) * np.log(10.0))
-    out[inside] = y[inside] / a
-    return out
+        out = np.sign(values) * linthresh * np.exp((abs_y / linthresh - a) * np.log(10.0))
+    out[inside] = values[inside] / a
+    return out.reshape(given.shape)
