@@ -195,9 +195,9 @@ class GlyphOutlines:
                 for line in fh:
                     try:
                         (font_file, index), (advance, bbox, ops) = json.loads(line)
-                        outline = Outline(int(advance), (int(bbox[0]), int(bbox[1]), int(bbox[2]), int(bbox[3])), ops)
                         if not isinstance(font_file, str) or not isinstance(ops, str):
                             continue
+                        outline = Outline(int(advance), (int(bbox[0]), int(bbox[1]), int(bbox[2]), int(bbox[3])), ops)
                     except (ValueError, TypeError, IndexError):
                         continue
                     self.entries[(font_file, int(index))] = outline
