@@ -30,7 +30,7 @@ from usmc.reports.expressions import constant, simplify, sx_to_sympy, tree_size 
 from usmc.reports.formatting import number, scientific  # noqa: E402
 from usmc.reports.latex import display_fractions, expression_latex, renders, symbol_latex  # noqa: E402
 from usmc.reports.pdf import comparison_table, render_pages, report, report_files, write_pdf  # noqa: E402
-from usmc.reports.typeset import overflow  # noqa: E402
+from usmc.reports.canvas import Page, overflow  # noqa: E402
 from usmc.synth.run import read_sweep, run  # noqa: E402
 
 REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
@@ -380,15 +380,14 @@ def test_adaptive_design_plots_the_adaptive_run(cache_home):
 
 
 def test_a_failure_while_writing_leaves_no_file(segbot, tmp_path, monkeypatch):
-    from matplotlib.backends.backend_pdf import PdfPages
-
     import usmc.reports.pdf as pdf_module
+    from usmc.reports.pdfwriter import PdfWriter
 
     _, data, _ = segbot
-    quick = [Figure(figsize=(8.27, 11.69)) for _ in range(4)]  # stand-ins: only the writing is tested
+    quick = [Page(8.27, 11.69) for _ in range(4)]  # stand-ins: only the writing is tested
     monkeypatch.setattr(pdf_module, "render_pages", lambda d: quick)
     calls = {"n": 0}
-    original = PdfPages.savefig
+    original = PdfWriter.add_page
 
     def failing(self, *args, **kwargs):
         calls["n"] += 1
@@ -396,7 +395,7 @@ def test_a_failure_while_writing_leaves_no_file(segbot, tmp_path, monkeypatch):
             raise RuntimeError("disk full (simulated)")
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(PdfPages, "savefig", failing)
+    monkeypatch.setattr(PdfWriter, "add_page", failing)
     target = tmp_path / "report.pdf"
     with pytest.raises(RuntimeError, match="disk full"):
         write_pdf(data, target)
@@ -417,7 +416,7 @@ def test_report_writes_the_appendix_beside_the_pdf(segbot, tmp_path, monkeypatch
     import usmc.reports.pdf as pdf_module
 
     r, _, _ = segbot
-    monkeypatch.setattr(pdf_module, "render_pages", lambda d: [Figure(figsize=(8.27, 11.69))])
+    monkeypatch.setattr(pdf_module, "render_pages", lambda d: [Page(8.27, 11.69)])
     path = report(r, tmp_path / "seg.pdf")
     assert path.read_bytes().startswith(b"%PDF")
     appendix = json.loads((tmp_path / "seg.dynamics.json").read_text())
@@ -544,21 +543,27 @@ def test_number_format():
 # --------------------------------------------------------------------------- figures
 
 
-def test_figures_take_an_axes_and_return_its_figure(segbot):
-    _, data, _ = segbot
+def _figure_calls(data) -> list:
     s = data.simulation
+    eig = {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}
+    return [
+        lambda ax: figures.plot_checks(data.checks, ax),
+        lambda ax: figures.plot_eigenvalues(eig, ax),
+        lambda ax: figures.plot_compare([("usmc", s.t, s.q[:, 0])], r"$\psi$ (rad)", ax, desired=(s.t, s.desired[:, 0])),
+        lambda ax: figures.plot_inputs_clipped(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], ax)[0],
+        lambda ax: figures.plot_lyapunov(s.t, s.V, ax),
+        lambda ax: figures.plot_paths([("usmc", s.qe[:, 0], s.qe[:, 1])], s.path, ax),
+    ]
+
+
+def test_figures_take_an_axes_and_return_its_figure(segbot):
+    """The figure functions draw into a matplotlib Axes (notebooks, Run.plot) and into a report
+    page's Axes with the same calls; the page's axes agree with matplotlib's on labels, scales and
+    autoscaled limits."""
+    _, data, _ = segbot
     fig = Figure(layout="constrained")
     axes = fig.subplots(2, 3).ravel()
-    results = [
-        figures.plot_checks(data.checks, axes[0]),
-        figures.plot_eigenvalues(
-            {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}, axes[1]
-        ),
-        figures.plot_compare([("usmc", s.t, s.q[:, 0])], r"$\psi$ (rad)", axes[2], desired=(s.t, s.desired[:, 0])),
-        figures.plot_inputs_clipped(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], axes[3])[0],
-        figures.plot_lyapunov(s.t, s.V, axes[4]),
-        figures.plot_paths([("usmc", s.qe[:, 0], s.qe[:, 1])], s.path, axes[5]),
-    ]
+    results = [draw(ax) for draw, ax in zip(_figure_calls(data), axes)]
     assert all(r is fig for r in results)
     for ax in axes:
         assert ax.get_xlabel()
@@ -566,3 +571,23 @@ def test_figures_take_an_axes_and_return_its_figure(segbot):
     FigureCanvasAgg(fig).draw()  # lays out and renders under Agg without error
     alone = figures.plot_checks(data.checks)
     assert isinstance(alone, Figure) and alone is not fig
+    # the same calls on a report page's axes: the same labels, scales and limits, drawn without matplotlib
+    page = Page(8.27, 11.69)
+    boxes = [(0.8 + 2.5 * (k % 3), 1.0 + 3.0 * (k // 3), 2.0, 2.0) for k in range(6)]
+    mine = [page.add_axes(b) for b in boxes]
+    for draw, ax in zip(_figure_calls(data), mine):
+        assert draw(ax) is page
+    for a, b in zip(axes, mine):
+        assert (a.get_xlabel(), a.get_ylabel(), a.get_xscale(), a.get_yscale()) == (
+            b.get_xlabel(),
+            b.get_ylabel(),
+            b.get_xscale(),
+            b.get_yscale(),
+        )
+    np.testing.assert_allclose(mine[2].get_xlim(), axes[2].get_xlim(), rtol=1e-12)  # data limits, 5 % margins
+    np.testing.assert_allclose(mine[2].get_ylim(), axes[2].get_ylim(), rtol=1e-12)
+    np.testing.assert_allclose(mine[3].get_ylim(), axes[3].get_ylim(), rtol=1e-12)  # clipped after the transient
+    from usmc.reports.pdfwriter import PdfWriter
+
+    content = page.render(PdfWriter())
+    assert content.count(b" re W n") == 6  # each axes clips its data to its frame

@@ -1,14 +1,14 @@
 """Figures of a report.  Each takes plain data and an ``ax`` and returns the figure.
 
 With ``ax=None`` a new :class:`matplotlib.figure.Figure` with constrained layout is made, so
-the functions work standalone (notebooks, tests under Agg) and inside the report's pages.
-No function touches pyplot's global state.
+the functions work standalone (notebooks, tests under Agg); on a report page ``ax`` is a
+:class:`usmc.reports.plot.Axes`, which draws the same calls without matplotlib.  No function
+touches pyplot's global state.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from usmc.reports.formatting import scientific
 
@@ -21,6 +21,8 @@ LOG_FLOOR = 1e-18
 
 def _axes(ax, size=(5.0, 3.0)):
     if ax is None:
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=size, layout="constrained")
         ax = fig.add_subplot()
     return ax
@@ -448,6 +450,8 @@ def simulation_figure(res, coordinate_units=None):
     res : usmc.synth.sim.runner.SimulationResult
     coordinate_units : mapping name -> unit, optional (coordinates in rad and inputs in N m unless given)
     """
+    from matplotlib.figure import Figure
+
     from usmc.reports.latex import symbol_latex
 
     n = res.desired.shape[1]

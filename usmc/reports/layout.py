@@ -1,12 +1,13 @@
-"""A small flowing page layout on matplotlib figures: headings, paragraphs, tables, math,
-symbolic matrices and plots, stacked top to bottom on A4 portrait pages.
+"""A small flowing page layout: headings, paragraphs, tables, math, symbolic matrices and
+plots, stacked top to bottom on A4 portrait pages (:class:`usmc.reports.canvas.Page`).
 
-Every block is measured before it is placed (text with the Agg renderer's metrics, mathtext
-with its own parser), so nothing runs off a page: a block that does not fit starts a new
-page, a table too wide for the page is set in a smaller font, a matrix entry too wide for its
-cell is named in the cell and written out below the matrix, broken across lines at its terms,
-and plot axes are shrunk until their labels lie inside the block (:meth:`Document.figure`).
-:func:`usmc.reports.typeset.overflow` lists anything that still crosses a page edge (used by the tests).
+Every block is measured before it is placed (every string is a mathtext parse,
+:mod:`usmc.reports.typeset`), so nothing runs off a page: a block that does not fit starts a
+new page, a table too wide for the page is set in a smaller font, a matrix entry too wide for
+its cell is named in the cell and written out below the matrix, broken across lines at its
+terms, and plot axes are shrunk until their labels lie inside the block
+(:meth:`Document.figure`).  :func:`usmc.reports.canvas.overflow` lists anything that still
+crosses a page edge (used by the tests).
 """
 
 from __future__ import annotations
@@ -14,14 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-
+from usmc.reports.canvas import Page
 from usmc.reports.latex import display_fractions
 from usmc.reports.typeset import is_math as _is_math
-from usmc.reports.typeset import layer, measure, wrap
+from usmc.reports.typeset import measure, wrap
 
 A4 = (8.27, 11.69)
 MARGIN_X = 0.75
@@ -54,22 +51,20 @@ class Document:
 
     def __init__(self, footer: str = ""):
         self.footer = footer
-        self.pages: list[Figure] = []
+        self.pages: list[Page] = []
         self.sections: dict[str, int] = {}  # section heading -> page number (from 1)
-        self._contents: list = []  # (heading, Text artist of its page number), filled in finish()
+        self._contents: list = []  # (heading, placed text of its page number), filled in finish()
         self.y = 0.0
         self.width = A4[0] - 2 * MARGIN_X
         self._new_page()
 
     # ------------------------------------------------------------------ pages
     def _new_page(self):
-        fig = Figure(figsize=A4, dpi=72)
-        FigureCanvasAgg(fig)
-        self.pages.append(fig)
+        self.pages.append(Page(*A4))
         self.y = MARGIN_TOP
 
     @property
-    def page(self) -> Figure:
+    def page(self) -> Page:
         return self.pages[-1]
 
     @property
@@ -92,15 +87,9 @@ class Document:
     def space(self, inches: float):
         self.y = min(self.y + inches, self.bottom)
 
-    def _fx(self, x_in: float) -> float:
-        return x_in / A4[0]
-
-    def _fy(self, y_in: float) -> float:
-        return 1.0 - y_in / A4[1]
-
     def text_at(self, x: float, y: float, s: str, size: float = BODY, **kw):
         """Place text with its baseline at (x, y) inches from the page's top left."""
-        return layer(self.page).add(x, y, s, size, **kw)
+        return self.page.add_text(x, y, s, size, **kw)
 
     # ------------------------------------------------------------------ text blocks
     def heading(self, text: str, level: int = 1, keep: float = 0.0):
@@ -304,15 +293,7 @@ class Document:
         self.y = top + first + (max(len(c) for c in cells) - 1) * line_h
 
     def _rule(self, x0, x1, y, width):
-        self.page.add_artist(
-            Line2D(
-                [self._fx(x0), self._fx(x1)],
-                [self._fy(y), self._fy(y)],
-                linewidth=width,
-                color="black",
-                transform=self.page.transFigure,
-            )
-        )
+        self.page.add_line([x0, x1], [y, y], width)
 
     # ------------------------------------------------------------------ plots
     def figure(
@@ -324,16 +305,14 @@ class Document:
         caption: str | Callable[[], str] = "",
         hspace: float = 0.12,
         wspace: float = 0.2,
-        fit: str = "tight",
     ):
-        """A block of ``nrows x ncols`` axes, ``draw(axes_list)`` fills them.
+        """A block of ``nrows x ncols`` axes (:class:`usmc.reports.plot.Axes`), ``draw(axes_list)``
+        fills them.
 
-        Each axes is then shrunk so that its labels lie inside its cell: nothing is clipped by
-        the page or by a neighbour.  ``fit="tight"`` measures the axes' tight bounding box
-        (:func:`fit_axes`: anything drawn outside the axes counts); ``fit="ticks"`` computes the
-        margins from the tick labels and axis labels alone (:func:`fit_to_ticks`, for plots
-        with nothing else outside the axes: several times cheaper).  A callable ``caption`` is
-        called after ``draw`` (a caption that says what was drawn).
+        Each axes is then shrunk so that its tick labels, axis labels and a key beside it lie
+        inside its cell (:meth:`usmc.reports.plot.Axes.fit`): nothing is clipped by the page or
+        by a neighbour.  A callable ``caption`` is called after ``draw`` (a caption that says
+        what was drawn).
         """
         total = height + (0.3 if caption else 0.0)
         self.need(total)
@@ -346,12 +325,11 @@ class Document:
                 x0 = MARGIN_X + c * (cell_w + wspace)
                 y0 = top + r * (cell_h + hspace)
                 cells.append((x0, y0, cell_w, cell_h))
-                axes.append(self.page.add_axes(self._rect(x0 + 0.6, y0 + 0.1, cell_w - 0.7, cell_h - 0.5)))
+                axes.append(self.page.add_axes((x0 + 0.6, y0 + 0.1, cell_w - 0.7, cell_h - 0.5)))
         draw(axes)
-        renderer = self.page.canvas.get_renderer()  # type: ignore[attr-defined]
         for ax, cell in zip(axes, cells):
             if ax.get_visible():
-                fit_to_ticks(ax, cell) if fit == "ticks" else fit_axes(ax, cell, renderer)
+                ax.fit(cell)
         self.y = top + height
         if callable(caption):  # a caption that depends on what was drawn
             caption = caption()
@@ -360,91 +338,14 @@ class Document:
         self.y += 0.1
         return axes
 
-    def _rect(self, x0, y0, w, h):
-        """Figure-fraction rectangle of a box given by its top-left corner in inches."""
-        return [x0 / A4[0], 1.0 - (y0 + h) / A4[1], w / A4[0], h / A4[1]]
-
     # ------------------------------------------------------------------ finishing
-    def finish(self) -> list[Figure]:
+    def finish(self) -> list[Page]:
         """Add footers (``footer    page k / N``) and return the pages."""
         n = len(self.pages)
         for title, artist in self._contents:
             artist.text = f"page {self.sections[title]}" if title in self.sections else ""
         y = A4[1] - 0.45
-        for k, fig in enumerate(self.pages, 1):
-            texts = layer(fig)
-            texts.add(MARGIN_X, y, self.footer, SMALL, color="0.4")
-            texts.add(A4[0] - MARGIN_X, y, f"page {k} / {n}", SMALL, color="0.4", ha="right")
+        for k, page in enumerate(self.pages, 1):
+            page.add_text(MARGIN_X, y, self.footer, SMALL, color="0.4")
+            page.add_text(A4[0] - MARGIN_X, y, f"page {k} / {n}", SMALL, color="0.4", ha="right")
         return self.pages
-
-
-def fit_axes(ax, cell, renderer, pad: float = 0.04, rounds: int = 1):
-    """Shrink ``ax`` until its tight bounding box lies inside ``cell`` = (x, y_top, w, h) inches."""
-    fig = ax.figure
-    W, H = fig.get_size_inches()
-    x0, y0, w, h = cell
-    want = np.array([x0 + pad, H - (y0 + h) + pad, x0 + w - pad, H - y0 - pad])  # inches, bottom-up
-    for _ in range(rounds):
-        tb = ax.get_tightbbox(renderer)
-        if tb is None:
-            return
-        tight = np.array([tb.x0, tb.y0, tb.x1, tb.y1]) / fig.dpi
-        pos = ax.get_position()
-        box = np.array([pos.x0 * W, pos.y0 * H, pos.x1 * W, pos.y1 * H])
-        margins = np.array([box[0] - tight[0], box[1] - tight[1], tight[2] - box[2], tight[3] - box[3]])
-        new = np.array([want[0] + margins[0], want[1] + margins[1], want[2] - margins[2], want[3] - margins[3]])
-        if new[2] - new[0] < 0.3 or new[3] - new[1] < 0.3:
-            return
-        if np.allclose(new, box, atol=0.005):
-            return
-        ax.set_position([new[0] / W, new[1] / H, (new[2] - new[0]) / W, (new[3] - new[1]) / H])
-
-
-def _tick_labels(axis) -> tuple[list[str], str]:
-    """The major tick labels an axis will draw in its view interval, and its offset text."""
-    lo, hi = sorted(axis.get_view_interval())
-    slack = 1e-9 * max(hi - lo, 1e-300)
-    locs = [v for v in axis.get_majorticklocs() if lo - slack <= v <= hi + slack]
-    formatter = axis.get_major_formatter()
-    labels = [t for t in formatter.format_ticks(locs) if t]
-    offset = formatter.get_offset() if hasattr(formatter, "get_offset") else ""
-    return labels, offset
-
-
-def _extent(strings, size) -> tuple[float, float]:
-    """Largest width and height (inches) of some strings at a size."""
-    sizes = [measure(s, size) for s in strings if s]
-    return max((w for w, _, _ in sizes), default=0.0), max((h for _, h, _ in sizes), default=0.0)
-
-
-def fit_to_ticks(ax, cell, pad: float = 0.04, slack: float = 1.06, rounds: int = 2):
-    """Place ``ax`` in ``cell`` = (x, y_top, w, h) inches with margins for its tick labels,
-    offset texts and axis labels, computed from their measured sizes (:func:`measure`, with
-    ``slack`` for the difference between text and mathtext metrics) and matplotlib's tick
-    lengths and paddings.  Ticks depend on the axes' size, so the margins are computed again
-    for the placed axes (``rounds``)."""
-    import matplotlib as mpl
-
-    fig = ax.figure
-    W, H = fig.get_size_inches()
-    x0, y0, w, h = cell
-    rc = mpl.rcParams
-    gap_x = (rc["xtick.major.size"] + rc["xtick.major.pad"] + rc["axes.labelpad"]) / 72.0
-    gap_y = (rc["ytick.major.size"] + rc["ytick.major.pad"] + rc["axes.labelpad"]) / 72.0
-    for _ in range(rounds):
-        ylabels, yoffset = _tick_labels(ax.yaxis)
-        xlabels, xoffset = _tick_labels(ax.xaxis)
-        yw, yh = _extent(ylabels, rc["ytick.labelsize"])
-        xw, xh = _extent(xlabels, rc["xtick.labelsize"])
-        ylabel_h = measure(ax.get_ylabel(), rc["axes.labelsize"])[1] if ax.get_ylabel() else 0.0
-        xlabel_h = measure(ax.get_xlabel(), rc["axes.labelsize"])[1] if ax.get_xlabel() else 0.0
-        left = slack * yw + gap_y + ylabel_h
-        bottom = slack * xh + gap_x + xlabel_h
-        top = 0.5 * yh + (measure(yoffset, rc["ytick.labelsize"])[1] + 0.05 if yoffset else 0.0)
-        right = 0.5 * slack * xw
-        if xoffset:
-            bottom += measure(xoffset, rc["xtick.labelsize"])[1] + 0.03
-        box = (x0 + pad + left, H - (y0 + h) + pad + bottom, x0 + w - pad - right, H - y0 - pad - top)
-        if box[2] - box[0] < 0.3 or box[3] - box[1] < 0.3:
-            return
-        ax.set_position([box[0] / W, box[1] / H, (box[2] - box[0]) / W, (box[3] - box[1]) / H])

@@ -18,45 +18,50 @@ import os
 import tempfile
 from pathlib import Path
 
-#: Changes when what is stored for a key changes (2: exact box, baseline at y = 0; font table).
-KEY_VERSION = 2
+#: Changes when what is stored for a key changes (3: keyed by string, size and weight only).
+KEY_VERSION = 3
 
 #: Entries above which the store starts afresh (a few reports of every built-in model fit).
 MAX_ENTRIES = 50_000
 
 
-def _installation() -> str:
-    import matplotlib
+def installation() -> str:
+    """The matplotlib installation parses and glyph outlines come from: its version and package
+    folder, read without importing matplotlib (the warm path of a report never imports it)."""
+    import importlib.util
 
-    return f"{matplotlib.__version__}|{matplotlib.get_data_path()}"
+    spec = importlib.util.find_spec("matplotlib")
+    folder = Path(spec.origin).parent if spec is not None and spec.origin else None
+    if folder is None:
+        return "matplotlib missing"
+    version = "unknown"
+    try:
+        text = (folder / "_version.py").read_text(encoding="utf-8")
+        version = text.split("version = ")[1].split("\n")[0].strip().strip("'\"")
+    except (OSError, IndexError):
+        from importlib.metadata import PackageNotFoundError
+        from importlib.metadata import version as package_version
+
+        try:
+            version = package_version("matplotlib")
+        except PackageNotFoundError:
+            pass
+    return f"{version}|{folder / 'mpl-data'}"
 
 
 def store_path() -> Path:
     """The store of this matplotlib installation."""
     from usmc.cache import cache_folder
 
-    tag = hashlib.sha256(_installation().encode()).hexdigest()[:16]
+    tag = hashlib.sha256(installation().encode()).hexdigest()[:16]
     return cache_folder("mathtext") / f"{tag}.jsonl"
 
 
-def parse_key(s: str, dpi: float, prop, antialiased, load_glyph_flags) -> str:
-    """Everything a vector parse depends on, as a string."""
-    fields = (
-        KEY_VERSION,
-        s,
-        float(dpi),
-        tuple(prop.get_family()) if prop is not None else None,
-        prop.get_style() if prop is not None else None,
-        prop.get_variant() if prop is not None else None,
-        prop.get_weight() if prop is not None else None,
-        prop.get_stretch() if prop is not None else None,
-        float(prop.get_size_in_points()) if prop is not None else None,
-        prop.get_file() if prop is not None else None,
-        prop.get_math_fontfamily() if prop is not None else None,
-        bool(antialiased),
-        str(load_glyph_flags),
-    )
-    return repr(fields)
+def parse_key(s: str, size: float, weight: str) -> str:
+    """Everything a parse depends on besides the installation: the mathtext string, the font
+    size in points and the weight (the family is matplotlib's default sans-serif, the math
+    font set DejaVu Sans, the resolution 72 dpi)."""
+    return repr((KEY_VERSION, s, float(size), weight))
 
 
 class ParseStore:
@@ -74,7 +79,7 @@ class ParseStore:
         try:
             with open(self.path, encoding="utf-8") as fh:
                 header = json.loads(fh.readline() or "null")
-                if header != {"installation": _installation()}:
+                if header != {"installation": installation()}:
                     return
                 for line in fh:
                     try:
@@ -86,7 +91,7 @@ class ParseStore:
             self.entries = {}
 
     def get(self, key: str):
-        """The stored parse (a matplotlib ``VectorParse``), or None."""
+        """The stored parse (a :class:`usmc.reports.typeset.Parse`), or None."""
         raw = self.entries.get(key)
         if raw is None:
             return None
@@ -112,7 +117,7 @@ class ParseStore:
             if fresh:  # a new store, or one grown too large: start it afresh, atomically
                 fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
                 with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                    fh.write(json.dumps({"installation": _installation()}) + "\n" + "\n".join(lines) + "\n")
+                    fh.write(json.dumps({"installation": installation()}) + "\n" + "\n".join(lines) + "\n")
                 os.replace(tmp, self.path)
                 return
             fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
@@ -124,31 +129,20 @@ class ParseStore:
             return
 
     def _restore(self, raw):
-        from matplotlib.font_manager import get_font
-        from matplotlib.mathtext import VectorParse
+        from usmc.reports.typeset import Parse
 
         width, height, depth, paths, glyphs, rects = raw
-        fonts = []
-        for path in paths:
-            if path not in self._fonts:
-                self._fonts[path] = get_font(path)
-            fonts.append(self._fonts[path])
-        out = [(fonts[g[0]], *g[1:]) for g in glyphs]
-        return VectorParse(width, height, depth, out, [tuple(r) for r in rects])
+        out = tuple((paths[g[0]], float(g[1]), int(g[2]), int(g[3]), float(g[4]), float(g[5])) for g in glyphs)
+        return Parse(float(width), float(height), float(depth), out, tuple(tuple(map(float, r)) for r in rects))
 
 
 def _plain(parse):
-    """A VectorParse as JSON-plain lists (the glyphs' fonts as indices into a list of font
-    files); None when it holds something that is not plain data."""
+    """A Parse as JSON-plain lists (the glyphs' fonts as indices into a list of font files)."""
     paths: list[str] = []
     glyphs = []
-    for glyph in parse.glyphs:
-        font, *rest = glyph
-        if getattr(font, "face_index", 0) != 0 or not getattr(font, "fname", None):
-            return None
-        path = str(font.fname)
+    for path, *rest in parse.glyphs:
         if path not in paths:
             paths.append(path)
-        glyphs.append([paths.index(path), *(v if isinstance(v, int) else float(v) for v in rest)])
-    rects = [[float(v) for v in r] for r in parse.rects]
-    return [float(parse.width), float(parse.height), float(parse.depth), paths, glyphs, rects]
+        glyphs.append([paths.index(path), *rest])
+    rects = [list(r) for r in parse.rects]
+    return [parse.width, parse.height, parse.depth, paths, glyphs, rects]

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from matplotlib.lines import Line2D
-
 from usmc.reports.latex import display_fractions
 from usmc.reports.layout import MARGIN_X, MIN_FONT, SAFETY, SMALL, Column
 from usmc.reports.typeset import measure
@@ -134,15 +132,7 @@ def _bracket(doc, x, top, bottom, direction):
     serif = 0.06 * direction
     xs = [x + serif, x, x, x + serif]
     ys = [top, top, bottom, bottom]
-    doc.page.add_artist(
-        Line2D(
-            [doc._fx(v) for v in xs],
-            [doc._fy(v) for v in ys],
-            linewidth=0.9,
-            color="black",
-            transform=doc.page.transFigure,
-        )
-    )
+    doc.page.add_line(xs, ys, 0.9)
 
 
 def _long_entry(doc, ref, e, fs):

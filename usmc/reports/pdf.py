@@ -18,10 +18,11 @@
    the inputs (the initial transient clipped, with a note), V(t), the XY paths, the comparison
    of controllers, and the results of a parameter sweep when the Run has one.
 
-:func:`write_pdf` writes the pages with ``PdfPages`` to a temporary file beside the target and
-renames it, so a failure leaves no half-written PDF; the PDF has no creation date, so the same
-Run gives the same bytes.  Numbers are formatted by :mod:`usmc.reports.formatting` (gains to 4
-significant digits) as plain text, so that they can be found in the PDF's text.
+:func:`write_pdf` writes the pages (:mod:`usmc.reports.pdfwriter`, no plotting library) to a
+temporary file beside the target and renames it, so a failure leaves no half-written PDF; the
+PDF has no creation date, so the same Run gives the same bytes.  Numbers are formatted by
+:mod:`usmc.reports.formatting` (gains to 4 significant digits) as plain text, so that they can
+be found in the PDF's text.
 """
 
 from __future__ import annotations
@@ -30,13 +31,11 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib
-
 from usmc.errors import InputError
 from usmc.reports import figures
 from usmc.reports.data import appendix_path, report_data
 from usmc.reports.formatting import complex_number, number, scientific
-from usmc.reports.layout import BODY, SMALL, Column, Document
+from usmc.reports.layout import SMALL, Column, Document
 from usmc.reports.matrix import typeset_matrix
 from usmc.reports.simulation import comparison_table, simulation_section
 from usmc.reports.summary import summary_lines, title_page
@@ -45,7 +44,7 @@ from usmc.reports.text import math_list as _math_list
 from usmc.reports.text import matrix_rows as _matrix_rows
 from usmc.reports.text import tex as _tex
 from usmc.reports.text import unit as _unit
-from usmc.reports.typeset import mathtext_cache
+from usmc.reports.typeset import typesetting
 
 __all__ = [
     "appendix_path",
@@ -347,21 +346,8 @@ def _synthesis(doc, data):
 
 
 def render_pages(data) -> list:
-    """Lay out the report of ``data`` and return its pages (matplotlib Figures, A4 portrait)."""
-    with (
-        mathtext_cache(),
-        matplotlib.rc_context(
-            {
-                "font.size": BODY,
-                "axes.titlesize": 9,
-                "axes.labelsize": 8.5,
-                "xtick.labelsize": 7.5,
-                "ytick.labelsize": 7.5,
-                "legend.fontsize": 7,
-                "mathtext.fontset": "dejavusans",
-            }
-        ),
-    ):
+    """Lay out the report of ``data`` and return its pages (:class:`usmc.reports.canvas.Page`, A4 portrait)."""
+    with typesetting():
         doc = Document(footer=f"usmc report: {data.design} (model {data.model})")
         title_page(doc, data)
         _model(doc, data)
@@ -398,21 +384,19 @@ def write_pdf(data, path) -> Path:
         "Subject": f"model {data.model}",
         "Creator": "usmc",
         "Author": "usmc",
-        "CreationDate": None,  # the same report, byte for byte, on every run
-    }
+    }  # no creation date: the same report, byte for byte, on every run
     return write_pages(lambda: render_pages(data), path, metadata)
 
 
 def write_pages(pages, path, metadata: dict | None = None) -> Path:
-    """Write figures (or a callable making them) as the pages of a PDF, atomically (see
-    :func:`write_pdf`).
+    """Write pages (or a callable making them) as a PDF, atomically (see :func:`write_pdf`).
 
-    Fonts are embedded as Type 3 (glyph outlines with a Unicode map): the text can be
-    extracted, and embedding needs no font subsetting (TrueType subsetting by fontTools took
-    longer than the rest of writing)."""
-    from matplotlib.backends.backend_pdf import PdfPages
-
+    Text is drawn from its mathtext parses with Type 3 fonts made of the glyphs' outlines (the
+    text can be extracted; nothing is subset by a font library), and the glyph outlines are kept
+    in the user cache folder (:class:`usmc.reports.glyphs.GlyphOutlines`)."""
     from usmc import interrupt
+    from usmc.reports.glyphs import GlyphOutlines
+    from usmc.reports.pdfwriter import PdfWriter
 
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -427,11 +411,15 @@ def write_pages(pages, path, metadata: dict | None = None) -> Path:
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        with mathtext_cache(), matplotlib.rc_context({"pdf.fonttype": 3}):
-            figs = pages() if callable(pages) else pages
-            with PdfPages(tmp, metadata=metadata or {"Creator": "usmc", "CreationDate": None}) as pdf:
-                for fig in figs:
-                    pdf.savefig(fig)
+        with typesetting():
+            made = pages() if callable(pages) else pages
+            glyphs = GlyphOutlines()
+            writer = PdfWriter(metadata or {"Creator": "usmc"}, glyphs)
+            for page in made:
+                writer.add_page(page.width * 72.0, page.height * 72.0, page.render(writer))
+            body = writer.tobytes()
+            glyphs.save()
+        tmp.write_bytes(body)
         interrupt.check()  # a SIGINT/SIGTERM during rendering: write nothing
         os.replace(tmp, path)
     except BaseException:

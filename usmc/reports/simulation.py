@@ -33,7 +33,6 @@ def _panels(doc, panels, caption: str, height_per_row: float = 2.3):
         hspace=0.15,
         wspace=0.25,
         caption=lambda: caption + "".join(notes),
-        fit="ticks",
     )
 
 

@@ -1,0 +1,721 @@
+"""Plot axes for report pages, drawn straight into the page's PDF content.
+
+:class:`Axes` implements the part of matplotlib's ``Axes`` interface that the report's figures
+use (``plot``, ``scatter``, ``barh``, ``hist``, ``axhline``/``axvline``, ``annotate``, limits,
+linear/log/symlog scales, equal aspect, ``legend``, ``grid``), so that the functions of
+:mod:`usmc.reports.figures` draw the same figure into a matplotlib ``Axes`` (notebooks,
+``Run.plot()``) or onto a report page, where no plotting library is imported.  Ticks and their
+labels follow matplotlib's defaults (:mod:`usmc.reports.ticks`); sizes are the report's
+(tick labels 7.5 pt, axis labels 8.5 pt, keys 7 pt).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usmc.reports import ticks
+from usmc.reports.canvas import PT, Content
+from usmc.reports.typeset import measure, parse
+
+TICK_SIZE = 7.5
+LABEL_SIZE = 8.5
+LEGEND_SIZE = 7.0
+TICK_LEN = 3.5
+TICK_PAD = 3.5
+LABEL_PAD = 4.0
+SPINE = 0.8
+GRID = "#b0b0b0"
+CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
+
+_DASHES = {
+    "-": None,
+    "solid": None,
+    "--": (3.7, 1.6),
+    "dashed": (3.7, 1.6),
+    "-.": (6.4, 1.6, 1.0, 1.6),
+    ":": (1.0, 1.65),
+}
+
+
+def _dash(style, width: float):
+    """Dash pattern in points for a matplotlib line style, scaled by the line width."""
+    if style is None or style in ("-", "solid"):
+        return None
+    if isinstance(style, tuple):
+        pattern = style[1]
+    else:
+        pattern = _DASHES.get(style)
+    if pattern is None:
+        return None
+    return tuple(v * max(width, 1e-3) for v in pattern)
+
+
+@dataclass
+class Artist:
+    """One drawn series: a line, markers, bars or a reference line, in data coordinates."""
+
+    kind: str  # "line", "bars", "hline", "vline"
+    x: np.ndarray
+    y: np.ndarray
+    color: str = "#1f77b4"
+    width: float = 1.5
+    style: object = "-"
+    alpha: float = 1.0
+    label: str | None = None
+    marker: str | None = None
+    msize: float = 6.0
+    mew: float = 1.0
+    face: str | None = None  # marker face ("none": open)
+    zorder: float = 2.0
+    colors: list = field(default_factory=list)  # one per bar
+    base: np.ndarray | None = None  # bars: left (barh) or bottom (hist) of each bar
+    thick: float = 0.8  # bar thickness in data units
+    horizontal: bool = True
+
+    def get_label(self) -> str:
+        return self.label or ""
+
+
+class _Text:
+    def __init__(self, text: str):
+        self._text = text
+
+    def get_text(self) -> str:
+        return self._text
+
+
+class Legend:
+    """A key: labelled artists of an axes, placed inside it (``loc``) or beside it (``anchor``)."""
+
+    def __init__(self, ax, entries, loc, size, anchor, ncol, frameon, pad):
+        self.ax = ax
+        self.entries = entries
+        self.loc = loc
+        self.size = size
+        self.anchor = anchor
+        self.ncol = ncol
+        self.frameon = frameon
+        self.pad = pad
+
+    def get_texts(self) -> list[_Text]:
+        return [_Text(a.label or "") for a in self.entries]
+
+    def remove(self) -> None:
+        self.ax._legend = None
+
+    # geometry in points
+    def _cell(self) -> tuple[list[float], float]:
+        widths = [measure(a.label or "", self.size)[0] * PT for a in self.entries]
+        return widths, self.size * 1.25
+
+    def size_pt(self) -> tuple[float, float]:
+        widths, row = self._cell()
+        handle = 2.0 * self.size
+        cols = max(1, self.ncol)
+        rows = -(-len(self.entries) // cols)
+        col_w = [0.0] * cols
+        for k, w in enumerate(widths):
+            col_w[k % cols] = max(col_w[k % cols], handle + 0.8 * self.size + w)
+        width = sum(col_w) + 2.0 * self.size * (cols - 1) + 0.8 * self.size
+        return width, rows * row + 0.6 * self.size
+
+    def box(self, frame, data_points) -> tuple[float, float, float, float]:
+        """(x, y, w, h) points of the key inside or beside ``frame`` = (x, y, w, h)."""
+        fx, fy, fw, fh = frame
+        w, h = self.size_pt()
+        pad = self.pad * self.size
+        if self.anchor is not None:  # beside the axes: the anchor point in axes fractions
+            ax_, ay_ = self.anchor
+            x, y = fx + ax_ * fw, fy + ay_ * fh
+            left = x + pad if "left" in self.loc else x - w - pad
+            return left, (y + pad if "lower" in self.loc else y - h - pad), w, h
+        spots = {
+            "upper right": (fx + fw - w - pad, fy + fh - h - pad),
+            "upper left": (fx + pad, fy + fh - h - pad),
+            "lower left": (fx + pad, fy + pad),
+            "lower right": (fx + fw - w - pad, fy + pad),
+            "right": (fx + fw - w - pad, fy + (fh - h) / 2),
+            "center left": (fx + pad, fy + (fh - h) / 2),
+            "center right": (fx + fw - w - pad, fy + (fh - h) / 2),
+            "lower center": (fx + (fw - w) / 2, fy + pad),
+            "upper center": (fx + (fw - w) / 2, fy + fh - h - pad),
+            "center": (fx + (fw - w) / 2, fy + (fh - h) / 2),
+        }
+        if self.loc in spots:
+            x, y = spots[self.loc]
+            return x, y, w, h
+        best, least = None, None  # "best": the spot covering the fewest data points
+        px, py = data_points
+        for x, y in spots.values():
+            n = int(np.count_nonzero((px >= x) & (px <= x + w) & (py >= y) & (py <= y + h)))
+            if least is None or n < least:
+                best, least = (x, y), n
+        assert best is not None
+        return best[0], best[1], w, h
+
+    def draw(self, c: Content, frame, data_points) -> None:
+        x, y, w, h = self.box(frame, data_points)
+        if self.frameon:
+            c.rect(x, y, w, h, fill="white", stroke="#cccccc", width=0.8, alpha=0.8)
+        widths, row = self._cell()
+        handle = 2.0 * self.size
+        cols = max(1, self.ncol)
+        col_x = [x + 0.4 * self.size]
+        per_col = [0.0] * cols
+        for k, wd in enumerate(widths):
+            per_col[k % cols] = max(per_col[k % cols], handle + 0.8 * self.size + wd)
+        for k in range(1, cols):
+            col_x.append(col_x[-1] + per_col[k - 1] + 2.0 * self.size)
+        for k, a in enumerate(self.entries):
+            r, col = divmod(k, cols)
+            hx = col_x[col]
+            base = y + h - 0.3 * self.size - (r + 1) * row + 0.3 * row
+            mid = base + 0.3 * self.size
+            if a.kind == "bars":
+                c.rect(hx, mid - 0.35 * self.size, handle, 0.7 * self.size, fill=a.colors[0] if a.colors else a.color)
+            elif a.style not in ("none", "None", "") or a.kind in ("hline", "vline"):
+                c.polyline([hx, hx + handle], [mid, mid], a.width, a.color, _dash(a.style, a.width), a.alpha)
+            if a.marker:
+                _markers(c, np.array([hx + handle / 2]), np.array([mid]), a)
+            c.text(parse(a.label or "", self.size), hx + handle + 0.8 * self.size, base)
+
+
+def _markers(c: Content, xs, ys, a: Artist) -> None:
+    """Markers of ``a`` at points (xs, ys)."""
+    r = a.msize / 2.0
+    out = c.parts
+    out.append("q")
+    c.stroke_color(a.color, a.alpha)
+    out.append(f"{a.mew:.2f} w [] 0 d 1 J")
+    filled = a.face != "none" and a.marker not in ("x", "+", "|", "_")
+    if filled:
+        c.fill_color(a.face or a.color, a.alpha)
+    paint = "B" if filled else "S"
+    k = 0.5523 * r
+    for x, y in zip(xs.tolist(), ys.tolist()):
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        m = a.marker
+        if m == "o":
+            out.append(
+                f"{x + r:.2f} {y:.2f} m {x + r:.2f} {y + k:.2f} {x + k:.2f} {y + r:.2f} {x:.2f} {y + r:.2f} c "
+                f"{x - k:.2f} {y + r:.2f} {x - r:.2f} {y + k:.2f} {x - r:.2f} {y:.2f} c "
+                f"{x - r:.2f} {y - k:.2f} {x - k:.2f} {y - r:.2f} {x:.2f} {y - r:.2f} c "
+                f"{x + k:.2f} {y - r:.2f} {x + r:.2f} {y - k:.2f} {x + r:.2f} {y:.2f} c h {paint}"
+            )
+        elif m == "x":
+            q = r * 0.7071 * 1.2
+            out.append(f"{x - q:.2f} {y - q:.2f} m {x + q:.2f} {y + q:.2f} l")
+            out.append(f"{x - q:.2f} {y + q:.2f} m {x + q:.2f} {y - q:.2f} l S")
+        elif m == "+":
+            out.append(f"{x - r:.2f} {y:.2f} m {x + r:.2f} {y:.2f} l {x:.2f} {y - r:.2f} m {x:.2f} {y + r:.2f} l S")
+        elif m == "|":
+            out.append(f"{x:.2f} {y - r:.2f} m {x:.2f} {y + r:.2f} l S")
+        elif m == "s":
+            q = r * 0.8
+            out.append(f"{x - q:.2f} {y - q:.2f} {2 * q:.2f} {2 * q:.2f} re {paint}")
+        elif m in ("^", "v"):
+            s = 1 if m == "^" else -1
+            tip, foot = y + s * r, y - s * r
+            out.append(f"{x:.2f} {tip:.2f} m {x - r:.2f} {foot:.2f} l {x + r:.2f} {foot:.2f} l h {paint}")
+        elif m == "D":
+            out.append(f"{x:.2f} {y + r:.2f} m {x + r:.2f} {y:.2f} l {x:.2f} {y - r:.2f} l")
+            out.append(f"{x - r:.2f} {y:.2f} l h {paint}")
+    out.append("Q")
+
+
+@dataclass
+class _Scale:
+    kind: str = "linear"
+    linthresh: float = 1.0
+
+    def forward(self, v):
+        v = np.asarray(v, float)
+        if self.kind == "log":
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), np.nan)
+        if self.kind == "symlog":
+            return ticks.symlog_transform(v, self.linthresh)
+        return v
+
+
+class Axes:
+    """Plot axes on a :class:`usmc.reports.canvas.Page` (the matplotlib subset the report uses).
+
+    Parameters
+    ----------
+    page : Page
+    box : (x, y_top, width, height)
+        The axes' frame in inches from the page's top left.
+    """
+
+    def __init__(self, page, box):
+        self.figure = page
+        self.box = tuple(box)
+        self.artists: list[Artist] = []
+        self.notes: list[tuple] = []  # annotate: (text, x, y, coords, ha, va, size, color)
+        self._xlabel = self._ylabel = ""
+        self._xlim: tuple | None = None
+        self._ylim: tuple | None = None
+        self._scale = {"x": _Scale(), "y": _Scale()}
+        self._margins = {"x": 0.05, "y": 0.05}
+        self._aspect_equal = False
+        self._yticks: tuple | None = None
+        self._grid: dict | None = None
+        self._legend: Legend | None = None
+        self._visible = True
+        self._cycle = 0
+
+    # ----------------------------------------------------------- matplotlib-style setters
+    def _next_color(self) -> str:
+        color = CYCLE[self._cycle % len(CYCLE)]
+        self._cycle += 1
+        return color
+
+    def plot(
+        self,
+        x,
+        y,
+        color=None,
+        linewidth=1.5,
+        linestyle="-",
+        alpha=1.0,
+        label=None,
+        marker=None,
+        markersize=6.0,
+        markeredgewidth=1.0,
+        zorder=2.0,
+        **_,
+    ):
+        a = Artist(
+            "line",
+            np.asarray(x, float).ravel(),
+            np.asarray(y, float).ravel(),
+            color or self._next_color(),
+            linewidth,
+            linestyle,
+            alpha,
+            label,
+            marker,
+            markersize,
+            markeredgewidth,
+            zorder=zorder,
+        )
+        self.artists.append(a)
+        return [a]
+
+    def scatter(
+        self,
+        x,
+        y,
+        marker="o",
+        s=36.0,
+        c=None,
+        linewidths=1.0,
+        label=None,
+        zorder=1.0,
+        facecolors=None,
+        edgecolors=None,
+        **_,
+    ):
+        color = edgecolors or c or self._next_color()
+        face = "none" if facecolors == "none" else (facecolors or color)
+        a = Artist(
+            "line",
+            np.asarray(x, float).ravel(),
+            np.asarray(y, float).ravel(),
+            color,
+            linewidths,
+            "none",
+            1.0,
+            label,
+            marker,
+            float(np.sqrt(s)),
+            linewidths,
+            face,
+            zorder,
+        )
+        self.artists.append(a)
+        return a
+
+    def barh(self, y, width, left=0.0, color=None, height=0.8, label=None, **_):
+        y = np.asarray(y, float).ravel()
+        w = np.asarray(width, float).ravel()
+        base = np.broadcast_to(np.asarray(left, float), w.shape).astype(float)
+        colors = list(color) if isinstance(color, (list, tuple)) else [color or self._next_color()] * w.size
+        a = Artist("bars", base + w, y, colors[0], label=label, zorder=1.0, colors=colors, base=base, thick=height)
+        self.artists.append(a)
+        return a
+
+    def hist(self, values, bins=10, color=None, alpha=1.0, **_):
+        counts, edges = np.histogram(np.asarray(values, float), bins=bins)
+        mids = (edges[:-1] + edges[1:]) / 2
+        color = color or self._next_color()
+        a = Artist(
+            "bars",
+            mids,
+            counts.astype(float),
+            color,
+            alpha=alpha,
+            zorder=1.0,
+            colors=[color] * counts.size,
+            base=np.zeros(counts.size),
+            thick=float(edges[1] - edges[0]),
+            horizontal=False,
+        )
+        self.artists.append(a)
+        return counts, edges, a
+
+    def axhline(self, y=0.0, color="black", linewidth=1.5, linestyle="-", label=None, **_):
+        a = Artist("hline", np.array([np.nan]), np.array([float(y)]), color, linewidth, linestyle, label=label)
+        self.artists.append(a)
+        return a
+
+    def axvline(self, x=0.0, color="black", linewidth=1.5, linestyle="-", label=None, **_):
+        a = Artist("vline", np.array([float(x)]), np.array([np.nan]), color, linewidth, linestyle, label=label)
+        self.artists.append(a)
+        return a
+
+    def annotate(self, text, xy, xycoords="data", ha="left", va="baseline", fontsize=None, color="black", **_):
+        self.notes.append((text, float(xy[0]), float(xy[1]), xycoords, ha, va, float(fontsize or 9.0), color))
+
+    def set_xlabel(self, s):
+        self._xlabel = s
+
+    def set_ylabel(self, s):
+        self._ylabel = s
+
+    def get_xlabel(self):
+        return self._xlabel
+
+    def get_ylabel(self):
+        return self._ylabel
+
+    def set_xlim(self, lo, hi=None):
+        self._xlim = (float(lo), float(hi)) if hi is not None else tuple(map(float, lo))
+
+    def set_ylim(self, lo, hi=None):
+        self._ylim = (float(lo), float(hi)) if hi is not None else tuple(map(float, lo))
+
+    def get_xlim(self):
+        return self._limits("x")
+
+    def get_ylim(self):
+        return self._limits("y")
+
+    def set_xscale(self, kind, linthresh=1.0, **_):
+        self._scale["x"] = _Scale(kind, linthresh)
+
+    def set_yscale(self, kind, linthresh=1.0, **_):
+        self._scale["y"] = _Scale(kind, linthresh)
+
+    def get_xscale(self):
+        return self._scale["x"].kind
+
+    def get_yscale(self):
+        return self._scale["y"].kind
+
+    def margins(self, x=None, y=None):
+        if x is not None:
+            self._margins["x"] = x
+        if y is not None:
+            self._margins["y"] = y
+
+    def set_aspect(self, aspect, adjustable="datalim", **_):
+        self._aspect_equal = aspect == "equal"
+
+    def set_yticks(self, locs, labels=None):
+        self._yticks = (np.asarray(locs, float), list(labels) if labels is not None else None)
+
+    def grid(self, visible=True, axis="both", which="major", alpha=1.0, **_):
+        self._grid = {"axis": axis, "alpha": alpha} if visible else None
+
+    def legend(self, loc="best", fontsize=None, bbox_to_anchor=None, ncol=1, frameon=True, borderaxespad=0.5, **_):
+        entries = [a for a in self.artists if a.label and not a.label.startswith("_")]
+        self._legend = (
+            Legend(self, entries, loc, float(fontsize or LEGEND_SIZE), bbox_to_anchor, ncol, frameon, borderaxespad)
+            if entries
+            else None
+        )
+        return self._legend
+
+    def get_legend(self):
+        return self._legend
+
+    def get_lines(self) -> list[Artist]:
+        """The lines and markers drawn with :meth:`plot` and :meth:`scatter`."""
+        return [a for a in self.artists if a.kind == "line"]
+
+    def set_visible(self, v):
+        self._visible = bool(v)
+
+    def get_visible(self):
+        return self._visible
+
+    # ----------------------------------------------------------- limits and transforms
+    def _data_range(self, axis: str) -> tuple[float, float] | None:
+        vals = []
+        for a in self.artists:
+            if a.kind == "bars":
+                pos, base = (a.x, a.base) if a.horizontal else (a.y, a.base)
+                if (axis == "x") == a.horizontal:
+                    vals += [pos, base]
+                else:
+                    centre = a.y if a.horizontal else a.x
+                    vals += [centre - a.thick / 2, centre + a.thick / 2]
+            elif a.kind == "hline":
+                if axis == "y":
+                    vals.append(a.y)
+            elif a.kind == "vline":
+                if axis == "x":
+                    vals.append(a.x)
+            else:
+                vals.append(a.x if axis == "x" else a.y)
+        if not vals:
+            return None
+        v = np.concatenate([np.asarray(u, float).ravel() for u in vals])
+        v = v[np.isfinite(v)]
+        if self._scale[axis].kind == "log":
+            v = v[v > 0]
+        return (float(v.min()), float(v.max())) if v.size else None
+
+    def _limits(self, axis: str) -> tuple[float, float]:
+        fixed = self._xlim if axis == "x" else self._ylim
+        if fixed is not None:
+            return fixed
+        rng = self._data_range(axis)
+        scale = self._scale[axis]
+        if rng is None:
+            return (1.0, 10.0) if scale.kind == "log" else (0.0, 1.0)
+        if scale.kind == "symlog":
+            lo, hi = rng
+            if lo == hi:
+                lo, hi = lo - 1.0, hi + 1.0
+            f = scale.forward(np.array([lo, hi]))
+            m = self._margins[axis] * (f[1] - f[0])
+            return float(_symlog_inverse(f[0] - m, scale.linthresh)), float(_symlog_inverse(f[1] + m, scale.linthresh))
+        lo, hi = ticks.auto_limits(rng[0], rng[1], scale.kind, self._margins[axis])
+        return lo, hi
+
+    def _views(self, frame) -> tuple[tuple[float, float], tuple[float, float]]:
+        xlim, ylim = self._limits("x"), self._limits("y")
+        if self._aspect_equal and self._scale["x"].kind == "linear" and self._scale["y"].kind == "linear":
+            _, _, fw, fh = frame
+            dx, dy = xlim[1] - xlim[0], ylim[1] - ylim[0]
+            if dx > 0 and dy > 0:  # widen the range that is too narrow for equal units
+                if dx / fw > dy / fh:
+                    c, half = (ylim[0] + ylim[1]) / 2, dx / fw * fh / 2
+                    ylim = (c - half, c + half)
+                else:
+                    c, half = (xlim[0] + xlim[1]) / 2, dy / fh * fw / 2
+                    xlim = (c - half, c + half)
+        return xlim, ylim
+
+    def frame(self) -> tuple[float, float, float, float]:
+        """(x, y, w, h) of the axes frame in points from the page's bottom left."""
+        x0, top, w, h = self.box
+        return x0 * PT, (self.figure.height - top - h) * PT, w * PT, h * PT
+
+    def _axis_ticks(self, axis: str, view, length_pt: float):
+        """Major tick positions (data), their labels, minor positions and the offset text."""
+        lo, hi = sorted(view)
+        scale = self._scale[axis]
+        if axis == "y" and self._yticks is not None:
+            locs, labels = self._yticks
+            return locs, labels or [f"{v:g}" for v in locs], np.zeros(0), ""
+        nb = ticks.tick_space(length_pt, TICK_SIZE, axis)
+        if scale.kind == "log":
+            major, minor = ticks.log_ticks(lo, hi, nb)
+            inside = (major >= lo * (1 - 1e-9)) & (major <= hi * (1 + 1e-9))
+            major = major[inside]
+            minor = minor[(minor >= lo) & (minor <= hi)]
+            return major, ticks.format_log(major), minor, ""
+        if scale.kind == "symlog":
+            major = ticks.symlog_ticks(lo, hi, scale.linthresh)
+            major = major[(major >= lo) & (major <= hi)]
+            return major, ticks.format_symlog(major), np.zeros(0), ""
+        locs = ticks.linear_ticks(lo, hi, nb)
+        slack = 1e-10 * max(hi - lo, 1e-300)
+        locs = locs[(locs >= lo - slack) & (locs <= hi + slack)]
+        labels, offset = ticks.format_linear(locs, lo, hi)
+        return locs, labels, np.zeros(0), offset
+
+    def _layout(self):
+        """Everything positioned: frame, views, the transforms and the ticks of both axes."""
+        fr = self.frame()
+        xv, yv = self._views(fr)
+        fx, fy, fw, fh = fr
+        sx, sy = self._scale["x"], self._scale["y"]
+        ax0, ax1 = sx.forward(np.array(xv, float))
+        ay0, ay1 = sy.forward(np.array(yv, float))
+
+        def tx(v):
+            return fx + (sx.forward(v) - ax0) / (ax1 - ax0) * fw
+
+        def ty(v):
+            return fy + (sy.forward(v) - ay0) / (ay1 - ay0) * fh
+
+        xt = self._axis_ticks("x", xv, fw)
+        yt = self._axis_ticks("y", yv, fh)
+        return fr, tx, ty, xt, yt
+
+    # ----------------------------------------------------------- extent (for the layout)
+    def margins_in(self) -> tuple[float, float, float, float]:
+        """(left, bottom, right, top) inches that the tick labels, axis labels, offset texts and
+        a key beside the axes take outside the frame."""
+        _, _, xt, yt = self._layout()[1:]
+        _, xlabels, _, xoff = xt
+        _, ylabels, _, yoff = yt
+        yw = max((measure(s, TICK_SIZE)[0] for s in ylabels), default=0.0)
+        yh = max((measure(s, TICK_SIZE)[1] for s in ylabels), default=0.0)
+        xh = max((measure(s, TICK_SIZE)[1] for s in xlabels), default=0.0)
+        xw = max((measure(s, TICK_SIZE)[0] for s in xlabels), default=0.0)
+        gap = (TICK_LEN + TICK_PAD) / PT
+        left = yw + gap + (measure(self._ylabel, LABEL_SIZE)[1] + LABEL_PAD / PT if self._ylabel else 0.0)
+        bottom = xh + gap + (measure(self._xlabel, LABEL_SIZE)[1] + LABEL_PAD / PT if self._xlabel else 0.0)
+        if xoff:
+            bottom += measure(xoff, TICK_SIZE)[1] + 0.03
+        top = 0.5 * yh + (measure(yoff, TICK_SIZE)[1] + 0.05 if yoff else 0.0)
+        right = 0.5 * xw
+        lg = self._legend
+        if lg is not None and lg.anchor is not None:
+            fr = self.frame()
+            x, y, w, h = lg.box(fr, (np.zeros(0), np.zeros(0)))
+            top = max(top, (y + h - fr[1] - fr[3]) / PT)
+        return left, bottom, right, top
+
+    def tight_box(self) -> tuple[float, float, float, float]:
+        """(left, top, right, bottom) inches from the page's top left of the axes with its labels."""
+        x0, top, w, h = self.box
+        left, bottom, right, up = self.margins_in()
+        return x0 - left, top - up, x0 + w + right, top + h + bottom
+
+    def fit(self, cell, pad: float = 0.04, rounds: int = 2) -> None:
+        """Place the frame in ``cell`` = (x, y_top, w, h) inches leaving room for its labels
+        (their sizes depend on the ticks, which depend on the frame's size: ``rounds``)."""
+        x0, y0, w, h = cell
+        for _ in range(rounds):
+            left, bottom, right, top = self.margins_in()
+            box = (x0 + pad + left, y0 + pad + top, w - 2 * pad - left - right, h - 2 * pad - top - bottom)
+            if box[2] < 0.3 or box[3] < 0.3:
+                return
+            self.box = box
+
+    # ----------------------------------------------------------- drawing
+    def render(self, c: Content) -> None:
+        fr, tx, ty, xt, yt = self._layout()
+        fx, fy, fw, fh = fr
+        xlocs, xlabels, xminor, xoff = xt
+        ylocs, ylabels, yminor, yoff = yt
+        if self._grid is not None:
+            alpha = self._grid["alpha"]
+            if self._grid["axis"] in ("both", "x"):
+                for v in tx(xlocs).tolist():
+                    c.polyline([v, v], [fy, fy + fh], 0.8, GRID, alpha=alpha)
+            if self._grid["axis"] in ("both", "y"):
+                for v in ty(ylocs).tolist():
+                    c.polyline([fx, fx + fw], [v, v], 0.8, GRID, alpha=alpha)
+        c.clip(fx, fy, fw, fh)
+        points_x: list[np.ndarray] = []
+        points_y: list[np.ndarray] = []
+        for a in sorted(self.artists, key=lambda a: a.zorder):
+            self._draw_artist(c, a, tx, ty, fr, points_x, points_y)
+        c.unclip()
+        c.rect(fx, fy, fw, fh, stroke="black", width=SPINE)
+        self._draw_ticks(c, fr, tx(xlocs), xlabels, tx(xminor), ty(ylocs), ylabels, ty(yminor))
+        if xoff:
+            p = parse(xoff, TICK_SIZE)
+            c.text(p, fx + fw - p.width, fy - (self.margins_in()[1] * PT) + p.depth + 2)
+        if yoff:
+            p = parse(yoff, TICK_SIZE)
+            c.text(p, fx, fy + fh + 0.25 * TICK_SIZE)
+        left, bottom, _, _ = self.margins_in()
+        if self._xlabel:
+            p = parse(self._xlabel, LABEL_SIZE)
+            c.text(p, fx + (fw - p.width) / 2, fy - bottom * PT + p.depth)
+        if self._ylabel:
+            p = parse(self._ylabel, LABEL_SIZE)
+            c.text(p, fx - left * PT + (p.height - p.depth), fy + (fh - p.width) / 2, rotation=90)
+        for text, x, y, coords, ha, va, size, color in self.notes:
+            p = parse(text, size)
+            if coords == "axes fraction":
+                px, py = fx + x * fw, fy + y * fh
+            else:
+                px, py = float(tx(x)), float(ty(y))
+            px -= {"left": 0.0, "center": p.width / 2, "right": p.width}[ha]
+            py += {"baseline": 0.0, "bottom": p.depth, "center": p.depth - p.height / 2, "top": p.depth - p.height}[va]
+            if np.isfinite(px) and np.isfinite(py):
+                c.text(p, px, py, color)
+        if self._legend is not None:
+            pts = [np.concatenate(v) if v else np.zeros(0) for v in (points_x, points_y)]
+            self._legend.draw(c, fr, tuple(pts))
+
+    def _draw_artist(self, c, a: Artist, tx, ty, fr, points_x, points_y) -> None:
+        fx, fy, fw, fh = fr
+        if a.kind == "hline":
+            v = float(ty(a.y)[0])
+            c.polyline([fx, fx + fw], [v, v], a.width, a.color, _dash(a.style, a.width), a.alpha)
+            return
+        if a.kind == "vline":
+            v = float(tx(a.x)[0])
+            c.polyline([v, v], [fy, fy + fh], a.width, a.color, _dash(a.style, a.width), a.alpha)
+            return
+        if a.kind == "bars":
+            centre = a.y if a.horizontal else a.x
+            for k in range(centre.size):
+                lo, hi = centre[k] - a.thick / 2, centre[k] + a.thick / 2
+                if a.horizontal:
+                    x0, x1 = float(tx(a.base[k])), float(tx(a.x[k]))  # type: ignore[index]
+                    y0, y1 = float(ty(lo)), float(ty(hi))
+                else:
+                    x0, x1 = float(tx(lo)), float(tx(hi))
+                    y0, y1 = float(ty(a.base[k])), float(ty(a.y[k]))  # type: ignore[index]
+                if np.all(np.isfinite([x0, x1, y0, y1])):
+                    c.rect(min(x0, x1), min(y0, y1), abs(x1 - x0), abs(y1 - y0), fill=a.colors[k], alpha=a.alpha)
+            return
+        px, py = tx(a.x), ty(a.y)
+        points_x.append(px[np.isfinite(px)])
+        points_y.append(py[np.isfinite(py)])
+        if a.style not in ("none", "None", "", " "):
+            c.polyline(px, py, a.width, a.color, _dash(a.style, a.width), a.alpha)
+        if a.marker:
+            _markers(c, px, py, a)
+
+    def _draw_ticks(self, c, fr, xs, xlabels, xminor, ys, ylabels, yminor) -> None:
+        fx, fy, fw, fh = fr
+        out = c.parts
+        out.append(f"q {SPINE:.2f} w 0 0 0 RG [] 0 d")
+        for v in xs.tolist():
+            out.append(f"{v:.2f} {fy:.2f} m {v:.2f} {fy - TICK_LEN:.2f} l")
+        for v in ys.tolist():
+            out.append(f"{fx:.2f} {v:.2f} m {fx - TICK_LEN:.2f} {v:.2f} l")
+        out.append("S 0.6 w")
+        for v in xminor.tolist():
+            out.append(f"{v:.2f} {fy:.2f} m {v:.2f} {fy - 2.0:.2f} l")
+        for v in yminor.tolist():
+            out.append(f"{fx:.2f} {v:.2f} m {fx - 2.0:.2f} {v:.2f} l")
+        out.append("S Q")
+        for v, s in zip(xs.tolist(), xlabels):
+            if s:
+                p = parse(s, TICK_SIZE)
+                c.text(p, v - p.width / 2, fy - TICK_LEN - TICK_PAD - (p.height - p.depth))
+        for v, s in zip(ys.tolist(), ylabels):
+            if s:
+                p = parse(s, TICK_SIZE)
+                c.text(p, fx - TICK_LEN - TICK_PAD - p.width, v - (p.height - 2 * p.depth) / 2)
+
+
+def _symlog_inverse(f, linthresh: float):
+    """Inverse of :func:`usmc.reports.ticks.symlog_transform` (monotone) by bisection: only
+    for autoscaling, a few calls per figure."""
+    target = float(f)
+    lo, hi = -1e12, 1e12
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        if float(ticks.symlog_transform(np.array([mid]), linthresh)[0]) < target:
+            lo = mid
+        else:
+            hi = mid
+    return (lo + hi) / 2
