@@ -1,4 +1,5 @@
-"""Report typesetting: parsed mathtext kept in the user cache, exact baselines, the text layer.
+"""Report typesetting: parses as plain data kept in the user cache, exact baselines, and pages
+written without matplotlib once every string and glyph is cached.
 
 The store must change nothing but the time: a page written with a cold store, with a warm one
 and with the store's parses restored in a new process are the same bytes.
@@ -8,18 +9,12 @@ import os
 import subprocess
 import sys
 
-import matplotlib
+import pytest
+from matplotlib.font_manager import FontProperties
+from matplotlib.mathtext import MathTextParser
 
-matplotlib.use("Agg")
-
-import pytest  # noqa: E402
-from matplotlib.font_manager import FontProperties  # noqa: E402
-from matplotlib.textpath import text_to_path  # noqa: E402
-
-from usmc.reports import typeset  # noqa: E402
-from usmc.reports.layout import Column, Document  # noqa: E402
-from usmc.reports.mathstore import ParseStore, parse_key  # noqa: E402
-from usmc.reports.pdf import write_pages  # noqa: E402
+from usmc.reports import typeset
+from usmc.reports.mathstore import ParseStore, parse_key
 
 STRINGS = ["name", "gyp", r"$\dot{\psi}^{2} \frac{m R^{2}}{2}$", r"$\sqrt{x_{1}}$", "m/s\u00b2", "100 $ and 5 %"]
 
@@ -27,72 +22,94 @@ STRINGS = ["name", "gyp", r"$\dot{\psi}^{2} \frac{m R^{2}}{2}$", r"$\sqrt{x_{1}}
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path / "cache"))
-    typeset.measure.cache_clear()
+    typeset.reset()
     yield tmp_path / "cache"
-    typeset.measure.cache_clear()
+    typeset.reset()
 
 
-def _parse(s, size=9.0):
+def _matplotlib(s, size=9.0):
+    """matplotlib's own vector parse (its rounding of the box, no store)."""
     prop = FontProperties(size=size, math_fontfamily="dejavusans")
-    return text_to_path.mathtext_parser.parse(typeset.as_mathtext(s), 72, prop)
+    return MathTextParser("path").parse(typeset.as_mathtext(s), 72, prop)
 
 
 def test_store_round_trip_is_exact(cache):
-    with typeset.mathtext_cache():
-        fresh = {s: _parse(s) for s in STRINGS}
+    with typeset.typesetting():
+        fresh = {s: typeset.parse(s, 9.0) for s in STRINGS}
     store = ParseStore()  # a new store reads what the block appended
-    prop = FontProperties(size=9.0, math_fontfamily="dejavusans")
-    from matplotlib._mathtext import LoadFlags
-
     for s, parse in fresh.items():
-        key = parse_key(typeset.as_mathtext(s), 72, prop, True, LoadFlags.NO_HINTING)
-        restored = store.get(key)
-        assert restored is not None, s
-        assert (restored.width, restored.height, restored.depth) == (parse.width, parse.height, parse.depth)
-        assert [(g[0].fname, *g[1:]) for g in restored.glyphs] == [(g[0].fname, *g[1:]) for g in parse.glyphs]
-        assert [tuple(r) for r in restored.rects] == [tuple(r) for r in parse.rects]
+        restored = store.get(parse_key(typeset.as_mathtext(s), 9.0, "normal"))
+        assert restored == parse, s
+
+
+def test_parse_agrees_with_matplotlib(cache):
+    """Same glyphs (font file, size, character, index), same x positions and widths as
+    matplotlib's parse, the width before matplotlib rounds it up to whole points; y moved down by matplotlib's rounding of the box height up to whole
+    points (at most 1 pt), which puts letters on the baseline at y = 0."""
+    for s in STRINGS:
+        mine, theirs = typeset.parse(s, 9.0), _matplotlib(s)
+        assert [g[:4] for g in mine.glyphs] == [(g[0].fname, *g[1:4]) for g in theirs.glyphs], s
+        assert [g[4] for g in mine.glyphs] == pytest.approx([g[4] for g in theirs.glyphs], abs=1e-12)
+        shifts = {round(g[5] - m[5], 9) for g, m in zip(theirs.glyphs, mine.glyphs)}
+        assert len(shifts) <= 1 and all(0.0 <= d < 1.0 for d in shifts), s
+        assert theirs.width - 1.0 < mine.width <= theirs.width  # matplotlib rounds the width up too
 
 
 def test_baseline_at_zero_and_box_unrounded(cache):
     """Letters on the baseline are drawn at y = 0 (matplotlib alone puts them up to a point
     higher, by rounding the box up to whole points), and the box is the unrounded one."""
-    with typeset.mathtext_cache():
-        for s in ("name", "gyp", "Model"):
-            parse = _parse(s)
-            assert all(abs(g[-1]) < 1e-9 for g in parse.glyphs), s
-            assert parse.height != int(parse.height) or parse.depth != int(parse.depth)
-    raw = _parse("gyp")  # outside the block: matplotlib's own rounding
+    for s in ("name", "gyp", "Model"):
+        parse = typeset.parse(s, 9.0)
+        assert all(abs(g[-1]) < 1e-9 for g in parse.glyphs), s
+        assert parse.height != int(parse.height) or parse.depth != int(parse.depth)
+    raw = _matplotlib("gyp")
     assert float(raw.height) == int(raw.height)
 
 
 def test_dollar_sign_in_plain_text_is_kept(cache):
-    with typeset.mathtext_cache():
-        parse = _parse("100 $ and 5 %")
-    chars = "".join(chr(g[2]) for g in parse.glyphs)
+    chars = "".join(chr(g[2]) for g in typeset.parse("100 $ and 5 %", 9.0).glyphs)
     assert chars == "100 $ and 5 %"
 
 
-def _page(path):
+#: A page of each kind of text block, as source: run here and in a process without matplotlib.
+PAGE = r"""
+from usmc.reports.layout import Column, Document
+from usmc.reports.pdf import write_pages
+
+
+def page(path):
     doc = Document(footer="typeset test")
     doc.heading("Heading", 1)
-    doc.paragraph("Plain words, then $\\theta_{1} + \\dot{\\psi}$ inline, and a dollar: 5 $.")
+    doc.paragraph(r"Plain words, then $\theta_{1} + \dot{\psi}$ inline, and a dollar: 5 $.")
     doc.table([Column("name"), Column("value", "r")], [["gyp", "1.5"], ["$m_{p}$", "22"]])
     doc.math([r"M(q) \ddot{q} = \frac{a}{b}"])
     return write_pages(doc.finish(), path)
+"""
+
+
+def _page(path):
+    scope: dict = {}
+    exec(PAGE, scope)
+    return scope["page"](path)
 
 
 def test_pdf_identical_cold_warm_and_new_process(cache, tmp_path):
+    """The same bytes from a cold store, a warm one, and a new process, which (every parse and
+    glyph outline stored) imports no matplotlib module."""
     cold = _page(tmp_path / "cold.pdf").read_bytes()
     assert list((cache / "mathtext").glob("*.jsonl")), "the store was written"
-    typeset.measure.cache_clear()
+    assert list((cache / "glyphs").glob("*.jsonl")), "the glyph outlines were kept"
+    typeset.reset()
     warm = _page(tmp_path / "warm.pdf").read_bytes()
     assert warm == cold
-    code = (
-        "import matplotlib; matplotlib.use('Agg'); import sys; sys.path.insert(0, %r);"
-        "from test_report_typeset import _page; _page(%r)"
-    ) % (os.path.dirname(__file__), str(tmp_path / "other.pdf"))
-    subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ, USMC_CACHE_DIR=str(cache)))
+    code = PAGE + (
+        f"\npage({str(tmp_path / 'other.pdf')!r})\nimport sys\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))"
+    )
+    env = dict(os.environ, USMC_CACHE_DIR=str(cache))
+    out = subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True, text=True)
     assert (tmp_path / "other.pdf").read_bytes() == cold
+    assert out.stdout.strip() == "[]"
 
 
 def test_text_is_extractable(cache, tmp_path):
@@ -108,7 +125,7 @@ def test_damaged_store_lines_are_skipped(cache, tmp_path):
     with open(path, "a") as fh:
         fh.write('["half a line", [1, 2\n')
     assert len(ParseStore(path).entries) == n
-    typeset.measure.cache_clear()
+    typeset.reset()
     assert _page(tmp_path / "b.pdf").read_bytes() == (tmp_path / "a.pdf").read_bytes()
 
 

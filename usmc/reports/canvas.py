@@ -156,31 +156,35 @@ def _pieces(ok: np.ndarray) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def _simplify(x: np.ndarray, y: np.ndarray, tol: float = 0.05) -> list[tuple[float, float]]:
-    """Points of a polyline in points, without those that lie within ``tol`` points of their
-    neighbours' chord (invisible at print size): consecutive duplicates after rounding to
-    0.01 pt, and interior points of straight runs."""
-    if x.size <= 2:
-        return list(zip(x.tolist(), y.tolist()))
+def _simplify(x: np.ndarray, y: np.ndarray, tol: float = 0.1) -> list[tuple[float, float]]:
+    """Points of a polyline in points without those that are invisible at print size: repeats
+    after rounding to 0.01 pt, and interior points within ``tol`` points of the chord between
+    their neighbours (passes that each drop every other such point, until none is left, so the
+    drawn line stays within ``tol`` of every sample; matplotlib's path simplification uses
+    1/9 pixel, 0.11 pt at 72 dpi)."""
     xr, yr = np.round(x, 2), np.round(y, 2)
-    keep = np.ones(x.size, bool)
-    keep[1:] = (np.diff(xr) != 0) | (np.diff(yr) != 0)
-    xr, yr = xr[keep], yr[keep]
     if xr.size > 2:
-        # interior points whose distance from the line through both neighbours is below tol
-        ax, ay = xr[:-2], yr[:-2]
-        bx, by = xr[2:], yr[2:]
+        keep = np.ones(xr.size, bool)
+        keep[1:] = (np.diff(xr) != 0) | (np.diff(yr) != 0)
+        xr, yr = xr[keep], yr[keep]
+    # the samples a dropped point stood for lie between its neighbours, so each pass tests the
+    # farthest of them from the new chord: keep the error bound by testing the kept ones only
+    for _ in range(12):
+        if xr.size <= 2:
+            break
+        ax, ay, bx, by = xr[:-2], yr[:-2], xr[2:], yr[2:]
         cx, cy = xr[1:-1], yr[1:-1]
         dx, dy = bx - ax, by - ay
         length = np.hypot(dx, dy)
         dist = np.abs(dx * (cy - ay) - dy * (cx - ax)) / np.where(length > 0, length, 1.0)
-        ahead = (dx * (cx - ax) + dy * (cy - ay)) >= 0
-        behind = (dx * (bx - cx) + dy * (by - cy)) >= 0
-        drop = (dist < tol) & ahead & behind & (length > 0)
-        drop &= ~np.concatenate([[False], drop[:-1]])  # never two neighbours at once: the chord stays close
-        keep2 = np.ones(xr.size, bool)
-        keep2[1:-1] = ~drop
-        xr, yr = xr[keep2], yr[keep2]
+        between = ((dx * (cx - ax) + dy * (cy - ay)) >= 0) & ((dx * (bx - cx) + dy * (by - cy)) >= 0)
+        drop = (dist < tol / 2 ** (_ + 1)) & between & (length > 0)
+        drop[1::2] = False  # never two neighbours in one pass
+        if not drop.any():
+            break
+        keep = np.ones(xr.size, bool)
+        keep[1:-1] = ~drop
+        xr, yr = xr[keep], yr[keep]
     return list(zip(xr.tolist(), yr.tolist()))
 
 

@@ -21,6 +21,8 @@ from pathlib import Path
 #: Changes when what is stored for a key changes (3: keyed by string, size and weight only).
 KEY_VERSION = 3
 
+_DECODER = json.JSONDecoder()
+
 #: Entries above which the store starts afresh (a few reports of every built-in model fit).
 MAX_ENTRIES = 50_000
 
@@ -73,20 +75,26 @@ class ParseStore:
 
     def __init__(self, path: Path | None = None):
         self.path = path if path is not None else store_path()
-        self.entries: dict = {}
+        self.entries: dict = {}  # key -> parse as plain lists, or its undecoded line
         self.new: dict = {}
-        self._fonts: dict = {}
+        self._valid = False  # the file exists and is of this installation: append to it
         try:
             with open(self.path, encoding="utf-8") as fh:
                 header = json.loads(fh.readline() or "null")
                 if header != {"installation": installation()}:
                     return
+                self._valid = True
                 for line in fh:
+                    # Only the key is decoded here (a report uses a few of the stored parses);
+                    # a line cut short by an interrupted append is skipped.
+                    if not line.rstrip().endswith("]]"):
+                        continue
                     try:
-                        key, raw = json.loads(line)
+                        key, _ = _DECODER.raw_decode(line, 1)
                     except ValueError:
                         continue
-                    self.entries[key] = raw
+                    if isinstance(key, str):
+                        self.entries[key] = line
         except (OSError, ValueError):
             self.entries = {}
 
@@ -96,8 +104,10 @@ class ParseStore:
         if raw is None:
             return None
         try:
+            if isinstance(raw, str):
+                raw = self.entries[key] = json.loads(raw)[1]
             return self._restore(raw)
-        except (OSError, RuntimeError, ValueError, TypeError, IndexError):
+        except (ValueError, TypeError, IndexError, KeyError):
             return None
 
     def put(self, key: str, parse) -> None:
@@ -113,12 +123,13 @@ class ParseStore:
         self.new = {}
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fresh = not self.path.exists() or len(self.entries) > MAX_ENTRIES
-            if fresh:  # a new store, or one grown too large: start it afresh, atomically
+            fresh = not self._valid or not self.path.exists() or len(self.entries) > MAX_ENTRIES
+            if fresh:  # a new store, another installation's, or one grown too large: start afresh, atomically
                 fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
                 with os.fdopen(fd, "w", encoding="utf-8") as fh:
                     fh.write(json.dumps({"installation": installation()}) + "\n" + "\n".join(lines) + "\n")
                 os.replace(tmp, self.path)
+                self._valid = True
                 return
             fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
             try:
@@ -131,9 +142,10 @@ class ParseStore:
     def _restore(self, raw):
         from usmc.reports.typeset import Parse
 
+        # JSON keeps Python's floats and ints exactly (what _plain wrote is what is read)
         width, height, depth, paths, glyphs, rects = raw
-        out = tuple((paths[g[0]], float(g[1]), int(g[2]), int(g[3]), float(g[4]), float(g[5])) for g in glyphs)
-        return Parse(float(width), float(height), float(depth), out, tuple(tuple(map(float, r)) for r in rects))
+        out = tuple([(paths[f], fs, code, index, x, y) for f, fs, code, index, x, y in glyphs])
+        return Parse(width, height, depth, out, tuple(map(tuple, rects)))
 
 
 def _plain(parse):
