@@ -25,12 +25,12 @@ from usmc.errors import InputError  # noqa: E402
 from usmc.models import get_model  # noqa: E402
 from usmc.reports import dynamics as dyn  # noqa: E402
 from usmc.reports import figures  # noqa: E402
+from usmc.reports.canvas import Page, overflow  # noqa: E402
 from usmc.reports.data import ReportData, collect  # noqa: E402
 from usmc.reports.expressions import constant, simplify, sx_to_sympy, tree_size  # noqa: E402
 from usmc.reports.formatting import number, scientific  # noqa: E402
 from usmc.reports.latex import display_fractions, expression_latex, renders, symbol_latex  # noqa: E402
 from usmc.reports.pdf import comparison_table, render_pages, report, report_files, write_pdf  # noqa: E402
-from usmc.reports.canvas import Page, overflow  # noqa: E402
 from usmc.synth.run import read_sweep, run  # noqa: E402
 
 REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
@@ -544,12 +544,12 @@ def test_number_format():
 
 
 def _figure_calls(data) -> list:
-    s = data.simulation
+    s, i = data.simulation, 0
     eig = {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}
     return [
         lambda ax: figures.plot_checks(data.checks, ax),
         lambda ax: figures.plot_eigenvalues(eig, ax),
-        lambda ax: figures.plot_compare([("usmc", s.t, s.q[:, 0])], r"$\psi$ (rad)", ax, desired=(s.t, s.desired[:, 0])),
+        lambda ax: figures.plot_compare([("usmc", s.t, s.q[:, 0])], r"$\psi$ (rad)", ax, desired=(s.t, s.desired[:, i])),
         lambda ax: figures.plot_inputs_clipped(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], ax)[0],
         lambda ax: figures.plot_lyapunov(s.t, s.V, ax),
         lambda ax: figures.plot_paths([("usmc", s.qe[:, 0], s.qe[:, 1])], s.path, ax),

@@ -43,9 +43,10 @@ def test_store_round_trip_is_exact(cache):
 
 
 def test_parse_agrees_with_matplotlib(cache):
-    """Same glyphs (font file, size, character, index), same x positions and widths as
-    matplotlib's parse, the width before matplotlib rounds it up to whole points; y moved down by matplotlib's rounding of the box height up to whole
-    points (at most 1 pt), which puts letters on the baseline at y = 0."""
+    """Same glyphs (font file, size, character, index) and x positions as matplotlib's parse,
+    the width before matplotlib rounds it up to whole points; y moved down by matplotlib's
+    rounding of the box height up to whole points (at most 1 pt), which puts letters on the
+    baseline at y = 0."""
     for s in STRINGS:
         mine, theirs = typeset.parse(s, 9.0), _matplotlib(s)
         assert [g[:4] for g in mine.glyphs] == [(g[0].fname, *g[1:4]) for g in theirs.glyphs], s
