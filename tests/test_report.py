@@ -544,12 +544,13 @@ def test_number_format():
 
 
 def _figure_calls(data) -> list:
-    s, i = data.simulation, 0
+    s = data.simulation
+    q, qd = s.q[:, 0], s.desired[:, 0]  # the first coordinate against its command
     eig = {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}
     return [
         lambda ax: figures.plot_checks(data.checks, ax),
         lambda ax: figures.plot_eigenvalues(eig, ax),
-        lambda ax: figures.plot_compare([("usmc", s.t, s.q[:, 0])], r"$\psi$ (rad)", ax, desired=(s.t, s.desired[:, i])),
+        lambda ax: figures.plot_compare([("usmc", s.t, q)], r"$\psi$ (rad)", ax, desired=(s.t, qd)),
         lambda ax: figures.plot_inputs_clipped(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], ax)[0],
         lambda ax: figures.plot_lyapunov(s.t, s.V, ax),
         lambda ax: figures.plot_paths([("usmc", s.qe[:, 0], s.qe[:, 1])], s.path, ax),
