@@ -31,6 +31,7 @@ from usmc.reports.expressions import constant, simplify, sx_to_sympy, tree_size 
 from usmc.reports.formatting import number, scientific  # noqa: E402
 from usmc.reports.latex import display_fractions, expression_latex, renders, symbol_latex  # noqa: E402
 from usmc.reports.pdf import comparison_table, render_pages, report, report_files, write_pdf  # noqa: E402
+from usmc.reports.plot import Axes  # noqa: E402
 from usmc.synth.run import read_sweep, run  # noqa: E402
 
 REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
@@ -575,7 +576,7 @@ def test_figures_take_an_axes_and_return_its_figure(segbot):
     # the same calls on a report page's axes: the same labels, scales and limits, drawn without matplotlib
     page = Page(8.27, 11.69)
     boxes = [(0.8 + 2.5 * (k % 3), 1.0 + 3.0 * (k // 3), 2.0, 2.0) for k in range(6)]
-    mine = [page.add_axes(b) for b in boxes]
+    mine = [Axes(page, b) for b in boxes]
     for draw, ax in zip(_figure_calls(data), mine):
         assert draw(ax) is page
     for a, b in zip(axes, mine):

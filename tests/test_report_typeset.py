@@ -39,7 +39,7 @@ def test_store_round_trip_is_exact(cache):
     store = ParseStore()  # a new store reads what the block appended
     for s, parse in fresh.items():
         restored = store.get(parse_key(typeset.as_mathtext(s), 9.0, "normal"))
-        assert restored == parse, s
+        assert typeset.Parse(*restored) == parse, s
 
 
 def test_parse_agrees_with_matplotlib(cache):
@@ -72,8 +72,12 @@ def test_dollar_sign_in_plain_text_is_kept(cache):
     assert chars == "100 $ and 5 %"
 
 
-#: A page of each kind of text block, as source: run here and in a process without matplotlib.
+#: A page of each kind of block (text, table, math, a plot, a log-scale plot), as source: run
+#: here and in a process that must not import matplotlib.
 PAGE = r"""
+import numpy as np
+
+from usmc.reports import figures
 from usmc.reports.layout import Column, Document
 from usmc.reports.pdf import write_pages
 
@@ -84,6 +88,10 @@ def page(path):
     doc.paragraph(r"Plain words, then $\theta_{1} + \dot{\psi}$ inline, and a dollar: 5 $.")
     doc.table([Column("name"), Column("value", "r")], [["gyp", "1.5"], ["$m_{p}$", "22"]])
     doc.math([r"M(q) \ddot{q} = \frac{a}{b}"])
+    t = np.linspace(0.0, 5.0, 501)
+    runs = [("usmc", t, np.sin(t)), ("linear", t, np.exp(-t))]
+    doc.figure(2.0, lambda axes: figures.plot_compare(runs, r"$\theta$ (rad)", axes[0], desired=(t, 0 * t)))
+    doc.figure(2.0, lambda axes: figures.plot_lyapunov(t, np.exp(-3 * t), axes[0]))
     return write_pages(doc.finish(), path)
 """
 

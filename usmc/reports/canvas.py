@@ -196,7 +196,7 @@ class Page:
         self.height = height
         self.items: list[PlacedText] = []
         self.rules: list[tuple[list[float], list[float], float, str]] = []
-        self.axes: list = []
+        self.axes: list = []  # usmc.reports.plot.Axes, which add themselves
 
     def add_text(self, x, y, text, size, weight="normal", color="black", ha="left", rotation=0) -> PlacedText:
         item = PlacedText(x, y, text, size, weight, color, ha, rotation)
@@ -206,14 +206,6 @@ class Page:
     def add_line(self, xs, ys, width: float = 0.8, color: str = "black") -> None:
         """A polyline in inches from the top left (table rules, matrix brackets)."""
         self.rules.append((list(xs), list(ys), width, color))
-
-    def add_axes(self, box):
-        """Plot axes in ``box`` = (x, y_top, width, height) inches (:class:`usmc.reports.plot.Axes`)."""
-        from usmc.reports.plot import Axes
-
-        ax = Axes(self, box)
-        self.axes.append(ax)
-        return ax
 
     def texts(self) -> list[str]:
         return [t.text for t in self.items]

@@ -17,6 +17,7 @@ from typing import Callable
 
 from usmc.reports.canvas import Page
 from usmc.reports.latex import display_fractions
+from usmc.reports.plot import Axes
 from usmc.reports.typeset import is_math as _is_math
 from usmc.reports.typeset import measure, wrap
 
@@ -325,7 +326,7 @@ class Document:
                 x0 = MARGIN_X + c * (cell_w + wspace)
                 y0 = top + r * (cell_h + hspace)
                 cells.append((x0, y0, cell_w, cell_h))
-                axes.append(self.page.add_axes((x0 + 0.6, y0 + 0.1, cell_w - 0.7, cell_h - 0.5)))
+                axes.append(Axes(self.page, (x0 + 0.6, y0 + 0.1, cell_w - 0.7, cell_h - 0.5)))
         draw(axes)
         for ax, cell in zip(axes, cells):
             if ax.get_visible():

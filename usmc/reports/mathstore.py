@@ -99,7 +99,8 @@ class ParseStore:
             self.entries = {}
 
     def get(self, key: str):
-        """The stored parse (a :class:`usmc.reports.typeset.Parse`), or None."""
+        """The stored parse as (width, height, depth, glyphs, rects) (the fields of
+        :class:`usmc.reports.typeset.Parse`), or None."""
         raw = self.entries.get(key)
         if raw is None:
             return None
@@ -111,9 +112,8 @@ class ParseStore:
             return None
 
     def put(self, key: str, parse) -> None:
-        raw = _plain(parse)
-        if raw is not None:
-            self.entries[key] = self.new[key] = raw
+        """Keep a parse (width, height, depth, glyphs, rects) under ``key``."""
+        self.entries[key] = self.new[key] = _plain(parse)
 
     def save(self) -> None:
         """Append the parses added since the last save (a read-only cache folder is skipped)."""
@@ -140,21 +140,20 @@ class ParseStore:
             return
 
     def _restore(self, raw):
-        from usmc.reports.typeset import Parse
-
         # JSON keeps Python's floats and ints exactly (what _plain wrote is what is read)
         width, height, depth, paths, glyphs, rects = raw
         out = tuple([(paths[f], fs, code, index, x, y) for f, fs, code, index, x, y in glyphs])
-        return Parse(width, height, depth, out, tuple(map(tuple, rects)))
+        return width, height, depth, out, tuple(map(tuple, rects))
 
 
 def _plain(parse):
-    """A Parse as JSON-plain lists (the glyphs' fonts as indices into a list of font files)."""
+    """A parse (width, height, depth, glyphs, rects) as JSON-plain lists (the glyphs' fonts as
+    indices into a list of font files)."""
+    width, height, depth, glyph_list, rect_list = parse
     paths: list[str] = []
     glyphs = []
-    for path, *rest in parse.glyphs:
+    for path, *rest in glyph_list:
         if path not in paths:
             paths.append(path)
         glyphs.append([paths.index(path), *rest])
-    rects = [list(r) for r in parse.rects]
-    return [parse.width, parse.height, parse.depth, paths, glyphs, rects]
+    return [width, height, depth, paths, glyphs, [list(r) for r in rect_list]]

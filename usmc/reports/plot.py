@@ -247,11 +247,13 @@ class Axes:
     Parameters
     ----------
     page : Page
+        The page it is drawn on (the axes adds itself to ``page.axes``).
     box : (x, y_top, width, height)
         The axes' frame in inches from the page's top left.
     """
 
     def __init__(self, page, box):
+        page.axes.append(self)
         self.figure = page
         self.box = tuple(box)
         self.artists: list[Artist] = []

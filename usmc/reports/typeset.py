@@ -75,10 +75,11 @@ def parse(s: str, size: float, weight: str = "normal") -> Parse:
     key = parse_key(text, size, weight)
     store = _store()
     found = store.get(key)
-    if found is None:
-        found = _matplotlib_parse(text, size, weight)
-        store.put(key, found)
-    return found
+    if found is not None:
+        return Parse(*found)
+    made = _matplotlib_parse(text, size, weight)
+    store.put(key, (made.width, made.height, made.depth, made.glyphs, made.rects))
+    return made
 
 
 def _matplotlib_parse(text: str, size: float, weight: str) -> Parse:
