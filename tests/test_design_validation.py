@@ -276,6 +276,7 @@ map = [["1"]]
         ("l = 1.0", "l = -1.0", "parameters.l: is -1.0 .expected a positive number"),
         ("g = 9.81", "g = inf", "parameters.g: is inf .expected a finite number"),
         ("[inputs]", "[inputs]\nmatrix = 1", "inputs.matrix: unknown key"),
+        ("[energy]", '[units]\nk = "m"\n[energy]', "units.k: is not a parameter, coordinate or input"),
         ('kinetic = "0.5*m*l^2*q_dot^2"', 'kinetic = "0.5*m*l^2*q_dot^2/0"', "kinetic: .*division by zero"),
     ],
 )
@@ -285,6 +286,17 @@ def test_bad_model_files(tmp_path, old, new, message):
     path.write_text(MODEL_TOML.replace(old, new))
     with pytest.raises(ModelError, match=message):
         get_model(str(path))
+
+
+def test_units_of_coordinates_and_inputs(tmp_path):
+    """[units] may name a coordinate and an input; unnamed ones follow the naming rule (q: rad)."""
+    from usmc.models.units import units_of
+
+    path = tmp_path / "model.toml"
+    path.write_text(MODEL_TOML.replace("[energy]", '[units]\nu = "N"\nm = "kg"\n[energy]'))
+    assert units_of(get_model(str(path))) == {"q": "rad", "q_dot": "rad/s", "u": "N"}
+    path.write_text(MODEL_TOML.replace("[energy]", '[units]\nq = "m"\n[energy]'))
+    assert units_of(get_model(str(path))) == {"q": "m", "q_dot": "m/s", "u": "N"}  # u acts on a length only
 
 
 def test_model_file_not_utf8(tmp_path):

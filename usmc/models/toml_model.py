@@ -106,7 +106,7 @@ def _declaration(data, label: str):
             fail(key, f"must be a string, got {type(data[key]).__name__}")
     units = data.get("units", {})
     if not isinstance(units, dict) or not all(isinstance(v, str) for v in units.values()):
-        fail("units", 'must be a table of parameter = "unit" (for example m = "kg")')
+        fail("units", 'must be a table of name = "unit" (for example m = "kg", r = "m")')
     coords = need(data, "coordinates")
     if not isinstance(coords, list) or not coords or not all(isinstance(c, str) for c in coords):
         fail("coordinates", "must be a non-empty list of names")
@@ -130,9 +130,10 @@ def _declaration(data, label: str):
         s = Symbols(coords, params, input_names, eliminated)
     except ModelError as err:
         raise ModelError(f"{label}: {err}") from None
+    named = [*params, *coords, *eliminated, *input_names]
     for key in units:
-        if key not in params:
-            fail(f"units.{key}", f"is not a parameter (has: {', '.join(params) or 'none'})")
+        if key not in named:
+            fail(f"units.{key}", f"is not a parameter, coordinate or input (has: {', '.join(named)})")
     for key in positive:
         if key not in params:
             fail("parameters.positive", f"{key!r} is not a parameter (has: {', '.join(params) or 'none'})")

@@ -3,8 +3,8 @@
 A model's ``units`` (the ``[units]`` of a model file, ``units=`` of
 :meth:`usmc.models.model.Model.declare`) may name coordinates and inputs as well as
 parameters; where it does not, a coordinate's kind decides: a length (x, y, z, X, Y, Z) is in m,
-any other coordinate is an angle in rad; an input is a force in N when it acts on length
-coordinates only (the cart's force, a column of B(q = 0) with no angle rows), a torque in N m
+any other coordinate is an angle in rad; an input is a force in N when it acts on coordinates
+in m only (the cart's force, a column of B(q = 0) with no angle rows), a torque in N m
 otherwise.
 """
 
@@ -25,7 +25,8 @@ def coordinate_unit(model, name: str) -> str:
 
 
 def input_unit(model, name: str) -> str:
-    """Unit of an input: the model's ``units`` entry, else N on length coordinates only, else N m."""
+    """Unit of an input: the model's ``units`` entry, else N when it acts on coordinates in m
+    only, else N m."""
     units = getattr(model, "units", None) or {}
     if name in units:
         return str(units[name])
@@ -36,7 +37,7 @@ def input_unit(model, name: str) -> str:
         rows = {model.coordinates[i] for i in range(model.n) if abs(B[i, j]) > 1e-14}
     except (RuntimeError, ValueError, KeyError, AttributeError):
         rows = set()
-    return "N" if rows and rows <= LENGTH_COORDINATES else "N m"
+    return "N" if rows and all(coordinate_unit(model, c) == "m" for c in rows) else "N m"
 
 
 def units_of(model) -> dict:

@@ -9,7 +9,10 @@ Modules: :mod:`~usmc.reports.data` (the Run as plain report data),
 appendix), :mod:`~usmc.reports.expressions` (SX -> sympy, bounded simplification),
 :mod:`~usmc.reports.latex` (names and mathtext), :mod:`~usmc.reports.formatting` (numbers),
 :mod:`~usmc.reports.figures` (plots that take an ``ax``), :mod:`~usmc.reports.layout`
-(pages), :mod:`~usmc.reports.pdf` (the report).
+(blocks flowed onto pages), :mod:`~usmc.reports.canvas` (pages as PDF content),
+:mod:`~usmc.reports.plot` (axes drawn on a page), :mod:`~usmc.reports.typeset` (strings as
+mathtext parses), :mod:`~usmc.reports.pdfwriter` (the PDF file), :mod:`~usmc.reports.pdf`
+(the report).
 """
 
 __all__ = ["ReportData", "collect", "render_pages", "report", "write_pdf"]

@@ -145,8 +145,8 @@ def as_mathtext(s: str) -> str:
     """``s`` as mathtext: itself when it holds ``$...$`` pairs, else with its dollars escaped.
 
     Every string of a report is set by matplotlib's mathtext engine (text outside dollars in
-    the font of its properties), so that every layout is a parse that :func:`mathtext_cache`
-    keeps across processes, and the measured width is the drawn one.
+    the default sans-serif), so that every layout is a parse that the store keeps across
+    processes, and the measured width is the drawn one.
     """
     return s if is_math(s) else s.replace("$", r"\$")
 

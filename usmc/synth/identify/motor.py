@@ -47,7 +47,7 @@ def dc_motor_model() -> Model:
         0,
         [[K_t * V_s / R_a]],
         damping=[[K_t * K_b / R_a + b_v]],
-        units=dict(J="kg m^2", K_t="N m/A", K_b="V s/rad", R_a="ohm", V_s="V", b_v="N m s/rad"),
+        units=dict(J="kg m^2", K_t="N m/A", K_b="V s/rad", R_a="ohm", V_s="V", b_v="N m s/rad", D="1"),
         description="wheel on a DC motor driven at duty cycle D from a supply V_s",
         reference="thesis eq 110-113",
     )
