@@ -84,17 +84,42 @@ def parse(s: str, size: float, weight: str = "normal") -> Parse:
 
 def _matplotlib_parse(text: str, size: float, weight: str) -> Parse:
     from matplotlib.font_manager import FontProperties
-    from matplotlib.mathtext import MathTextParser
 
     prop = FontProperties(size=size, weight=weight, math_fontfamily="dejavusans")
     with _exact_baseline():
-        vp = MathTextParser("path").parse(text, 72, prop)
+        vp = _vector_parse(text, prop)
     glyphs = tuple(
         (str(font.fname), float(fs), int(code), int(index), float(x), float(y))
         for font, fs, code, index, x, y in vp.glyphs
     )
     rects = tuple(tuple(float(v) for v in r) for r in vp.rects)
     return Parse(float(vp.width), float(vp.height), float(vp.depth), glyphs, rects)
+
+
+_FONTSETS: dict = {}
+
+
+def _vector_parse(text: str, prop):
+    """matplotlib's vector parse at 72 dpi (``MathTextParser("path").parse``), with one font set
+    per size and weight instead of one per string: building the font set is half the time of
+    parsing a short string, and a report parses about 1,500 of them on its first run."""
+    from matplotlib.mathtext import MathTextParser
+
+    try:
+        from matplotlib import _mathtext
+        from matplotlib.ft2font import LoadFlags
+
+        key = (prop.get_size_in_points(), prop.get_weight(), prop.get_math_fontfamily())
+        fontset = _FONTSETS.get(key)
+        if fontset is None:
+            kind = MathTextParser._font_type_mapping[prop.get_math_fontfamily()]  # type: ignore[attr-defined]
+            fontset = _FONTSETS[key] = kind(prop, LoadFlags.NO_HINTING)
+        if MathTextParser._parser is None:  # type: ignore[attr-defined]
+            MathTextParser._parser = _mathtext.Parser()  # type: ignore[attr-defined]
+        parser = MathTextParser._parser  # type: ignore[attr-defined]
+    except (ImportError, AttributeError, KeyError):  # another matplotlib: its public parser
+        return MathTextParser("path").parse(text, 72, prop)
+    return _mathtext.ship(parser.parse(text, fontset, prop.get_size_in_points(), 72)).to_vector()
 
 
 @contextlib.contextmanager
