@@ -27,6 +27,7 @@ from typing import Mapping
 
 import numpy as np
 
+from usmc import progress
 from usmc.errors import InputError
 from usmc.models import memo
 from usmc.models.brackets import (  # noqa: F401  (ControlAffine, lie_bracket, hall_words: public here too)
@@ -187,6 +188,11 @@ def audit(
         raise InputError(f"depth must be at least 1, got {depth}")
 
     def compute() -> AuditResult:
+        deepest = deepen_to or depth
+        progress.stage(
+            f"auditing the controllability of {model.name} (Lie brackets"
+            + (f" to depth {deepest})" if deepest else ")")
+        )
         return _audit_model(model, at, depth, full, parameters, deepen_to)
 
     if not cache:
