@@ -17,7 +17,6 @@ controls ``c1 = p0 + 2/3 (q - p0)`` and ``c2 = p2 + 2/3 (q - p2)``, which is the
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import math
 import os
@@ -63,32 +62,10 @@ class Outline:
 
 
 def _installation() -> str:
-    """matplotlib's version and package folder, found without importing it.
+    """The matplotlib installation the outlines are read from (found without importing it)."""
+    from usmc.reports.mathstore import installation
 
-    The version is read from the ``matplotlib-<version>.dist-info`` folder beside the package
-    (a directory listing); ``importlib.metadata`` (0.1 s to import) only when there is none.
-    """
-    spec = importlib.util.find_spec("matplotlib")
-    locations = list(spec.submodule_search_locations or []) if spec is not None else []
-    folder = locations[0] if locations else ""
-    version = None
-    if folder:
-        try:
-            for entry in os.scandir(os.path.dirname(folder)):
-                name = entry.name
-                if name.startswith("matplotlib-") and name.endswith(".dist-info"):
-                    version = name[len("matplotlib-") : -len(".dist-info")]
-                    break
-        except OSError:
-            version = None
-    if version is None:
-        from importlib import metadata
-
-        try:
-            version = metadata.version("matplotlib")
-        except metadata.PackageNotFoundError:
-            version = "none"
-    return f"{version}|{folder}|{KEY_VERSION}"
+    return f"{installation()}|{KEY_VERSION}"
 
 
 def store_path() -> Path:

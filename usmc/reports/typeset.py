@@ -133,9 +133,13 @@ def _exact_baseline():
     """
     import math
 
-    from matplotlib import _mathtext
+    try:
+        from matplotlib import _mathtext
 
-    original = _mathtext.Output.to_vector
+        original = _mathtext.Output.to_vector
+    except (ImportError, AttributeError):  # another matplotlib: its own rounding
+        yield
+        return
 
     def to_vector(self):
         vp = original(self)
