@@ -111,3 +111,33 @@ def test_fixed_parameter_overrides_reach_every_run():
     assert row["verdict"] == alone.verdict
     assert row["metric.max_abs.psi"] == pytest.approx(alone.metrics["max_abs"]["psi"], rel=1e-9)
     assert row["metric.max_abs.psi"] != pytest.approx(nominal["metric.max_abs.psi"], rel=1e-3)
+
+
+def test_cvodes_sweep_equals_cvodes_runs_and_the_compiled_verdicts(tmp_path):
+    """A sweep integrated by CVODES reproduces each run integrated alone by CVODES (1e-9), and has
+    the verdicts of the compiled RK4 sweep with its tracking metrics within 5e-3 relative (the
+    fixed 2.5 ms step against CVODES at 1e-8: measured 1.7e-3 on these runs, whose sliding law
+    switches sharply)."""
+    grid = (Axis("theta", -0.5, 0.5, 3),)
+    specs = {
+        m: SweepSpec("segbot-holonomic", grid=grid, controllers=("usmc",), t_end=2.0, method=m)
+        for m in ("compiled", "cvodes")
+    }
+    runs = {}
+    for method, spec in specs.items():
+        execute(spec, tmp_path / method, workers=0)
+        runs[method] = read_runs(tmp_path / method / "runs.csv")[1]
+    assert len(runs["cvodes"]) == len(runs["compiled"]) == 3
+    compared = 0
+    for a, b in zip(runs["compiled"], runs["cvodes"]):
+        one = run_one(
+            specs["cvodes"], {"run": int(b["run"]), "controller": b["controller"], "theta": float(b["theta"])}
+        )
+        assert one["verdict"] == b["verdict"] == a["verdict"]
+        for k, v in _metrics(b).items():
+            if v:
+                assert float(v) == pytest.approx(one[k], abs=1e-9, rel=0), k
+        for k in ("metric.max_abs.psi", "metric.rms_error.psi", "metric.max_abs.theta"):
+            assert float(b[k]) == pytest.approx(float(a[k]), rel=5e-3), k
+            compared += 1
+    assert compared == 9
