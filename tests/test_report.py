@@ -593,3 +593,20 @@ def test_figures_take_an_axes_and_return_its_figure(segbot):
 
     content = page.render(PdfWriter())
     assert content.count(b" re W n") == 6  # each axes clips its data to its frame
+
+
+def test_key_placed_best_avoids_lines_not_only_their_samples():
+    """A line whose samples lie outside the view still crosses the top of the axes: the key goes
+    to the bottom (matplotlib's "best" counts line crossings too)."""
+    from usmc.reports.pdfwriter import PdfWriter
+
+    page = Page(8.27, 11.69)
+    ax = Axes(page, (1.0, 1.0, 3.0, 2.0))
+    ax.plot([0.0, 1.0], [0.9, 0.9], label="line")
+    ax.set_xlim(0.2, 0.8)
+    ax.set_ylim(0.0, 1.0)
+    key = ax.legend()
+    page.render(PdfWriter())
+    _, fy, _, fh = ax.frame()
+    _, y, _, h = key.placed
+    assert y + h < fy + 0.5 * fh  # below the line at 90 % of the height

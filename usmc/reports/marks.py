@@ -81,6 +81,7 @@ class Legend:
         self.ncol = ncol
         self.frameon = frameon
         self.pad = pad
+        self.placed: tuple | None = None  # (x, y, w, h) points where it was drawn
 
     def get_texts(self) -> list[_Text]:
         return [_Text(a.label or "") for a in self.entries]
@@ -139,7 +140,7 @@ class Legend:
         return best[0], best[1], w, h
 
     def draw(self, c: Content, frame, data_points) -> None:
-        x, y, w, h = self.box(frame, data_points)
+        x, y, w, h = self.placed = self.box(frame, data_points)
         if self.frameon:
             c.rect(x, y, w, h, fill="white", stroke="#cccccc", width=0.8, alpha=0.8)
         widths, row = self._cell()

@@ -474,9 +474,11 @@ class Axes:
                     c.rect(min(x0, x1), min(y0, y1), abs(x1 - x0), abs(y1 - y0), fill=a.colors[k], alpha=a.alpha)
             return
         px, py = tx(a.x), ty(a.y)
-        points_x.append(px[np.isfinite(px)])
-        points_y.append(py[np.isfinite(py)])
-        if a.style not in ("none", "None", "", " "):
+        drawn = a.style not in ("none", "None", "", " ")
+        dx, dy = _along(px, py) if drawn else (px[np.isfinite(px)], py[np.isfinite(py)])
+        points_x.append(dx)
+        points_y.append(dy)
+        if drawn:
             c.polyline(px, py, a.width, a.color, dash(a.style, a.width), a.alpha)
         if a.marker:
             markers(c, px, py, a)
@@ -503,3 +505,20 @@ class Axes:
             if s:
                 p = parse(s, TICK_SIZE)
                 c.text(p, fx - TICK_LEN - TICK_PAD - p.width, v - (p.height - 2 * p.depth) / 2)
+
+
+def _along(px: np.ndarray, py: np.ndarray, spacing: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``spacing`` points along a polyline (its vertices and points on its long
+    segments), so that a key placed "best" avoids the lines, not only their samples."""
+    ok = np.isfinite(px) & np.isfinite(py)
+    both = ok[:-1] & ok[1:]
+    x0, y0, x1, y1 = px[:-1][both], py[:-1][both], px[1:][both], py[1:][both]
+    steps = np.minimum(np.ceil(np.hypot(x1 - x0, y1 - y0) / spacing), 1000).astype(int)
+    long = steps > 1
+    if not long.any():
+        return px[ok], py[ok]
+    seg = np.repeat(np.flatnonzero(long), steps[long] - 1)
+    frac = np.concatenate([np.arange(1, n) / n for n in steps[long]])
+    extra_x = x0[seg] + frac * (x1[seg] - x0[seg])
+    extra_y = y0[seg] + frac * (y1[seg] - y0[seg])
+    return np.concatenate([px[ok], extra_x]), np.concatenate([py[ok], extra_y])
