@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from usmc import progress
 from usmc.errors import DesignError, InputError
 
 #: Largest number of states for which the audit goes to depth 4 when depth 3 is not enough.
@@ -222,6 +223,7 @@ def _simulate_all(design, synthesis, names, t_end):
     simulations, skipped = {}, {}
     limits = None
     for name in sorted(names, key=lambda c: c != "usmc"):
+        progress.stage(f"simulating {design.name} with the {name} controller")
         try:
             res = simulate(design, name, t_end=t_end, synthesis=synthesis, limits=limits if name != "usmc" else None)
         except DesignError as err:

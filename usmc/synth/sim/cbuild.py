@@ -23,6 +23,8 @@ from typing import Callable, Sequence
 
 import casadi as ca
 
+from usmc import progress
+
 CFLAGS = ("-O2", "-shared", "-fPIC")
 #: Compiler invocations made by this process (a cache hit makes none).
 COMPILER_CALLS = {"count": 0}
@@ -81,6 +83,7 @@ def compiled_by_key(
     folder = cache_dir()
     lib = folder / f"{key}.so"
     if not lib.exists():
+        progress.stage(f"compiling the simulation loop {name} in C (once: it is kept in the user cache)")
         functions = make()
         if sorted(fn.name() for fn in functions) != sorted(names):
             raise ValueError(f"{name}: built {[fn.name() for fn in functions]}, expected {list(names)}")
