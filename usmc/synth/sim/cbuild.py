@@ -25,7 +25,9 @@ import casadi as ca
 
 from usmc import progress
 
-CFLAGS = ("-O2", "-shared", "-fPIC")
+CFLAGS = ("-shared", "-fPIC")
+#: Optimisation of a library unless its caller chooses (the fixed-step loops run in C alone).
+OPTIMISE = "-O2"
 #: Compiler invocations made by this process (a cache hit makes none).
 COMPILER_CALLS = {"count": 0}
 _LOADED: dict[str, ca.Function] = {}
@@ -68,15 +70,19 @@ def compiled_by_key(
     make: Callable[[], list[ca.Function]],
     names: Sequence[str],
     name: str = "usmc_sim",
+    optimise: str = OPTIMISE,
 ) -> dict[str, ca.Function]:
     """Compiled Functions ``names`` of a library keyed by ``key_parts``; ``make`` builds them on a miss.
+
+    ``optimise`` is gcc's optimisation flag (part of the key).
 
     ``key_parts`` must fix the generated C: the serialisations of the Functions, or of the
     Functions they are assembled from together with everything else the assembly depends on
     (so that a cache hit need not assemble them at all).
     """
     cc = compiler()
-    digest = hashlib.sha256("\0".join([name, cc, *CFLAGS, getattr(ca, "__version__", "")]).encode())
+    flags = (optimise, *CFLAGS)
+    digest = hashlib.sha256("\0".join([name, cc, *flags, getattr(ca, "__version__", "")]).encode())
     for part in key_parts:
         digest.update(part.encode() if isinstance(part, str) else part)
     key = digest.hexdigest()[:32]
@@ -94,7 +100,7 @@ def compiled_by_key(
             src.write_text(source)
             out = Path(tmp) / f"{key}.so"
             COMPILER_CALLS["count"] += 1
-            proc = subprocess.run([cc, *CFLAGS, "-o", str(out), str(src), "-lm"], capture_output=True, text=True)
+            proc = subprocess.run([cc, *flags, "-o", str(out), str(src), "-lm"], capture_output=True, text=True)
             if proc.returncode != 0:
                 raise CompileError(f"{name}.c: compilation failed ({proc.stderr.strip().splitlines()[-1:]})")
             os.replace(out, lib)

@@ -184,7 +184,9 @@ def compiled_loop(setup: RunSetup) -> CompiledLoop:
         return [fn, fn.forward(1), outputs]
 
     names = ["usmc_dae", "fwd1_usmc_dae", outputs.name()]
-    lib = compiled_by_key([_ASSEMBLY, rhs.serialize(), outputs.serialize()], make, names, "usmc_dae")
+    # -O1: the segbot's right-hand side compiles in 10 s instead of 33 s at -O2, and a 25 s run
+    # takes the same 0.22 s (CVODES' own work dominates a continuous run)
+    lib = compiled_by_key([_ASSEMBLY, rhs.serialize(), outputs.serialize()], make, names, "usmc_dae", "-O1")
     return CompiledLoop(lib["usmc_dae"], lib[outputs.name()])
 
 
