@@ -316,7 +316,9 @@ def _continuous(setup: RunSetup, loop: CompiledLoop, chunk: float) -> Simulation
 
 
 def _sample_by_sample(setup: RunSetup, loop: CompiledLoop, state, t_now: float, k: int) -> np.ndarray:
-    """The rows of a failed chunk, one output sample per CVODES call, up to the first failure."""
+    """The rows of a failed chunk, one output sample per CVODES call, up to the first failure
+    or the first row that ends the run (a robot that fell: integrating on into the blow-up is
+    where CVODES spends its effort before it fails)."""
     F1 = cvodes("step", loop.dae, [setup.dt])
     zero = np.zeros(setup.model.m)
     rows: list = []
@@ -326,5 +328,7 @@ def _sample_by_sample(setup: RunSetup, loop: CompiledLoop, state, t_now: float, 
             rows.append(integrate(F1, prev, _p(setup, t_now + j * setup.dt, zero)).ravel())
         except RuntimeError:
             interrupt.check()
+            break
+        if first_bad_row(setup, rows[-1])[0] is not None:
             break
     return np.array(rows).reshape(-1, len(state))
