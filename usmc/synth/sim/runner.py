@@ -319,7 +319,7 @@ def _sample_by_sample(setup: RunSetup, loop: CompiledLoop, state, t_now: float, 
     """The rows of a failed chunk, one output sample per CVODES call, up to the first failure
     or the first row that ends the run (a robot that fell: integrating on into the blow-up is
     where CVODES spends its effort before it fails)."""
-    F1 = cvodes("step", loop.dae, [setup.dt])
+    F1 = cvodes("step", loop.dae, [setup.dt], max_num_steps=2000)
     zero = np.zeros(setup.model.m)
     rows: list = []
     for j in range(k):
