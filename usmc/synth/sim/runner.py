@@ -315,11 +315,17 @@ def _continuous(setup: RunSetup, loop: CompiledLoop, chunk: float) -> Simulation
     return _finish(setup, loop, T, W, np.zeros((len(T), m)), verdict, t_div, reason)
 
 
+#: CVODES steps allowed per output sample when a failed chunk is redone: far more than a sample
+#: of any built-in continuous run needs, and a blow-up gives up after them instead of grinding
+#: (the same verdicts, times and rows on all 30 continuous built-in runs).
+REDO_MAX_STEPS = 2000
+
+
 def _sample_by_sample(setup: RunSetup, loop: CompiledLoop, state, t_now: float, k: int) -> np.ndarray:
     """The rows of a failed chunk, one output sample per CVODES call, up to the first failure
     or the first row that ends the run (a robot that fell: integrating on into the blow-up is
     where CVODES spends its effort before it fails)."""
-    F1 = cvodes("step", loop.dae, [setup.dt], max_num_steps=2000)
+    F1 = cvodes("step", loop.dae, [setup.dt], max_num_steps=REDO_MAX_STEPS)
     zero = np.zeros(setup.model.m)
     rows: list = []
     for j in range(k):
