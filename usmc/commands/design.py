@@ -214,7 +214,17 @@ def _print_synthesis(d, data, result) -> None:
     if data["K_lqr"] is not None:
         verdict = "exact" if data["exact"] else "NOT exact (best fit)"
         match = [("residual", number(data["residual"])), ("on", ", ".join(data["columns"])), ("match", verdict)]
-        parts.append(key_value_table("gain match (IPOPT)", match))
+        sel = data.get("match")
+        if sel:
+            match += [
+                ("solution family", f"dimension {sel['family_dimension']} (Jacobian rank {sel['rank']})"),
+                (
+                    "chosen",
+                    f"{sel['criterion'].replace('_', ' ')} ({sel['start']}), distance {number(sel['distance_to_start'])}",
+                ),
+                ("found by", sel["route"]),
+            ]
+        parts.append(key_value_table("gain match", match))
     parts.extend(_loops_table(data))
     show(*parts)
 

@@ -20,7 +20,7 @@ from usmc import progress
 from usmc.errors import SingularLawError
 from usmc.models.linearise import linearize, operating_point
 from usmc.synth.gains.lqr import motor_loop
-from usmc.synth.gains.match import MatchOptions, SampledFit, linearized_gain_function, match_design
+from usmc.synth.gains.match import MatchOptions, SampledFit, Selection, linearized_gain_function, match_design
 from usmc.synth.gains.stability import LoopStability, Verdict, linearize_law, loops
 from usmc.synth.law.state import StateKind
 from usmc.synth.law.underactuation import DENOMINATOR_MAX_FREE
@@ -61,6 +61,11 @@ class Synthesis:
         The rate [Hz] the controller runs at.
     loop_operating_point : dict
         The state where both loops were judged (:func:`loop_operating_point`).
+    sampled_fit : SampledFit or None
+        How matched gains behave at ``[match] rate``.
+    singular_reason : str or None
+    selection : Selection or None
+        Which of the matches was taken: the criterion and the solution family's dimension.
     """
 
     design: Any
@@ -86,6 +91,7 @@ class Synthesis:
     loop_operating_point: dict = field(default_factory=dict)
     sampled_fit: SampledFit | None = None
     singular_reason: str | None = None
+    selection: Selection | None = None
 
     @property
     def unstable(self) -> bool:
@@ -132,6 +138,7 @@ class Synthesis:
             else {**self.continuous.to_dict(), "operating_point": self.loop_operating_point},
             "sampled": None if self.sampled is None else self.sampled.to_dict(),
             "sampled_match": None if self.sampled_fit is None else self.sampled_fit.to_dict(),
+            "match": None if self.selection is None else self.selection.to_dict(),
             "controller_parameters": dict(zip(model.parameters, self.p.tolist())),
             "controller_state": law.z_names,
             "warnings": list(self.warnings) + self.stability_warnings(),
@@ -262,11 +269,11 @@ def synthesize(
     lin = linearize(ctrl, at)
     columns = tuple(design.match.columns) if design.match else tuple(ctrl.state)
     warnings = []
-    K_target = residual = exact = stats = sampled_fit = None
+    K_target = residual = exact = stats = sampled_fit = selection = None
     if design.match is not None:
         progress.stage("matching the gains to the LQR target (IPOPT)")
         result = match_design(design, law, lin.A, lin.B, x0, z0, p, columns, options)
-        K_target, sampled_fit = result.K_target, result.sampled
+        K_target, sampled_fit, selection = result.K_target, result.sampled, result.selection
         if sampled_fit is not None and not sampled_fit.stable:
             warnings.append(
                 f"the matched gains are unstable at {sampled_fit.rate:g} Hz: spectral radius "
@@ -331,6 +338,7 @@ def synthesize(
         rate=rate,
         loop_operating_point=loop_at,
         sampled_fit=sampled_fit,
+        selection=selection,
     )
 
 

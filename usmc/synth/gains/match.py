@@ -9,11 +9,14 @@ Appendix B/C).  Here (docs/design-file.md):
    navigational loop, not the inner law, owns those gains.
 2. K_target from python-control's ``lqr(A, B, Q, R)`` (Q, R given, or Bryson's rule
    Q = diag(1/x_max^2), R = diag(1/u_max^2), eq 120), or given directly (eq 122).
-3. IPOPT (casadi.nlpsol) minimises 1/2 ||K_lin - K_target||^2 over the chosen columns with
+3. The exact matches usually form a family (:mod:`usmc.synth.gains.family`); the one nearest
+   the design's start k_0 is taken, by a Gauss-Newton projection from k_0 that no start, seed
+   or rounding choice enters.  Only when that is not an admissible exact match does IPOPT
+   (casadi.nlpsol) minimise 1/2 ||K_lin - K_target||^2 over the chosen columns with
    Lambda_i >= eps and sym(Kd) >= eps I by construction: Kd = L L^T + eps I + (S - S^T), L
-   lower triangular, S strictly lower (Kd need not be symmetric).  Several seeded starts; the
-   best is returned, and ``exact`` says whether the residual is within tolerance.  A best fit
-   is never reported as a match.
+   lower triangular, S strictly lower (Kd need not be symmetric), from several seeded starts,
+   and the projection is repeated from the best.  ``exact`` says whether the residual is within
+   tolerance; a best fit is never reported as a match.
 
 Sampled designs (``[match] rate``, :mod:`usmc.synth.gains.lqr`): the target is the discrete LQR
 of the ZOH model at the rate (through the motors' duty map when the design has them), and the
@@ -32,12 +35,13 @@ rho_max holds (:class:`SampledFit`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 
 from usmc import interrupt
+from usmc.synth.gains.family import at_point, project, residual_function
 from usmc.synth.gains.lqr import (
     MotorLoop,
     bryson_weights,
@@ -48,7 +52,7 @@ from usmc.synth.gains.lqr import (
     zoh,
 )
 from usmc.synth.gains.stability import loop_reference
-from usmc.synth.law.usmc import pack_gains
+from usmc.synth.gains.vector import pack_gains, unpack_gains
 
 __all__ = ["MatchOptions", "MatchResult", "SampledFit", "SampledMatch", "lqr_target", "match_design", "match_gains"]
 
@@ -107,6 +111,52 @@ class MatchResult:
     K_linearized: np.ndarray
     stats: dict
     sampled: SampledFit | None = None
+    selection: Selection | None = None
+
+
+#: The criterion that picks one gain vector among the exact matches (:mod:`usmc.synth.gains.family`).
+CRITERION = "nearest_to_start"
+
+
+@dataclass(frozen=True)
+class Selection:
+    """How the gains were picked among the matches (:mod:`usmc.synth.gains.family`).
+
+    Attributes
+    ----------
+    criterion : str
+        :data:`CRITERION`: argmin |k - k_0| over the exact matches (or the least-squares points).
+    start : str
+        What k_0 is: the design's ``[gains]``, or Lambda = 1, Kd = I.
+    route : str
+        How the point was reached (the projection from k_0 is independent of the IPOPT starts).
+    family_dimension : int
+        n + n^2 minus the rank of the match's Jacobian: the dimension of the solution family.
+    rank : int
+    distance : float
+        |k - k_0|.
+    stationarity : float
+        |(I - J^+ J)(k - k_0)|: 0 at the criterion's optimum.
+    """
+
+    criterion: str
+    start: str
+    route: str
+    family_dimension: int
+    rank: int
+    distance: float
+    stationarity: float
+
+    def to_dict(self) -> dict:
+        return {
+            "criterion": self.criterion,
+            "start": self.start,
+            "route": self.route,
+            "family_dimension": self.family_dimension,
+            "rank": self.rank,
+            "distance_to_start": self.distance,
+            "stationarity": self.stationarity,
+        }
 
 
 @dataclass(frozen=True)
@@ -252,6 +302,74 @@ def _starts(Lambda0, Kd0, n, opts):
     return starts
 
 
+def _admissible(k, n: int, eps: float) -> bool:
+    """Lambda_i >= eps and sym(Kd) >= eps I (the bounds the IPOPT parameterisation enforces)."""
+    lam, Kd = unpack_gains(k, n)
+    return bool(np.all(lam >= eps * (1 - 1e-9)) and np.linalg.eigvalsh(0.5 * (Kd + Kd.T))[0] >= eps * (1 - 1e-9))
+
+
+def _residual(K_lin, K_target, cols) -> float:
+    return float(np.max(np.abs((K_lin - K_target)[:, cols]))) if cols else 0.0
+
+
+def _fit_problem(Kfun, K_target, cols, n: int, eps: float):
+    """(v, k(v), 1/2 |K_lin(k(v)) - K_target|^2 on cols, lbx) of the IPOPT parameterisation."""
+    nv = n + n * (n + 1) // 2 + n * (n - 1) // 2
+    v = ca.SX.sym("v", nv)
+    lam, Kd = _decision_to_gains(v, n, eps)
+    k = ca.vertcat(lam, ca.reshape(Kd.T, n * n, 1))
+    obj = 0.5 * ca.sumsqr((Kfun(k) - ca.DM(K_target))[:, cols])
+    lbx = np.r_[np.full(n, eps), np.full(nv - n, -np.inf)]
+    return v, k, obj, lbx
+
+
+def _ipopt_fit(Kfun, K_target, cols, n, Lambda0, Kd0, opts, tol, history) -> tuple:
+    """(k, stats) of the best of the IPOPT starts (module docstring); appends to ``history``."""
+    v, _, obj, lbx = _fit_problem(Kfun, K_target, cols, n, opts.eps)
+    solver = ca.nlpsol("match", "ipopt", {"x": v, "f": obj}, {"ipopt": dict(opts.ipopt), "print_time": False})
+    best = None
+    for start in _starts(Lambda0, Kd0, n, opts):
+        sol = solver(x0=start, lbx=lbx)
+        interrupt.check()
+        stats = solver.stats()
+        k = pack_gains(*_decision_to_gains(np.array(sol["x"]).ravel(), n, opts.eps))
+        res = _residual(np.array(Kfun(k)), K_target, cols)
+        history.append(
+            {
+                "objective": float(sol["f"]),
+                "residual": res,
+                "status": stats["return_status"],
+                "iterations": stats["iter_count"],
+            }
+        )
+        if best is None or res < best[0]:
+            best = (res, k, stats)
+        if res <= tol:
+            break
+    assert best is not None  # at least one start
+    return best[1], best[2]
+
+
+def _nearest_admissible(Kfun, K_target, cols, n, k0, k_init, opts, tol):
+    """argmin |k - k_0|^2 over the exact matches with Lambda_i >= eps, sym(Kd) >= eps I, by IPOPT.
+
+    The projection of :mod:`usmc.synth.gains.family` with the admissibility bounds: in the
+    parameterisation of the module docstring, from the (clipped) point ``k_init``.  Returns
+    ``(k, stats)``; k is None when IPOPT does not reach an exact admissible match.
+    """
+    v, k, _, lbx = _fit_problem(Kfun, K_target, cols, n, opts.eps)
+    nlp = {"x": v, "f": 0.5 * ca.sumsqr(k - ca.DM(k0)), "g": ca.vec((Kfun(k) - ca.DM(K_target))[:, cols])}
+    ipopt = {**dict(opts.ipopt), "tol": 1e-12, "acceptable_tol": 1e-10, "constr_viol_tol": 0.1 * tol}
+    solver = ca.nlpsol("match_nearest", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+    start = _gains_to_decision(*unpack_gains(k_init, n), n, opts.eps)
+    sol = solver(x0=start, lbx=lbx, lbg=0.0, ubg=0.0)
+    interrupt.check()
+    stats = solver.stats()
+    kk = pack_gains(*_decision_to_gains(np.array(sol["x"]).ravel(), n, opts.eps))
+    ok = _residual(np.array(Kfun(kk)), K_target, cols) <= tol and _admissible(kk, n, opts.eps)
+    return (kk if ok else None), stats
+
+
 def match_gains(
     law,
     x0,
@@ -264,63 +382,79 @@ def match_gains(
     options: MatchOptions | None = None,
     sampled: SampledMatch | None = None,
 ) -> MatchResult:
-    """Solve K_lin(Kd, Lambda) = K_target on ``columns`` by IPOPT (see module docstring).
+    """Solve K_lin(Kd, Lambda) = K_target on ``columns``; among the solutions, the one nearest the start.
 
-    With ``sampled``, the fit is then checked at the rate and, when its spectral radius exceeds
-    ``sampled.rho_max``, solved again with the Lyapunov constraint of the module docstring.
+    First the projection of :mod:`usmc.synth.gains.family` from the start k_0 (``Lambda0``,
+    ``Kd0``, else Lambda = 1, Kd = I).  Only when it is not an admissible exact match are the
+    IPOPT starts of the module docstring solved, and the projection repeated from the best of
+    them (then the pick can depend on the starts: ``selection.route`` says so).  With
+    ``sampled``, the fit is checked at the rate and, when its spectral radius exceeds
+    ``sampled.rho_max``, solved again with the Lyapunov constraint of the module docstring from
+    the chosen gains; of the gains giving that loop, the ones nearest k_0 are taken.
     """
     opts = options or MatchOptions()
     model = law.model
     n = model.n
+    K_target = np.asarray(K_target, float)
     cols = [model.state.index(c) for c in columns]
     Kfun = linearized_gain_function(law, np.asarray(x0, float), z0, p, columns)
-    nv = n + n * (n + 1) // 2 + n * (n - 1) // 2
-    v = ca.SX.sym("v", nv)
-    lam, Kd = _decision_to_gains(v, n, opts.eps)
-    k = ca.vertcat(lam, ca.reshape(Kd.T, n * n, 1))
-    err = (Kfun(k) - ca.DM(K_target))[:, cols]
-    obj = 0.5 * ca.sumsqr(err)
-    solver = ca.nlpsol("match", "ipopt", {"x": v, "f": obj}, {"ipopt": dict(opts.ipopt), "print_time": False})
-    lbx = np.r_[np.full(n, opts.eps), np.full(nv - n, -np.inf)]
-    scale = max(1.0, float(np.max(np.abs(np.asarray(K_target)[:, cols])))) if cols else 1.0
-    best = None
-    history = []
-    for start in _starts(Lambda0, Kd0, n, opts):
-        sol = solver(x0=start, lbx=lbx)
-        interrupt.check()
-        stats = solver.stats()
-        vv = np.array(sol["x"]).ravel()
-        lam_v, Kd_v = _decision_to_gains(vv, n, opts.eps)
-        K_lin = np.array(Kfun(pack_gains(lam_v, Kd_v)))
-        res = float(np.max(np.abs((K_lin - K_target)[:, cols]))) if cols else 0.0
+    given = Lambda0 is not None and Kd0 is not None
+    k0 = pack_gains(np.asarray(Lambda0, float), np.asarray(Kd0, float)) if given else pack_gains(np.ones(n), np.eye(n))
+    scale = max(1.0, float(np.max(np.abs(K_target[:, cols])))) if cols else 1.0
+    tol = opts.exact_tol * scale
+    rj = residual_function(Kfun, K_target, cols)
+    chosen = project(rj, k0)
+    route = "projection from the start"
+    history: list = [{"projection": route, "residual": chosen.residual, "iterations": chosen.iterations}]
+    stats = None
+    if chosen.residual <= tol and not _admissible(chosen.k, n, opts.eps):
+        # The nearest exact match breaks the bounds: the nearest admissible one, from there.
+        k_adm, stats = _nearest_admissible(Kfun, K_target, cols, n, k0, chosen.k, opts, tol)
         history.append(
-            {
-                "objective": float(sol["f"]),
-                "residual": res,
-                "status": stats["return_status"],
-                "iterations": stats["iter_count"],
-            }
+            {"projection": "admissible", "status": stats["return_status"], "iterations": stats["iter_count"]}
         )
-        if best is None or res < best[0]:
-            best = (res, lam_v, Kd_v, K_lin, stats, vv)
-        if res <= opts.exact_tol * scale:
-            break
-    assert best is not None  # at least one start
-    res, lam_v, Kd_v, K_lin, stats, vv = best
+        if k_adm is not None:
+            chosen, route = (
+                replace(chosen, k=k_adm, residual=_residual(np.array(Kfun(k_adm)), K_target, cols)),
+                ("admissible projection from the start"),
+            )
+    if not (chosen.residual <= tol and _admissible(chosen.k, n, opts.eps)):
+        best, stats = _ipopt_fit(Kfun, K_target, cols, n, Lambda0, Kd0, opts, tol, history)
+        best_res = _residual(np.array(Kfun(best)), K_target, cols)
+        again = project(rj, k0, best)
+        history.append(
+            {"projection": "from the best start", "residual": again.residual, "iterations": again.iterations}
+        )
+        good = max(tol, best_res * (1 + 1e-6))
+        fits = [(chosen, route), (again, "projection from the best IPOPT start")]
+        fits = [f for f in fits if _admissible(f[0].k, n, opts.eps) and f[0].residual <= good]
+        if fits:
+            chosen, route = fits[0]
+        else:
+            chosen, route = at_point(rj, k0, best), "best IPOPT start (as solved)"
+    k = chosen.k
+    K_lin = np.array(Kfun(k))
     fit = None
     if sampled is not None:
-        keep = _loop_states(Kfun, sampled, model.state, columns, nv, opts.eps)
+        keep = _loop_states(Kfun, sampled, model.state, columns, n + n * n, opts.eps)
         rho = _rho(sampled, K_lin, keep)
         active = rho > sampled.rho_max
         if active:
-            con = _lyapunov_fit(v, obj, lbx, Kfun, k, K_target, vv, sampled, keep, opts)
-            lam_v, Kd_v, stats, cstats = con
-            K_lin = np.array(Kfun(pack_gains(lam_v, Kd_v)))
-            res = float(np.max(np.abs((K_lin - K_target)[:, cols]))) if cols else 0.0
-            history.append({"constrained": True, "residual": res, **cstats})
+            v, kv, obj, lbx = _fit_problem(Kfun, K_target, cols, n, opts.eps)
+            v_start = _gains_to_decision(*unpack_gains(k, n), n, opts.eps)
+            k_fit, stats, cstats = _lyapunov_fit(v, obj, lbx, Kfun, kv, K_target, v_start, sampled, keep, opts)
+            held = sorted(set(cols) | set(keep))
+            hold = project(residual_function(Kfun, np.array(Kfun(k_fit)), held), k0, k_fit)
+            route += ", then the Lyapunov-constrained fit"
+            if _admissible(hold.k, n, opts.eps) and hold.residual <= 1e-9 * scale:
+                chosen = at_point(rj, k0, hold.k)
+            else:
+                chosen, route = at_point(rj, k0, k_fit), route + " (as solved)"
+            k = chosen.k
+            K_lin = np.array(Kfun(k))
+            history.append({"constrained": True, "residual": _residual(K_lin, K_target, cols), **cstats})
             rho = _rho(sampled, K_lin, keep)
         prev = tuple(f"{u}_prev" for u in model.inputs) if sampled.delay else ()
-        names = tuple(model.state[j] for j in keep) + prev
         fit = SampledFit(
             rate=float(sampled.rate),
             delay=int(sampled.delay),
@@ -329,19 +463,37 @@ def match_gains(
             stable=bool(rho <= sampled.rho_max * (1 + 1e-9)),
             constraint_active=bool(active),
             target_spectral_radius=sampled.target_rho,
-            states=names,
+            states=tuple(model.state[j] for j in keep) + prev,
             dropped_K_u=None if sampled.K_u is None else np.asarray(sampled.K_u).tolist(),
         )
+    res = _residual(K_lin, K_target, cols)
+    selection = Selection(
+        criterion=CRITERION,
+        start="[gains]" if given else "Lambda = 1, Kd = I",
+        route=route,
+        family_dimension=chosen.family_dimension,
+        rank=chosen.rank,
+        distance=float(np.linalg.norm(k - k0)),
+        stationarity=chosen.stationarity,
+    )
+    if stats is None:
+        success, status, iterations = chosen.converged, "Projection_Converged", chosen.iterations
+        if not chosen.converged:
+            status = "Projection_Not_Converged"
+    else:
+        success, status, iterations = bool(stats["success"]), stats["return_status"], stats["iter_count"]
+    lam_v, Kd_v = unpack_gains(k, n)
     return MatchResult(
-        success=bool(stats["success"]),
-        exact=res <= opts.exact_tol * scale,
+        success=bool(success),
+        exact=res <= tol,
         residual=res,
         Lambda=lam_v,
         Kd=Kd_v,
-        K_target=np.asarray(K_target, float),
+        K_target=K_target,
         K_linearized=K_lin,
-        stats={"return_status": stats["return_status"], "iterations": stats["iter_count"], "starts": history},
+        stats={"return_status": status, "iterations": iterations, "starts": history},
         sampled=fit,
+        selection=selection,
     )
 
 
@@ -435,8 +587,8 @@ def _lyapunov_fit(v, obj, lbx, Kfun, k, K_target, v0, sampled: SampledMatch, kee
     interrupt.check()
     st = solver.stats()
     vv = np.array(sol["x"]).ravel()[: v.shape[0]]
-    lam_v, Kd_v = _decision_to_gains(vv, _n_of(v.shape[0]), opts.eps)
-    return lam_v, Kd_v, st, {"status": st["return_status"], "iterations": st["iter_count"]}
+    k_fit = pack_gains(*_decision_to_gains(vv, _n_of(v.shape[0]), opts.eps))
+    return k_fit, st, {"status": st["return_status"], "iterations": st["iter_count"]}
 
 
 def _n_of(nv: int) -> int:
