@@ -18,7 +18,7 @@ import time
 from usmc.synth.design.loader import load_design
 from usmc.synth.gains.ratescan import loop_spectral_radius, rate_scan, synthesis_loop
 from usmc.synth.pipeline import synthesize
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 
 
 def main() -> None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from usmc.synth.design.loader import load_design
 from usmc.synth.pipeline import synthesize
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 
 TABLE12 = [  # k1, k2, k3, k4, k5, thesis USMC [m], thesis linear [m]
     (0.1, 1, 2, 0, 0, 0.160, 0.181),

@@ -13,7 +13,7 @@ from usmc.errors import DesignError
 from usmc.models import get_model
 from usmc.synth.design.loader import design_from_dict, load_design
 from usmc.synth.law.usmc import build_law
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 
 
 def test_regressor_of_the_cart_pole_mass():

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from usmc.synth.design.loader import load_design
+from usmc.synth.run import simulate
 from usmc.synth.sim import cbuild
 from usmc.synth.sim.compiled import CompiledRunner, flatten, step_halving
-from usmc.synth.sim.runner import simulate
 
 pytestmark = [pytest.mark.compiler, pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")]
 

@@ -116,7 +116,7 @@ def test_observer_speed_error_is_within_its_bound(design):
 def test_dead_reckoning_drift_over_the_figure8(design):
     """The midpoint rule on the true wheel angles at 100 Hz and 50 Hz against CVODES's X, Y over the
     two laps of the exact-state run: drift under 1 mm at 100 Hz, second order (ratio about 4)."""
-    from usmc.synth.sim.runner import simulate
+    from usmc.synth.run import simulate
 
     res = simulate(design)
     assert res.verdict == "ok"

@@ -16,7 +16,7 @@ from usmc.models import get_model
 from usmc.models.linearise import linearize
 from usmc.synth.design.loader import load_design
 from usmc.synth.gains.stability import spectral_radius
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 
 LAP = 4 * np.pi  # 2 pi / omega with omega = 0.5 rad/s
 

@@ -10,7 +10,7 @@ from usmc.cli import app
 from usmc.errors import DesignError
 from usmc.synth.design import load_design
 from usmc.synth.pipeline import synthesize, with_gains
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 
 DESIGN = "examples/designs/cart-pole-lqr.toml"
 

@@ -7,7 +7,7 @@ import pytest
 from usmc.errors import ModelError
 from usmc.models.toml_model import load_model_toml
 from usmc.synth.design import load_design
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

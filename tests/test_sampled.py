@@ -147,7 +147,7 @@ def test_sampled_design_constraint_holds_when_rho_max_is_tighter(sampled):
 
 @pytest.mark.slow
 def test_sampled_design_tracks_the_figure8_at_100_hz(sampled):
-    from usmc.synth.sim.runner import simulate
+    from usmc.synth.run import simulate
 
     res = simulate(sampled.design, synthesis=sampled)
     assert res.verdict == "ok"

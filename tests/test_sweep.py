@@ -8,7 +8,7 @@ import pytest
 
 from usmc import jsonio
 from usmc.synth.design.loader import load_design
-from usmc.synth.sim.runner import simulate
+from usmc.synth.run import simulate
 from usmc.synth.sim.sweep import Axis, SweepSpec, Vary, read_runs, run_one
 from usmc.synth.sim.sweep_run import execute
 from usmc.synth.sim.sweep_summary import wilson

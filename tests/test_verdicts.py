@@ -161,7 +161,7 @@ def _leaves(d, prefix=""):
 
 
 def test_rolling_wheel_position_error_per_lap():
-    from usmc.synth.sim.runner import simulate
+    from usmc.synth.run import simulate
 
     res = simulate(load_design("rolling-wheel"), "usmc")
     m = res.metrics

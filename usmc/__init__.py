@@ -44,7 +44,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "Synthesis": ("usmc.synth.pipeline", "Synthesis"),
     "run": ("usmc.synth.run", "run"),
     "Run": ("usmc.synth.run", "Run"),
-    "simulate": ("usmc.synth.sim.runner", "simulate"),
+    "simulate": ("usmc.synth.run", "simulate"),
     "SimulationResult": ("usmc.synth.sim.result", "SimulationResult"),
     "render_all": ("usmc.synth.export", "render_all"),
     # errors

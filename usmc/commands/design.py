@@ -55,7 +55,11 @@ def designs_cmd(json_out: bool = typer.Option(False, "--json", help=JSON_HELP)):
 def synthesize_cmd(
     design: str = typer.Argument(..., help=DESIGN_HELP),
     out: str = typer.Option(..., "--out", help="Output folder (written atomically): gains.json, controller.c/.h/.py."),
-    dt: float = typer.Option(0.01, "--dt", min=1e-6, help="Sample time of the exported step function [s]."),
+    dt: Optional[float] = typer.Option(
+        None,
+        "--dt",
+        help="Sample time [s] to judge and export the loop at (default: 1 / the design's rate, else 0.01 s).",
+    ),
     with_report: bool = typer.Option(False, "--report", help="Also write DIR/report.pdf."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
     match_rate: float = typer.Option(
@@ -68,19 +72,20 @@ def synthesize_cmd(
 ):
     """Build the USMC law, take or match its gains (LQR + IPOPT), judge its stability, export it.
 
-    Writes DIR/gains.json, DIR/controller.c, DIR/controller.h, DIR/controller_main.c (a 100 Hz
-    loop) and DIR/controller.py.  The closed loop is judged continuous and sampled (ZOH) at the
-    design's [simulation] rate, else 1/dt.  Writes nothing and exits with code 3 when a match
-    is inexact (unless accept_best_fit = true), 4 when the law is singular at the operating point
-    or a loop is unstable (unless accept_unstable = true in [control]).
+    Writes DIR/gains.json, DIR/controller.c, DIR/controller.h, DIR/controller_main.c (a loop at
+    the rate) and DIR/controller.py.  One rate: the closed loop is judged continuous and sampled
+    (ZOH) at the rate the export runs at, 1/dt when --dt is given, else the design's [simulation]
+    or [match] rate, else 100 Hz.  Writes nothing and exits with code 3 when a match is inexact
+    (unless accept_best_fit = true), 4 when the law is singular at the operating point or a loop
+    is unstable at that rate (unless accept_unstable = true in [control]).
 
-    Example: usmc synthesize segbot-matched --out build/segbot
+    Example: usmc synthesize segbot-matched --dt 0.002 --out build/segbot
     """
     from usmc.commands.common import _number
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
 
-    dt = float(_number(dt, "--dt", low=0.0, low_open=True) or dt)
+    dt = _number(dt, "--dt", low=0.0, low_open=True, high=10.0)
     d = with_parameters(load_design(design), param)
     if match_rate is not None:
         match_rate = float(_number(match_rate, "--rate", low=0.0, low_open=True) or match_rate)
@@ -90,9 +95,16 @@ def synthesize_cmd(
             raise DesignError(f"--rate: design {d.name!r} has explicit gains (expected a [match] table)")
         from dataclasses import replace
 
-        d = replace(d, match=replace(d.match, rate=float(match_rate)))
-    with _progress(f"synthesising {d.name}" + (" (matching gains with IPOPT)" if d.match else "")):
-        result = synthesize(d, rate=controller_rate(d, dt))
+        d = replace(d, match=replace(d.match, rate=float(match_rate)), simulation=replace(d.simulation, rate=None))
+    rate = controller_rate(d, dt)
+    if d.rate is not None and abs(rate - d.rate) > 1e-12 * d.rate:
+        typer.echo(
+            f"usmc: note: --dt {dt:g} s runs the controller at {rate:g} Hz, not at the design's {d.rate:g} Hz: "
+            f"the loop is judged and exported at {rate:g} Hz",
+            err=True,
+        )
+    with _progress(f"synthesising {d.name}" + (" (matching gains)" if d.match else "")):
+        result = synthesize(d, rate=rate)
     data = result.gains_json()
     if rate_scan:
         from usmc.synth.gains.ratescan import rate_scan as scan_rates
@@ -114,7 +126,7 @@ def synthesize_cmd(
             typer.echo(f"slowest stable sample rate: {shown} ({scan.reason})")
     if code:
         raise typer.Exit(code)
-    files = _render(d, result, data, dt, with_report)
+    files = _render(d, result, data, with_report)
     from usmc.writing import write_folder
 
     write_folder(out, files, label="--out")
@@ -149,11 +161,11 @@ def _verdict_messages(d, result, data) -> int:
     return code
 
 
-def _render(d, result, data, dt, with_report) -> dict:
+def _render(d, result, data, with_report) -> dict:
     from usmc.jsonio import dumps
     from usmc.synth.export import render_all
 
-    files: dict = {"gains.json": dumps(data) + "\n", **render_all(result, dt=dt)}
+    files: dict = {"gains.json": dumps(data) + "\n", **render_all(result)}
     if with_report:
         from usmc.synth.run import run
 
@@ -220,7 +232,8 @@ def _print_synthesis(d, data, result) -> None:
                 ("solution family", f"dimension {sel['family_dimension']} (Jacobian rank {sel['rank']})"),
                 (
                     "chosen",
-                    f"{sel['criterion'].replace('_', ' ')} ({sel['start']}), distance {number(sel['distance_to_start'])}",
+                    f"{sel['criterion'].replace('_', ' ')} ({sel['start']}), "
+                    f"distance {number(sel['distance_to_start'])}",
                 ),
                 ("found by", sel["route"]),
             ]

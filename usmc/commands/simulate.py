@@ -63,6 +63,7 @@ def simulate_cmd(
     """
     from usmc.models.units import units_of
     from usmc.synth.design.loader import load_design
+    from usmc.synth.pipeline import synthesize
     from usmc.synth.sim.runner import simulate
     from usmc.writing import write_file
 
@@ -77,6 +78,8 @@ def simulate_cmd(
         d = _with_gains_file(d, gains)
     t_end, rate, win = _simulation_flags(d, t_end, rate, window)
     estimation = None
+    with _progress(f"synthesising {d.name}"):
+        syn = synthesize(d, strict=False)  # what usmc synthesize exports (from --gains: no match)
     if sensors:
         from usmc.errors import DesignError
         from usmc.synth.sim.sensors import simulate_sensors
@@ -84,13 +87,16 @@ def simulate_cmd(
         if d.estimation is None:
             raise DesignError(f"--sensors: design {d.name!r} has no [estimation] table")
         with _progress(f"simulating {d.name} through its sensors"):
-            run = simulate_sensors(d, t_end=t_end, rate=rate, window=win, initial=_assignments(initial, "--initial"))
+            run = simulate_sensors(
+                d, syn, t_end=t_end, rate=rate, window=win, initial=_assignments(initial, "--initial")
+            )
         res, estimation = run.result, run.estimation
     else:
         with _progress(f"simulating {d.name} with the {controller} controller"):
             res = simulate(
                 d,
                 controller,
+                synthesis=syn,
                 t_end=t_end,
                 initial=_assignments(initial, "--initial"),
                 navigation=False if no_navigation else None,
@@ -110,7 +116,10 @@ def simulate_cmd(
     if json_out:
         _emit_json(data)
     else:
-        tail = f" at t = {data['t_diverged']:.3f} s ({data['reason']})" if data["verdict"] != "ok" else ""
+        tail = ""
+        if data["verdict"] != "ok":
+            at = f" at t = {data['t_diverged']:.3f} s" if data.get("t_diverged") is not None else ""
+            tail = f"{at} ({data['reason']})"
         flag = f"; peak input over its limit: {'; '.join(f'{k} {v}' for k, v in over.items())}" if over else ""
         typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}{flag}")
         units = units_of(d.model)
@@ -119,7 +128,7 @@ def simulate_cmd(
             rows = estimation_rows(estimation, units, d.estimation.lean)
             print_rows(rows, ("estimate", "of", "value", "unit"), title="estimation through the sensors")
     if data["verdict"] != "ok":
-        raise typer.Exit(4)  # diverged: the JSON and CSV are still written
+        raise typer.Exit(4)  # diverged or unstable: the JSON and CSV are still written
 
 
 def _free(model_name, param, inputs, initial, t_end, csv, plot, json_out):

@@ -27,8 +27,8 @@ from usmc.synth.law.underactuation import DENOMINATOR_MAX_FREE
 from usmc.synth.law.usmc import build_law, pack_gains
 from usmc.synth.motion.trajectory import ORDER
 
-#: Sample time of the exported step function when the design gives no [simulation] rate [s].
-DEFAULT_DT = 0.01
+#: The rate [Hz] a design without ``[simulation] rate`` or ``[match] rate`` is judged and exported at.
+DEFAULT_RATE = 100.0
 
 
 @dataclass(frozen=True)
@@ -144,6 +144,18 @@ class Synthesis:
             "warnings": list(self.warnings) + self.stability_warnings(),
         }
 
+    def without_adaptation(self) -> "Synthesis":
+        """This synthesis with the plain (non-adaptive) law: the USMC run and the baselines use it.
+
+        The gains are these (no second match); only the law is rebuilt without ``[adaptive]``.
+        """
+        from dataclasses import replace
+
+        if getattr(self.design, "adaptive", None) is None:
+            return self
+        plain = replace(self.design, adaptive=None)
+        return replace(self, design=plain, law=build_design_law(plain))
+
     # Python API (usmc.synth.api): repr, notebook table, plot, python-control systems.
     def __post_init__(self) -> None:
         # closed_loop stays the dict of eigenvalues and is also callable: closed_loop() -> StateSpace
@@ -214,14 +226,11 @@ def build_design_law(design):
 
 
 def controller_rate(design, dt: float | None = None) -> float:
-    """The rate [Hz] the controller runs at: the design's [simulation] rate, else 1 / dt.
-
-    ``dt`` defaults to :data:`DEFAULT_DT` (the exported step function's sample time).
-    """
-    rate = (design.simulation or {}).get("rate")
-    if rate is not None:
-        return float(rate)
-    return 1.0 / (DEFAULT_DT if dt is None else float(dt))
+    """The rate [Hz] the controller is judged and exported at: 1 / dt when a sample time is
+    given, else the design's rate (:attr:`Design.rate`), else :data:`DEFAULT_RATE`."""
+    if dt is not None:
+        return 1.0 / float(dt)
+    return design.rate if design.rate is not None else DEFAULT_RATE
 
 
 def loop_columns(design, columns) -> tuple:
@@ -247,7 +256,8 @@ def synthesize(
     design : Design
     options : MatchOptions, optional
     rate : float, optional
-        Rate [Hz] of the sampled loop; default :func:`controller_rate` of the design.
+        Rate [Hz] of the sampled loop, the one the export runs at; default
+        :func:`controller_rate` of the design.
     strict : bool
         Raise when the law is singular at the operating point (synthesis); with False (a
         simulation from another state) the Synthesis records it in ``singular_reason`` and has
@@ -271,7 +281,7 @@ def synthesize(
     warnings = []
     K_target = residual = exact = stats = sampled_fit = selection = None
     if design.match is not None:
-        progress.stage("matching the gains to the LQR target (IPOPT)")
+        progress.stage("matching the gains to the LQR target")
         result = match_design(design, law, lin.A, lin.B, x0, z0, p, columns, options)
         K_target, sampled_fit, selection = result.K_target, result.sampled, result.selection
         if sampled_fit is not None and not sampled_fit.stable:
@@ -476,6 +486,16 @@ def _denominators(f, xs, r, z, k, p) -> np.ndarray:
     count = xs.shape[0]
     out = f.map(count)(x=xs.T, r=np.tile(r, (count, 1)).T, z=np.tile(z, (count, 1)).T, k=k, p=p)["den"]
     return np.array(out, dtype=float).reshape(-1)
+
+
+def synthesis_with_gains(design, Lambda, Kd, strict: bool = False) -> Synthesis:
+    """The synthesis of ``design`` with these gains as explicit gains (an exported synthesis's
+    Lambda, Kd: no match is solved again); judged at the design's rate as :func:`synthesize`."""
+    from dataclasses import replace
+
+    return synthesize(
+        replace(design, Lambda=np.asarray(Lambda, float), Kd=np.asarray(Kd, float), match=None), strict=strict
+    )
 
 
 def with_gains(design, gains: dict, label: str = "gains.json"):

@@ -18,7 +18,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -194,19 +194,6 @@ def read_sweep(folder) -> SweepResults:
     return SweepResults(str(root), summary if isinstance(summary, dict) else {"value": summary}, columns, rows)
 
 
-def _non_adaptive(synthesis, design):
-    """The synthesis with the plain (non-adaptive) law: the USMC run and the baselines use it.
-
-    The gains are those of the synthesis (no second gain match); only the law is rebuilt.
-    """
-    from usmc.synth.pipeline import build_design_law
-
-    if getattr(synthesis.design, "adaptive", None) is None:
-        return synthesis
-    plain = replace(design, adaptive=None)
-    return replace(synthesis, design=plain, law=build_design_law(plain))
-
-
 def parameter_overrides(model) -> dict:
     """Parameters of ``model`` that differ from the built-in model of the same name ({} otherwise)."""
     from usmc.models import builtin_names, get_model
@@ -233,6 +220,21 @@ def _simulate_all(design, synthesis, names, t_end):
         if name == "usmc":
             limits = baseline_limits(design.model, res)
     return simulations, skipped
+
+
+def simulate(design, controller: str = "usmc", synthesis=None, **options):
+    """One closed-loop run of a design, of the synthesis ``usmc synthesize`` exports.
+
+    ``synthesis`` defaults to :func:`usmc.synth.pipeline.synthesize` of the design (not strict: a
+    run may start where the law is singular); the simulator itself never synthesises.  Other
+    arguments as :func:`usmc.synth.sim.runner.simulate`.
+    """
+    from usmc.synth.pipeline import synthesize
+    from usmc.synth.sim.runner import simulate as run_simulation
+
+    if synthesis is None:
+        synthesis = synthesize(design, strict=False)
+    return run_simulation(design, controller, synthesis=synthesis, **options)
 
 
 def run(design, synthesis=None, controllers=None, sweep=None, t_end: float | None = None) -> Run:
@@ -285,7 +287,7 @@ def run(design, synthesis=None, controllers=None, sweep=None, t_end: float | Non
     if synthesis is None:
         synthesis = synthesize(design)
         lap("synthesize")
-    base = _non_adaptive(synthesis, design)
+    base = synthesis.without_adaptation()
     names = comparison_controllers(design) if controllers is None else list(controllers)
     simulations, skipped = _simulate_all(design, base, names, t_end)
     lap("simulate")

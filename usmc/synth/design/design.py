@@ -107,6 +107,19 @@ class Design:
             put("model_ref", self.model.name)
 
     @property
+    def rate(self) -> float | None:
+        """The design's one sample rate [Hz]: ``[simulation] rate``, else ``[match] rate``; None if neither.
+
+        The loader refuses a design whose two rates differ; the loop is matched, judged, simulated
+        and exported at this rate (:func:`usmc.synth.pipeline.controller_rate`).
+        """
+        if self.simulation.rate is not None:
+            return float(self.simulation.rate)
+        if self.match is not None and self.match.rate is not None:
+            return float(self.match.rate)
+        return None
+
+    @property
     def control(self) -> ControlSpec:
         """The ``[control]`` table."""
         return ControlSpec(

@@ -123,6 +123,12 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         if len(control.tracked) != 2:
             nav_t.fail_here(f"maps (v, omega) to two tracked coordinates (expected 2, got {len(control.tracked)})")
     simulation = SimulationSpec.parse(top.table("simulation", {}), sig)
+    if match is not None and match.rate is not None and simulation.rate is not None and match.rate != simulation.rate:
+        top.table("simulation").fail(
+            "rate",
+            f"is {simulation.rate:g} Hz but [match] rate is {match.rate:g} Hz (expected one rate: the loop is "
+            "matched, judged and exported at the same rate)",
+        )
     actuator = ActuatorSpec.parse(top.table("actuator"), sig) if "actuator" in top else None
     estimation = EstimationSpec.parse(top.table("estimation"), sig) if "estimation" in top else None
     linear_K = None

@@ -27,14 +27,17 @@ __all__ = [
 ]
 
 
-def render_all(syn, dt: float = 0.01) -> dict[str, str]:
+def render_all(syn, dt: float | None = None) -> dict[str, str]:
     """Every registered exporter's files for a synthesis result's step Function.
+
+    The step runs at the rate the synthesis judged its sampled loop at (``syn.rate``): no export
+    runs at a rate it was not judged at.
 
     Parameters
     ----------
-    syn : SynthesisResult
-    dt : float
-        Sample time in s.
+    syn : Synthesis
+    dt : float, optional
+        Sample time in s; must be 1 / ``syn.rate`` (the default).
 
     Returns
     -------
@@ -42,6 +45,7 @@ def render_all(syn, dt: float = 0.01) -> dict[str, str]:
         ``controller.c``, ``controller.h``, ``controller_main.c``, ``controller.py`` -> content, and
         ``update.h``, ``update.c``, ``update.py`` for a design with ``[estimation]``.
     """
+    dt = judged_dt(syn, dt)
     progress.stage("generating the C and Python code of the controller step")
     controller = build_controller(syn)
     function = step_function(syn, dt, controller=controller)
@@ -58,3 +62,16 @@ def render_all(syn, dt: float = 0.01) -> dict[str, str]:
 
         files.update(render_update(syn, dt))  # usmc_update: sensors to duty cycles
     return files
+
+
+def judged_dt(syn, dt: float | None = None) -> float:
+    """1 / ``syn.rate``, the sample time the synthesis was judged at; ``dt`` must agree with it."""
+    if syn.rate is None:
+        raise ExportError(f"design {syn.design.name!r}: the synthesis has no rate (expected a judged sample rate)")
+    judged = 1.0 / float(syn.rate)
+    if dt is not None and abs(float(dt) - judged) > 1e-12 * judged:
+        raise ExportError(
+            f"design {syn.design.name!r}: sample time {float(dt):g} s is not the {judged:g} s ({float(syn.rate):g} Hz) "
+            "the loop was judged at (expected the synthesis of that rate)"
+        )
+    return judged

@@ -293,6 +293,12 @@ def continuous_loop(A_cl, names: Sequence[str]) -> LoopStability:
     return LoopStability(w, verdict, _mode(w[worst], w[worst], V[:, worst], names), tuple(names))
 
 
+def spectral_radius_verdict(rho: float) -> Verdict:
+    """The verdict of a sampled loop of spectral radius ``rho`` (module docstring's tolerance)."""
+    tol = RTOL * max(rho, 1.0)
+    return Verdict.UNSTABLE if rho > 1 + tol else Verdict.MARGINAL if rho >= 1 - tol else Verdict.STABLE
+
+
 def sampled_loop(Phi_cl, rate: float, names: Sequence[str]) -> LoopStability:
     """Eigenvalues, spectral radius, verdict and worst mode of x+ = Phi_cl x at ``rate`` [Hz]."""
     Phi_cl = np.atleast_2d(np.asarray(Phi_cl, float))
@@ -301,8 +307,7 @@ def sampled_loop(Phi_cl, rate: float, names: Sequence[str]) -> LoopStability:
         return LoopStability(w, Verdict.STABLE, None, tuple(names), 0.0, float(rate))
     rho = float(np.max(np.abs(w)))
     worst = int(np.lexsort((w.imag, np.abs(w)))[-1])
-    tol = RTOL * max(rho, 1.0)
-    verdict = Verdict.UNSTABLE if rho > 1 + tol else Verdict.MARGINAL if rho >= 1 - tol else Verdict.STABLE
+    verdict = spectral_radius_verdict(rho)
     z = complex(w[worst])
     s = cmath.log(z) * rate if z != 0 else None
     return LoopStability(w, verdict, _mode(z, s, V[:, worst], names), tuple(names), rho, float(rate))

@@ -23,7 +23,8 @@ class SimulationResult:
     desired : (N, n) desired positions of every coordinate
     desired_rate : (N, n) desired rates (the navigation's commands for the tracked coordinates)
     path : (N, 2) desired planar position, or empty
-    verdict : "ok" | "diverged"; t_diverged, reason
+    verdict : "ok" | "diverged" | "unstable" (the run's linearised loop is unstable, whatever
+        its bounds did); t_diverged, reason
     """
 
     design: str

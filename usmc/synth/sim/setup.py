@@ -123,22 +123,28 @@ def prepare(
 ) -> RunSetup:
     """Resolve a run (arguments as :func:`usmc.synth.sim.runner.simulate`).
 
-    ``parameters`` overrides the plant's parameters only; ``continuous`` ignores the design's rate;
-    ``base`` (a set-up of the same design and controller) lends its controller and motor models.
+    ``synthesis`` is the design's :class:`~usmc.synth.pipeline.Synthesis` (the one exported):
+    the simulation never matches or judges gains itself.  ``parameters`` overrides the plant's
+    parameters only; ``continuous`` ignores the design's rate; ``base`` (a set-up of the same
+    design and controller) lends its controller and motor models.
     """
-    from usmc.synth.pipeline import build_design_law, synthesize
+    from usmc.synth.pipeline import build_design_law
 
+    if synthesis is None:
+        raise TypeError("prepare: a run needs the design's Synthesis (usmc.synthesize(design))")
     if controller not in KINDS:
         raise DesignError(f"unknown controller {controller!r} (choose from {', '.join(KINDS)})")
     if controller == "adaptive" and design.adaptive is None:
         raise DesignError(f"design {design.name!r} has no [adaptive] table")
     sim = design.simulation
     model = design.model
-    syn = synthesis or synthesize(replace(design, adaptive=None), strict=False)
-    adaptive_law = build_design_law(design) if controller == "adaptive" else None
+    syn = synthesis.without_adaptation()
+    adaptive_law = None
+    if controller == "adaptive":
+        adaptive_law = synthesis.law if synthesis.design.adaptive is not None else build_design_law(design)
     t_end = float(t_end if t_end is not None else sim_option(sim, "t_end", 10.0))
     if rate is None and not continuous:
-        rate = sim_option(sim, "rate")
+        rate = design.rate
     if window is None and sim_option(sim, "window") is not None:
         window = tuple(sim_option(sim, "window"))
     noise = dict(noise if noise is not None else sim_option(sim, "noise", {}))
@@ -338,6 +344,27 @@ def sampled_metrics(setup: RunSetup) -> dict:
     return extra
 
 
+def linear_judgement(setup: RunSetup, sampled: dict) -> str:
+    """Why the loop this run closes is unstable in its linearisation ("" when it is not).
+
+    The synthesis's verdict of the same loop: sampled at the run's rate, the spectral radius of
+    :func:`sampled_metrics`; continuous, the synthesis's continuous loop (USMC and adaptive runs).
+    A run of a loop that ``usmc synthesize`` calls unstable is not ``ok``, whatever its bounds did.
+    """
+    from usmc.synth.gains.stability import Verdict, spectral_radius_verdict
+
+    rho = sampled.get("spectral_radius")
+    if setup.rate is not None and rho is not None:
+        if spectral_radius_verdict(float(rho)) is Verdict.UNSTABLE:
+            return f"the loop sampled at {setup.rate:g} Hz is unstable (spectral radius {float(rho):.6g} > 1)"
+        return ""
+    cont = getattr(setup.syn, "continuous", None)
+    if setup.rate is None and setup.kind in ("usmc", "adaptive") and cont is not None:
+        if cont.verdict is Verdict.UNSTABLE:
+            return f"the continuous loop is unstable ({cont.describe()})"
+    return ""
+
+
 def first_bad_row(setup: RunSetup, rows: np.ndarray) -> tuple[int | None, str]:
     """(index, reason) of the first row of ``rows`` that ends the run (:func:`state_check`), or (None, "")."""
     n = setup.model.n
@@ -407,6 +434,9 @@ def finish(
         inputs=list(model.inputs),
     )
     extra = dict(sampled if sampled is not None else sampled_metrics(setup))
+    unstable = linear_judgement(setup, extra)
+    if unstable and verdict == "ok":
+        result = replace(result, verdict="unstable", reason=unstable)
     angle_path = sim_option(design.simulation, "angle_path")
     if angle_path:
         spec = angle_path if isinstance(angle_path, dict) else {k: getattr(angle_path, k) for k in ANGLE_PATH_KEYS}

@@ -108,6 +108,8 @@ class SweepSpec:
     t_end : horizon [s] (default: the design's); relative : grid values are offsets
     method : "compiled" (fixed-step RK4 in C) or "cvodes"
     parameters : fixed overrides of the plant's parameters (``--param``; the controller follows)
+    gains : the synthesis's Lambda and Kd (lists), set once by the driver so that every worker
+        runs the gains ``usmc synthesize`` exports (no match on a worker)
     """
 
     design: str
@@ -121,6 +123,7 @@ class SweepSpec:
     method: str = "compiled"
     options: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
+    gains: dict | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -197,22 +200,22 @@ _SIMULATORS: dict = {}
 class Simulator:
     """One design and controller, ready for many runs (compiled runner or CVODES)."""
 
-    def __init__(self, design_ref: str, controller: str, method: str = "compiled", parameters: tuple = ()):
+    def __init__(self, design_ref: str, controller: str, method: str = "compiled", parameters: tuple = (), gains=None):
         from usmc.synth.design.loader import load_design
-        from usmc.synth.pipeline import synthesize
+        from usmc.synth.pipeline import synthesis_with_gains
 
         self.design = load_design(design_ref).with_plant_parameters(dict(parameters))
         self.kind, self.method = controller, method
-        from dataclasses import replace
-
-        self.syn = synthesize(replace(self.design, adaptive=None), strict=False)
+        if gains is None and self.design.match is not None:
+            raise ValueError(f"design {design_ref!r} is matched: a sweep runs the gains of its synthesis (spec.gains)")
+        lam, kd = (gains["Lambda"], gains["Kd"]) if gains else (self.design.Lambda, self.design.Kd)
+        self.syn = synthesis_with_gains(self.design, lam, kd)  # the driver's gains: nothing matched here
         self.nominal = nominal_initial(self.design)
         self.runner = None
         if method == "compiled":
             from usmc.synth.sim.compiled import CompiledRunner
-            from usmc.synth.sim.setup import sim_option
 
-            rate = sim_option(self.design.simulation, "rate")
+            rate = self.design.rate
             self.runner = CompiledRunner.build(
                 self.design, controller, rate=rate, continuous=rate is None, synthesis=self.syn
             )
@@ -228,16 +231,18 @@ class Simulator:
         return simulate(self.design, self.kind, method="cvodes", **opts)
 
 
-def simulator(design_ref: str, controller: str, method: str = "compiled", parameters: tuple = ()) -> Simulator:
-    key = (design_ref, controller, method, parameters)
+def simulator(
+    design_ref: str, controller: str, method: str = "compiled", parameters: tuple = (), gains: dict | None = None
+) -> Simulator:
+    key = (design_ref, controller, method, parameters, repr(gains))
     if key not in _SIMULATORS:
-        _SIMULATORS[key] = Simulator(design_ref, controller, method, parameters)
+        _SIMULATORS[key] = Simulator(design_ref, controller, method, parameters, gains)
     return _SIMULATORS[key]
 
 
 def spec_simulator(spec: SweepSpec, controller: str) -> Simulator:
     """The simulator of one controller of a sweep (its method and fixed parameter overrides)."""
-    return simulator(spec.design, controller, spec.method, tuple(sorted(spec.parameters.items())))
+    return simulator(spec.design, controller, spec.method, tuple(sorted(spec.parameters.items())), spec.gains)
 
 
 def run_one(spec: SweepSpec, run: dict) -> dict:

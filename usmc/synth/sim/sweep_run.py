@@ -58,6 +58,14 @@ def execute(
     from usmc.synth.design.loader import load_design
 
     design = load_design(spec.design).with_plant_parameters(dict(spec.parameters))
+    if spec.gains is None:
+        from dataclasses import replace
+
+        from usmc.synth.pipeline import synthesize
+
+        # One synthesis for the whole sweep, on the client: every worker runs these gains.
+        syn = synthesize(design, strict=False)
+        spec = replace(spec, gains={"Lambda": syn.Lambda.tolist(), "Kd": syn.Kd.tolist()})
     runs = plan(spec, design)
     folder = Path(out)
     path = folder / "runs.csv"
