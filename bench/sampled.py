@@ -3,7 +3,7 @@
 For the thesis's chapter-5 gains (``segbot-hw-figure8``, eq 125) and for the gains matched to
 the 100 Hz discrete LQR (``segbot-hw-figure8-sampled``), both with the DC motors on the
 figure-8 of eq 124: rho of the sampled inner loop (motors' duty map included, navigation-owned
-positions left out, :mod:`usmc.synth.gains.ratescan`) and, from a full simulation at each rate,
+positions left out, :mod:`usmc.synth.ratescan`) and, from a full simulation at each rate,
 the verdict, the mean position error over the second lap and the fraction of samples with a
 saturated duty cycle.  The gains stay those synthesised once; only the rate of the loop changes.
 
@@ -16,8 +16,8 @@ import argparse
 import time
 
 from usmc.synth.design.loader import load_design
-from usmc.synth.gains.ratescan import loop_spectral_radius, rate_scan, synthesis_loop
 from usmc.synth.pipeline import synthesize
+from usmc.synth.ratescan import loop_spectral_radius, rate_scan, synthesis_loop
 from usmc.synth.run import simulate
 
 

@@ -129,3 +129,38 @@ def test_no_import_cycles():
         if (ROOT.parent / name.replace(".", "/") / "__init__.py").exists():
             graph[name] = {d for d in graph[name] if not d.startswith(name + ".")}
     assert _cycles(graph) == []
+
+
+#: The stages inside usmc.synth, lowest first: a module imports only from its own stage or lower ones.
+SYNTH_LAYERS = (
+    ("motion",),
+    ("design",),
+    ("law",),
+    ("gains",),
+    ("api", "pipeline"),
+    ("ratescan", "estimate", "identify"),
+    ("sim",),
+    ("run", "export"),
+)
+
+
+def _synth_stage(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[2] if len(parts) >= 3 and parts[1] == "synth" else None
+
+
+def test_synth_stages_import_one_way():
+    rank = {name: i for i, names in enumerate(SYNTH_LAYERS) for name in names}
+    graph = _graph()
+    stages = {_synth_stage(m) for m in graph} - {None}
+    assert stages <= set(rank), f"stages without a layer: {sorted(stages - set(rank))}"
+    bad = sorted(
+        (m, dep)
+        for m, deps in graph.items()
+        if _synth_stage(m)
+        for dep in deps
+        if _synth_stage(dep)
+        and _synth_stage(dep) != _synth_stage(m)
+        and rank[_synth_stage(dep)] > rank[_synth_stage(m)]
+    )
+    assert not bad, f"imports against the flow motion -> design -> law -> gains -> pipeline -> sim -> run: {bad}"

@@ -124,9 +124,9 @@ def test_cache_hit_needs_no_assembly_and_a_changed_law_misses(tmp_path, monkeypa
 
 def test_spectral_radius_of_a_run_is_the_synthesis_loop(hw):
     """At the synthesis' rate the run reports the synthesis' judged rho; at another rate its own ZOH."""
-    from usmc.synth.gains.ratescan import synthesis_loop
     from usmc.synth.gains.stability import loop_spectral_radius
     from usmc.synth.pipeline import synthesize
+    from usmc.synth.ratescan import synthesis_loop
     from usmc.synth.sim.setup import prepare, sampled_metrics
 
     syn = synthesize(hw)

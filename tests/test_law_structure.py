@@ -6,7 +6,7 @@ import pytest
 
 from usmc.models import get_model
 from usmc.synth.design import design_from_dict
-from usmc.synth.gains.vector import Gains, pack_gains, unpack_gains
+from usmc.synth.law.gain_vector import Gains, pack_gains, unpack_gains
 from usmc.synth.law.state import StateKind
 from usmc.synth.law.underactuation import DENOMINATOR_MAX_FREE
 from usmc.synth.law.usmc import build_law

@@ -16,9 +16,9 @@ import scipy.linalg
 
 from usmc.synth.design.loader import load_design
 from usmc.synth.gains.lqr import MotorLoop, discrete_lqr_target, motor_loop, sampled_loop_matrix
-from usmc.synth.gains.ratescan import loop_spectral_radius, min_stable_rate, synthesis_loop
 from usmc.synth.gains.stability import ControllerLinearization, Verdict
 from usmc.synth.pipeline import synthesize
+from usmc.synth.ratescan import loop_spectral_radius, min_stable_rate, synthesis_loop
 
 control = pytest.importorskip("control")
 

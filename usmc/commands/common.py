@@ -251,7 +251,7 @@ def _simulation_flags(design, t_end: float | None, rate: float | None, window: s
     t_end = _number(t_end, "--t-end", low=0.0, low_open=True, high=MAX_T_END)
     rate = _number(rate, "--rate", low=0.0, low_open=True)
     span = t_end if t_end is not None else float(get("t_end", 10.0) or 10.0)
-    hz = rate if rate is not None else get("rate")
+    hz = rate if rate is not None else design.rate
     _simulation_span(span, 1.0 / float(hz) if hz else 0.01, "--rate" if rate is not None else "--t-end")
     win = None
     if window is not None:

@@ -107,7 +107,7 @@ def synthesize_cmd(
         result = synthesize(d, rate=rate)
     data = result.gains_json()
     if rate_scan:
-        from usmc.synth.gains.ratescan import rate_scan as scan_rates
+        from usmc.synth.ratescan import rate_scan as scan_rates
 
         with _progress(f"scanning the sample rate of {d.name}"):
             scan = scan_rates(result)

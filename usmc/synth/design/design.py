@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from usmc.models.model import Model
+from usmc.synth.design.actuator import speed_function
 from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
@@ -89,6 +91,7 @@ class Design:
     model_ref: str = ""
     plant_parameters: dict = field(default_factory=dict)
     estimation: EstimationSpec | None = None
+    motor_speed: ca.Function | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         # Tables given as plain data (replace(design, navigation={...})) are parsed here.
@@ -105,6 +108,7 @@ class Design:
             put("simulation", SimulationSpec.parse(Table(dict(self.simulation), "simulation", self.source), self.model))
         if not self.model_ref:
             put("model_ref", self.model.name)
+        put("motor_speed", speed_function(self.actuator, self.model) if self.actuator is not None else None)
 
     @property
     def rate(self) -> float | None:

@@ -13,7 +13,7 @@
 4. the controller step (:func:`usmc.synth.law.controller.step_function`: navigation, law,
    controller state) at the estimated state;
 5. the motor map, torque to duty with back-emf compensation at the estimated motor speed
-   relative to the body, saturated at +-1 (thesis eq 110-113, :mod:`usmc.synth.sim.actuator`);
+   relative to the body, saturated at +-1 (thesis eq 110-113, :mod:`usmc.synth.design.actuator`);
    without ``[actuator]`` the "duty" is the torque.
 
 ``s`` is the caller-owned state (:attr:`UpdateLayout.state`): the lean estimate, each observer's
@@ -31,12 +31,11 @@ import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError
+from usmc.synth.design.actuator import Actuator
 from usmc.synth.estimate.encoder import EncoderObserver
 from usmc.synth.estimate.lean import complementary_filter
 from usmc.synth.estimate.reckon import reckoning_function
 from usmc.synth.law.controller import STATUS_NOT_FINITE, STATUS_OK, _all_finite, build_controller, step_function
-from usmc.synth.sim.actuator import Actuator
-from usmc.synth.sim.setup import symbolic_actuator
 
 UPDATE_NAME = "usmc_update"
 
@@ -118,12 +117,12 @@ def _motor_map(design, model, p):
     """The controller's motors with K_t, K_b, R_a, V_s from [actuator] or the parameters p (SX)."""
     if design.actuator is None:
         return None
-    numeric = Actuator.from_table(design.actuator, model, model.p_vector())
+    numeric = Actuator.of(design, model.p_vector())
     consts = []
     for k in ("K_t", "K_b", "R_a", "V_s"):
         given = getattr(design.actuator, k)
         consts.append(ca.SX(given) if given is not None else p[model.parameters.index(k)])
-    return symbolic_actuator(numeric, ca.vertcat(*consts))
+    return numeric.with_constants(ca.vertcat(*consts))
 
 
 def build_update(syn, dt: float, x0=None, qe0=None) -> Update:

@@ -114,10 +114,10 @@ def motor_loop(design, x0) -> MotorLoop | None:
         return None
     import casadi as ca
 
-    from usmc.synth.sim.actuator import Actuator
+    from usmc.synth.design.actuator import Actuator
 
     model = design.model
-    act = Actuator.from_table(table, model, model.p_vector())
+    act = Actuator.of(design, model.p_vector())
     x = ca.SX.sym("x", 2 * model.n)
     Omega = np.array(ca.Function("dOmega", [x], [ca.jacobian(act.speed(x), x)])(np.asarray(x0, float)))
     m = model.m

@@ -52,7 +52,7 @@ from usmc.synth.gains.lqr import (
     zoh,
 )
 from usmc.synth.gains.stability import loop_reference
-from usmc.synth.gains.vector import pack_gains, unpack_gains
+from usmc.synth.law.gain_vector import pack_gains, unpack_gains
 
 __all__ = ["MatchOptions", "MatchResult", "SampledFit", "SampledMatch", "lqr_target", "match_design", "match_gains"]
 

@@ -40,8 +40,8 @@ import numpy as np
 
 from usmc.errors import DesignError
 from usmc.models.model import Model
-from usmc.synth.gains.vector import pack_gains, unpack_gains
 from usmc.synth.law.adaptive import LYAPUNOV_SIGN, AdaptiveOptions, adaptation_rates, estimate_symbols, regressor
+from usmc.synth.law.gain_vector import pack_gains, unpack_gains
 from usmc.synth.law.state import StateEntry, StateKind, StateLayout
 from usmc.synth.law.underactuation import (
     DENOMINATOR_MAX_FREE,
@@ -63,7 +63,7 @@ class Law:
     ``function(x, r, z, k, p) -> (u, tau, z_dot, s, V, den, w)`` where x = (q, q_dot), r the
     tracked references (4m: q_d, q_d_dot, q_d_ddot, q_d_dddot; then, for ``trajectory`` free
     references, the free coordinates' q_d and q_d_dot: ``nr`` entries), z the controller state
-    (``state``), k the gains (:class:`usmc.synth.gains.vector.Gains` packing, n + n^2), p the
+    (``state``), k the gains (:class:`usmc.synth.law.gain_vector.Gains` packing, n + n^2), p the
     controller's parameter vector; u the inputs, tau the generalised forces, s the sliding vector,
     V = 1/2 s^T M s, den the solve's denominator (1 where not monitored), w the solved free
     desired values.

@@ -36,11 +36,8 @@ from __future__ import annotations
 import casadi as ca
 
 from usmc.errors import DesignError
-from usmc.synth.design.spec import NavigationAcceleration, NavigationLaw, NavigationSpec
 
-LAWS = tuple(law.value for law in NavigationLaw)
-ACCELERATIONS = tuple(a.value for a in NavigationAcceleration)
-__all__ = ["NavigationSpec", "error_rates", "lyapunov", "navigation_law", "posture_error", "rate_map"]
+__all__ = ["error_rates", "lyapunov", "navigation_law", "posture_error", "rate_map"]
 
 
 def posture_error(X, Y, phi, Xd, Yd, phid):
@@ -52,7 +49,7 @@ def posture_error(X, Y, phi, Xd, Yd, phid):
 def navigation_law(e_d, e_l, phi_e, v_d, w_d, k, law: str = "lyapunov"):
     """(v, omega) of eq 72 (``lyapunov``) or the Appendix A m-file's variant (``lateral-bias``)."""
     k1, k2, k3, k4, k5 = k
-    if NavigationLaw(law) is NavigationLaw.LYAPUNOV:
+    if str(law) == "lyapunov":  # the spec's NavigationLaw (aliases resolved when the design was read)
         v = v_d * ca.cos(phi_e) + k1 * e_d + k4 * e_d * e_l**2
         w = w_d + v_d * (k2 * e_l + k3 * ca.sin(phi_e)) + k5 * ca.sin(phi_e) * e_l**2
     else:

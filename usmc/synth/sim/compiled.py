@@ -51,7 +51,6 @@ from usmc.synth.sim.setup import (
     rhs_function,
     sampled_metrics,
     state_check,
-    symbolic_actuator,
 )
 
 #: Samples per compiled chunk (a divergence is noticed at the end of its chunk).
@@ -114,7 +113,7 @@ class _Parts:
             if setup.act_ctrl is not None:
                 n, m = setup.model.n, setup.model.m
                 xs, ua, acs = ca.SX.sym("x", 2 * n), ca.SX.sym("u", m), ca.SX.sym("a", 4)
-                act = symbolic_actuator(setup.act_ctrl, acs)
+                act = setup.act_ctrl.with_constants(acs)
                 duty = ca.Function("duty", [xs, ua, acs], [act.duty_cycle(ua, setup.act_ctrl.speed(xs))])
         return cls(rhs_function(setup), output_function(setup), _check(setup), step, duty)
 

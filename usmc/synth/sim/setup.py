@@ -20,8 +20,8 @@ import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError
+from usmc.synth.design.actuator import CONSTANTS, Actuator
 from usmc.synth.law.controller import KINDS, Controller, build_controller
-from usmc.synth.sim.actuator import Actuator
 from usmc.synth.sim.metrics import angle_path_metrics, metrics
 from usmc.synth.sim.result import SimulationResult
 
@@ -164,8 +164,8 @@ def prepare(
     ctrl = base.ctrl if base is not None else build_controller(syn, controller, navigation, adaptive_law)
     table = getattr(design, "actuator", None)
     template = base.act_plant if base is not None else None
-    act_ctrl = _actuator(table, model, p_ctrl, template) if table else None
-    act_plant = _actuator(table, model, p_plant, template) if table else None
+    act_ctrl = _actuator(design, p_ctrl, template) if table else None
+    act_plant = _actuator(design, p_plant, template) if table else None
     z0 = ctrl.initial_state(x0, p_ctrl, design.free_value)
     if limits is None:
         limits = {"theta": np.pi / 2} if "theta" in model.coordinates else {}
@@ -196,23 +196,15 @@ def prepare(
     )
 
 
-def _actuator(table, model, p, template: Actuator | None) -> Actuator:
-    """The motors at parameters p; with a template, only its constants are re-read (no parsing)."""
-    if template is None:
-        return Actuator.from_table(table, model, p)
-    par = dict(zip(model.parameters, p))
-    const: dict[str, Any] = {k: float(table.get(k, par.get(k))) for k in ("K_t", "K_b", "R_a", "V_s")}
-    return replace(template, **const)
-
-
-def symbolic_actuator(act: Actuator, c: ca.SX) -> Actuator:
-    """The actuator with its constants (K_t, K_b, R_a, V_s) replaced by the symbols ``c``."""
-    const: dict[str, Any] = {"K_t": c[0], "K_b": c[1], "R_a": c[2], "V_s": c[3]}
-    return replace(act, **const)
+def _actuator(design, p, template: Actuator | None) -> Actuator:
+    """The motors at parameters p (a template's speed Function is kept: it may be compiled)."""
+    act = Actuator.of(design, p)
+    return act if template is None else replace(template, **{k: getattr(act, k) for k in CONSTANTS})
 
 
 def actuator_constants(act: Actuator | None) -> np.ndarray:
-    return np.array([act.K_t, act.K_b, act.R_a, act.V_s]) if act is not None else np.zeros(4)
+    """(K_t, K_b, R_a, V_s) of the motors, zeros without motors (the loop Functions' input)."""
+    return act.constants() if act is not None else np.zeros(len(CONSTANTS))
 
 
 @dataclass(frozen=True)
@@ -263,8 +255,8 @@ def _loop(setup: RunSetup) -> _Loop:
     else:
         omega = setup.act_plant.speed(x)
         ctrl_act = setup.act_ctrl if setup.act_ctrl is not None else setup.act_plant
-        duty = cmd if sampled else symbolic_actuator(ctrl_act, ac).duty_cycle(cmd, omega)
-        u = symbolic_actuator(setup.act_plant, ap).torque(duty, omega)
+        duty = cmd if sampled else ctrl_act.with_constants(ac).duty_cycle(cmd, omega)
+        u = setup.act_plant.with_constants(ap).torque(duty, omega)
     dyn = model.dynamics.functions
     qe_dot = dyn["qe_dot"](x[:n], x[n:], pp) if ne else ca.SX(0, 1)
     z_dot = ca.SX.zeros(nz) if sampled else out["z_dot"]
@@ -317,14 +309,14 @@ def mapped_outputs(
 def sampled_metrics(setup: RunSetup) -> dict:
     """``spectral_radius`` of the sampled linearised loop and ``rate`` ({} for continuous runs).
 
-    The loop the synthesis judges (:func:`usmc.synth.gains.ratescan.synthesis_loop`: the law
+    The loop the synthesis judges (:func:`usmc.synth.ratescan.synthesis_loop`: the law
     linearised with its own state, through the motors, positions an outer loop sets left out),
     at the run's rate; for the linear baseline its static gain in the same loop.
     """
     if setup.rate is None:
         return {}
-    from usmc.synth.gains.ratescan import synthesis_loop
     from usmc.synth.gains.stability import ControllerLinearization, loop_spectral_radius
+    from usmc.synth.ratescan import synthesis_loop
 
     syn, design = setup.syn, setup.design
     extra: dict = {"rate": float(setup.rate)}
