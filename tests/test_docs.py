@@ -218,7 +218,7 @@ def test_models_name_unknown_is_a_one_line_error():
 def test_table12_k3_is_twice_sqrt_k2():
     """Table 12's k3 column is 2 sqrt(k2) (6-7 digits as printed), not eq 126's sqrt(k2); usmc's
     default k3 is 2 sqrt(k2) (docs/thesis-errata.md)."""
-    from usmc.synth.motion.navigation import NavigationSpec
+    from usmc.synth.design.spec import NavigationSpec
 
     table12 = [(1, 2.0), (30, 10.95445), (5, 4.472136), (50, 14.14214)]  # (k2, k3) as printed
     for k2, k3 in table12:

@@ -155,34 +155,10 @@ def test_sampled_design_tracks_the_figure8_at_100_hz(sampled):
     assert res.metrics["saturated_fraction"] < 0.05
 
 
-# Gains of the continuous match computed before the sampled path was added (rate absent).
-SEGBOT_MATCHED = {
-    "Lambda": [0.09070072306188431, 0.07899540465014827, 6.462071642629428],
-    "Kd": [
-        [2.3554224642419554, 2.819690289871596, 0.12288847776108991],
-        [1.3489325531040062, 3.826264073094931, 0.12288847776112366],
-        [10.15702094298042, 16.024656466864464, 21.603737474344587],
-    ],
-}
-SEGBOT_HW_MATCHED = {
-    "Lambda": [9.999000032971576e-05, 9.999000032971576e-05, 49.60154110431012],
-    "Kd": [
-        [0.021712242057665247, -0.002496719151884187, -0.29052302213456066],
-        [-0.09228757526179662, 0.1115030981675777, -0.29052302213456066],
-        [0.20262631696533506, 0.508768653824858, 0.1112063161137569],
-    ],
-}
-
-
-@pytest.mark.parametrize(
-    "name, ref",
-    [("segbot-matched", SEGBOT_MATCHED), pytest.param("segbot-hw-matched", SEGBOT_HW_MATCHED, marks=pytest.mark.slow)],
-)
-def test_continuous_match_without_rate_is_unchanged(name, ref):
-    syn = synthesize(load_design(name))
-    assert syn.sampled_fit is None
-    np.testing.assert_allclose(syn.Lambda, ref["Lambda"], rtol=1e-10, atol=1e-13)
-    np.testing.assert_allclose(syn.Kd, ref["Kd"], rtol=1e-10, atol=1e-13)
+def test_continuous_match_without_rate_has_no_sampled_fit():
+    """Without a rate the target is the continuous LQR; the pick's properties are in test_one_answer.py."""
+    syn = synthesize(load_design("segbot-matched"))
+    assert syn.sampled_fit is None and syn.exact and syn.rate == 100.0
 
 
 @pytest.mark.slow

@@ -40,10 +40,11 @@ import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError
+from usmc.synth.design.spec import NavigationSpec
 from usmc.synth.law.baselines import pfl_expression
 from usmc.synth.law.state import PATH_HEADING, StateEntry, StateKind, StateLayout
 from usmc.synth.law.usmc import Law
-from usmc.synth.motion.navigation import NavigationSpec, error_rates, navigation_law, posture_error, rate_map
+from usmc.synth.motion.navigation import error_rates, navigation_law, posture_error, rate_map
 from usmc.synth.motion.trajectory import reference_function
 
 STATUS_OK, STATUS_SINGULAR, STATUS_NOT_FINITE = 0, 1, 2
