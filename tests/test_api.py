@@ -43,8 +43,8 @@ def _sorted(w):
 @pytest.mark.parametrize("which", ["adaptive", "wheel"])
 def test_closed_loop_eigenvalues_are_the_synthesis_verdicts(which, request):
     s = request.getfixturevalue(which)
-    cl = s.closed_loop()
-    assert isinstance(cl, control.StateSpace)
+    cl = s.closed_loop(sampled=False)
+    assert isinstance(cl, control.StateSpace) and cl.dt == 0
     assert list(cl.state_labels) == list(s.design.model.state) + list(s.law.z_names)
     expected = np.r_[np.asarray(s.continuous.eigenvalues, complex), np.zeros(len(s.continuous.passive))]
     got = np.linalg.eigvals(cl.A)
@@ -74,8 +74,31 @@ def test_nonlinear_plant_linearises_to_the_linear_plant(wheel):
     np.testing.assert_allclose(A_fd, P.A, atol=1e-8 * max(1.0, np.max(np.abs(P.A))))
 
 
+@pytest.mark.parametrize("which", ["adaptive", "wheel"])
+def test_the_sampled_closed_loop_is_the_one_judged(which, request):
+    """Default closed_loop(): the ZOH loop at the synthesis's rate, its spectral radius the verdict's."""
+    s = request.getfixturevalue(which)
+    cl = s.closed_loop()
+    assert cl.dt == pytest.approx(1.0 / s.rate, rel=1e-15)
+    z = np.linalg.eigvals(cl.A)
+    passive = len(s.sampled.passive)
+    # the passive states (positions an outer loop sets) have z = 1 exactly; the rest is the verdict's loop
+    active = np.sort(np.abs(z))[: len(z) - passive] if passive else np.abs(z)
+    assert np.max(active) == pytest.approx(s.sampled.spectral_radius, rel=1e-9)
+
+
+def test_a_step_reference_of_the_cart_position_is_tracked_exactly():
+    """The cart's position is cyclic: with u = -K (x - x_ref) the loop settles at x = x_ref (DC gain 1)."""
+    s = usmc.synthesize(usmc.load_design("cart-pole-x"))
+    for cl in (s.closed_loop(), s.closed_loop(sampled=False)):
+        dc = control.dcgain(cl)  # outputs x inputs
+        i = list(cl.output_labels).index("x")
+        j = list(cl.input_labels).index("x_ref")
+        assert dc[i, j] == pytest.approx(1.0, abs=1e-9)
+
+
 def test_step_response_of_the_closed_loop_runs(adaptive):
-    cl = usmc.synthesize(usmc.load_design("cart-pole-theta")).closed_loop()
+    cl = usmc.synthesize(usmc.load_design("cart-pole-theta")).closed_loop(sampled=False)
     r = control.step_response(cl, T=np.linspace(0.0, 20.0, 401))
     y = np.asarray(r.outputs)
     assert np.all(np.isfinite(y))

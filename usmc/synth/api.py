@@ -334,30 +334,59 @@ def controller(s):
     )
 
 
-def closed_loop(s):
-    """The closed loop as ``control.StateSpace``: states (x, z), inputs d, outputs x.
+def closed_loop(s, sampled: bool = True):
+    """The closed loop the synthesis judged, as ``control.StateSpace``: inputs (x_ref, d), outputs x.
 
-    d/dt [x; z] = [[A - B K_x, -B K_z], [Z_x, Z_z]] [x; z] + [B; 0] d: ``d`` is a disturbance
-    added to each plant input (named after it), so ``control.step_response`` shows the
-    rejection of a step force or torque.  Its eigenvalues are the synthesis's continuous
-    closed-loop eigenvalues, plus an eigenvalue 0 for each state the loop leaves to an outer
-    loop (``synthesis.continuous.passive``: a tracked position that the navigation sets).
+    Sampled (default): the ZOH loop at ``s.rate`` (``dt`` set), through the design's motors and
+    computation delay, as :func:`usmc.synth.gains.stability.sampled_closed_loop`; its spectral
+    radius is the sampled verdict's.  ``sampled=False``: the continuous loop
+    d/dt [x; z] = [[A - B K_x, -B K_z], [Z_x, Z_z]] [x; z] + [[B K_x, B], [-Z_x, 0]] [x_ref; d].
+
+    Inputs: ``{state}_ref``, the desired state (u = -K_x (x - x_ref) - K_z z, deviations from the
+    operating point), then ``d_{input}``, a disturbance added to each plant input (force or
+    torque), so ``control.step_response`` shows tracking of a step reference and rejection of a
+    step load.  The eigenvalues include 0 (continuous) or 1 (sampled) for each state the loop
+    leaves to an outer loop (``synthesis.continuous.passive``).
     """
     import control
+
+    from usmc.synth.gains.lqr import motor_loop
+    from usmc.synth.gains.stability import sampled_closed_loop, zoh
 
     plant, ctrl = _loop_pieces(s)
     A, B = plant.A, plant.B
     nx, nz, m = A.shape[0], ctrl.Z_z.shape[0], B.shape[1]
-    A_cl = np.block([[A - B @ ctrl.K_x, -B @ ctrl.K_z.reshape(m, nz)], [ctrl.Z_x.reshape(nz, nx), ctrl.Z_z]])
-    B_cl = np.vstack([B, np.zeros((nz, m))])
-    C_cl = np.hstack([np.eye(nx), np.zeros((nx, nz))])
+    Kz = ctrl.K_z.reshape(m, nz)
+    Zx = ctrl.Z_x.reshape(nz, nx)
+    names = list(plant.state) + list(ctrl.z_names)
+    inputs = [f"{x}_ref" for x in plant.state] + [f"d_{u}" for u in plant.inputs]
+    if not sampled or s.rate is None:
+        A_cl = np.block([[A - B @ ctrl.K_x, -B @ Kz], [Zx, ctrl.Z_z]])
+        B_cl = np.block([[B @ ctrl.K_x, B], [-Zx, np.zeros((nz, m))]])
+        dt = 0
+    else:
+        dt = 1.0 / float(s.rate)
+        design = s.design
+        delay = int(getattr(design.match, "delay", 0) or 0) if design.match is not None else 0
+        motor = motor_loop(design, plant.x0)
+        A_cl = sampled_closed_loop(A, B, ctrl, dt, delay, motor)
+        _, Gam = zoh(motor.plant(A, B)[0] if motor is not None else A, B, dt)
+        ref = np.vstack([Gam @ ctrl.K_x, -dt * Zx])
+        load = np.vstack([Gam, np.zeros((nz, m))])
+        if delay:
+            ref = np.vstack([np.zeros((nx, nx)), -dt * Zx, ctrl.K_x])
+            load = np.vstack([Gam, np.zeros((nz + m, m))])
+            names += [f"{u}_prev" for u in plant.inputs]
+        B_cl = np.hstack([ref, load])
+    C_cl = np.hstack([np.eye(nx), np.zeros((nx, A_cl.shape[0] - nx))])
     return control.ss(
         A_cl,
         B_cl,
         C_cl,
-        np.zeros((nx, m)),
-        states=list(plant.state) + list(ctrl.z_names),
-        inputs=[f"d_{u}" for u in plant.inputs],
+        np.zeros((nx, nx + m)),
+        dt,
+        states=names,
+        inputs=inputs,
         outputs=list(plant.state),
         name=f"{s.design.name}_closed_loop",
     )
@@ -371,8 +400,8 @@ class ClosedLoop(dict):
         super().__init__(eigenvalues)
         self._synthesis = synthesis
 
-    def __call__(self):
-        return closed_loop(self._synthesis)
+    def __call__(self, sampled: bool = True):
+        return closed_loop(self._synthesis, sampled)
 
 
 def nonlinear_plant(model_or_synthesis, parameters: dict | None = None):
