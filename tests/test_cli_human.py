@@ -31,7 +31,7 @@ HUMAN = [
     (["audit", "rolling-wheel", "--at", "psi_dot=2"], "rad/s"),
     (["synthesize", "cart-pole-x", "--out", "{tmp}/gains"], "N/rad"),
     (["simulate", "cart-pole-theta", "--t-end", "1"], "rad"),
-    (["simulate", "segbot-hw-figure8", "--t-end", "0.5"], "rad/s"),
+    (["simulate", "segbot-hw-figure8-sampled", "--t-end", "0.5"], "rad/s"),
     pytest.param(  # about 9 s: the sensor loop runs usmc_update in Python
         ["simulate", "examples/designs/segbot-hw-figure8-sensors.toml", "--sensors", "--t-end", "0.3"],
         "rad/s",

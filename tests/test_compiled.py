@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from usmc.synth.design.loader import load_design
+from usmc.synth.pipeline import synthesize
 from usmc.synth.run import simulate
 from usmc.synth.sim import cbuild
 from usmc.synth.sim.compiled import CompiledRunner, flatten, step_halving
@@ -31,7 +32,8 @@ def hw():
 def test_sampled_compiled_matches_cvodes(hw):
     ref = simulate(hw, method="cvodes", **SHORT)
     fast = simulate(hw, method="compiled", **SHORT)
-    assert ref.verdict == fast.verdict == "ok"
+    # the thesis's gains are unstable sampled at 100 Hz (spectral radius 1.14): bounded, not ok
+    assert ref.verdict == fast.verdict == "unstable" and ref.t_diverged is fast.t_diverged is None
     assert len(ref.t) == len(fast.t) == 401
     np.testing.assert_allclose(fast.t, ref.t, atol=1e-12)
     a, b = ref.metrics, fast.metrics
@@ -43,7 +45,7 @@ def test_sampled_compiled_matches_cvodes(hw):
 
 
 def test_step_halving_changes_metrics_by_less_than_tolerance(hw):
-    check = step_halving(hw, **SHORT)
+    check = step_halving(hw, synthesize(hw), **SHORT)
     assert check["h"] == pytest.approx(2.5e-3)
     change = check["max_change"]
     assert change["mean_position_error"] < 1e-3
@@ -73,10 +75,10 @@ def test_cache_reuse_does_not_compile(tmp_path, monkeypatch):
     monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path))
     d = load_design("cart-pole-x")
     before = cbuild.COMPILER_CALLS["count"]
-    r1 = CompiledRunner.build(d, "linear", continuous=True, nsub=3)
+    r1 = CompiledRunner.build(d, "linear", continuous=True, nsub=3, synthesis=synthesize(d, strict=False))
     assert cbuild.COMPILER_CALLS["count"] == before + 1
     assert len(list((tmp_path / "compiled").glob("*.so"))) == 1
-    r2 = CompiledRunner.build(d, "linear", continuous=True, nsub=3)
+    r2 = CompiledRunner.build(d, "linear", continuous=True, nsub=3, synthesis=synthesize(d, strict=False))
     assert cbuild.COMPILER_CALLS["count"] == before + 1
     a, b = flatten(r1.run(t_end=1.0).metrics), flatten(r2.run(t_end=1.0).metrics)
     assert a == b
@@ -84,7 +86,7 @@ def test_cache_reuse_does_not_compile(tmp_path, monkeypatch):
 
 def test_plant_parameters_vary_controller_keeps_its_own():
     d = load_design("cart-pole-adaptive")
-    runner = CompiledRunner.build(d, "usmc", continuous=True)
+    runner = CompiledRunner.build(d, "usmc", continuous=True, synthesis=synthesize(d, strict=False))
     s = runner.setup(parameters={"Mm": 5.0})
     assert s.p_plant[d.model.parameters.index("Mm")] == 5.0
     assert s.p_ctrl[d.model.parameters.index("Mm")] == 28.0
@@ -103,7 +105,7 @@ def test_cache_hit_needs_no_assembly_and_a_changed_law_misses(tmp_path, monkeypa
     monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path))
     d = load_design("cart-pole-x")
     before = cbuild.COMPILER_CALLS["count"]
-    r1 = CompiledRunner.build(d, "usmc", continuous=True, nsub=2)
+    r1 = CompiledRunner.build(d, "usmc", continuous=True, nsub=2, synthesis=synthesize(d, strict=False))
     assert cbuild.COMPILER_CALLS["count"] == before + 1
 
     def no_assembly(*args, **kwargs):
@@ -111,10 +113,10 @@ def test_cache_hit_needs_no_assembly_and_a_changed_law_misses(tmp_path, monkeypa
 
     with monkeypatch.context() as m:
         m.setattr(compiled_module, "_body", no_assembly)
-        r2 = CompiledRunner.build(d, "usmc", continuous=True, nsub=2)
+        r2 = CompiledRunner.build(d, "usmc", continuous=True, nsub=2, synthesis=synthesize(d, strict=False))
     assert flatten(r1.run(t_end=1.0).metrics) == flatten(r2.run(t_end=1.0).metrics)
     stiffer = replace(d, Lambda=2.0 * np.asarray(d.Lambda))
-    r3 = CompiledRunner.build(stiffer, "usmc", continuous=True, nsub=2)
+    r3 = CompiledRunner.build(stiffer, "usmc", continuous=True, nsub=2, synthesis=synthesize(stiffer, strict=False))
     assert cbuild.COMPILER_CALLS["count"] == before + 2
     assert len(list((tmp_path / "compiled").glob("*.so"))) == 2
     ref = simulate(stiffer, "usmc", t_end=1.0, method="cvodes")

@@ -96,10 +96,11 @@ def test_segbot_hw_figure8_at_100hz_with_motors():
     usmc = simulate(design, "usmc")
     linear = simulate(design, "linear")
     for res in (usmc, linear):
-        assert res.verdict == "ok"
+        # bounded by the duty saturation, but the thesis's gains are unstable sampled at 100 Hz
+        assert res.metrics["spectral_radius"] > 1.0
+        assert res.verdict == "unstable" and res.t_diverged is None
         assert res.metrics["window"] == pytest.approx([np.pi * 10, np.pi * 20])
         assert 0.5 < res.metrics["saturated_fraction"] < 0.9
-        assert res.metrics["spectral_radius"] > 1.0
     assert usmc.metrics["mean_position_error"] < linear.metrics["mean_position_error"]
     assert usmc.metrics["mean_position_error"] == pytest.approx(0.26, abs=0.03)
 
@@ -126,25 +127,28 @@ def test_lean_paths_usmc_beats_linear(name):
     and overshoot for USMC (Table 14's ordering)."""
     design = load_design(name)
     usmc, linear = simulate(design, "usmc"), simulate(design, "linear")
-    assert usmc.verdict == linear.verdict == "ok"
+    for res in (usmc, linear):  # bounded; "unstable" exactly where the 100 Hz loop's spectral radius exceeds 1
+        assert res.t_diverged is None
+        assert res.verdict == ("unstable" if res.metrics["spectral_radius"] > 1 + 1e-9 else "ok")
     assert usmc.metrics["mean_angle_error"] < linear.metrics["mean_angle_error"]
     assert usmc.metrics["overshoot"] <= linear.metrics["overshoot"]
     assert usmc.metrics["phase_lag"] is not None
 
 
 def test_sampled_control_converges_to_continuous():
-    """The exported step at 1 kHz reproduces the continuous loop (segbot-holonomic, 3 s);
-    the ZOH error is first order in the sample time.  (From 70 deg, 100 and 200 Hz lose it.)"""
+    """The exported step at 2 kHz reproduces the continuous loop (segbot-holonomic, 3 s);
+    the ZOH error is first order in the sample time.  (The upright loop is unstable sampled at
+    500 Hz: spectral radius 1.13, its -1060 rad/s mode beyond Nyquist.)"""
     design = load_design("segbot-holonomic")
     cont = simulate(design, t_end=3.0)
     err = {}
-    for rate in (500.0, 1000.0):
+    for rate in (1000.0, 2000.0):
         res = simulate(design, t_end=3.0, rate=rate)
         assert res.verdict == "ok"
         i = np.searchsorted(res.t, 3.0 - 1e-9)
         err[rate] = float(np.max(np.abs(res.x[i, :2] - cont.x[-1, :2])))
-    assert err[1000.0] < 0.002 * np.max(np.abs(cont.x[-1, :2]))
-    assert err[500.0] / err[1000.0] == pytest.approx(2.0, rel=0.25)
+    assert err[2000.0] < 0.002 * np.max(np.abs(cont.x[-1, :2]))
+    assert err[1000.0] / err[2000.0] == pytest.approx(2.0, rel=0.25)
 
 
 def test_noise_is_seeded_and_reproducible():

@@ -61,7 +61,7 @@ def _invoke(*args: str):
     [
         (["simulate", "cart-pole-x", "--t-end", "abc"], "'abc' is not a valid number"),
         (["sweep", "segbot", "--samples", "3.5", "--out"], "'3.5' is not a valid integer"),
-        (["synthesize", "segbot", "--dt", "0", "--out"], "0.0 is out of range (expected >= 1e-06)"),
+        (["synthesize", "segbot", "--dt", "0", "--out"], "0 is out of range (expected >= 1e-06)"),
     ],
 )
 def test_plain_parameters_refuse_bad_values(args, message, tmp_path):

@@ -85,7 +85,7 @@ def synthesize_cmd(
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
 
-    dt = _number(dt, "--dt", low=0.0, low_open=True, high=10.0)
+    dt = _number(dt, "--dt", low=1e-6, high=10.0)
     d = with_parameters(load_design(design), param)
     if match_rate is not None:
         match_rate = float(_number(match_rate, "--rate", low=0.0, low_open=True) or match_rate)

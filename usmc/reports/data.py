@@ -486,7 +486,12 @@ def verdict_rows(run, checks, series) -> tuple:
     s = series.get("usmc")
     if s is not None:
         ok = s.verdict == "ok"
-        detail = f"{s.t[-1]:.4g} s simulated" if ok else f"diverged at t = {s.t_diverged:.4g} s ({s.reason})"
+        if ok:
+            detail = f"{s.t[-1]:.4g} s simulated"
+        elif s.t_diverged is None:
+            detail = f"{s.verdict}: {s.reason}"
+        else:
+            detail = f"diverged at t = {s.t_diverged:.4g} s ({s.reason})"
         rows.append(VerdictRow("tracks (nonlinear simulation)?", "yes" if ok else "no", ok, detail))
     return tuple(rows)
 

@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from usmc.synth.design.validate import Table, horizon_problem
+from usmc.synth.motion.navigation import NavigationAcceleration, NavigationLaw
 from usmc.synth.motion.trajectory import PATHS
 
 
@@ -51,26 +52,6 @@ class FreeAcceleration(_Choice):
     EXACT = "exact"
 
 
-class NavigationLaw(_Choice):
-    """The outer loop's (v, omega) law.
-
-    ``lyapunov`` (alias ``eq72``): eq 72, whose V_dot is the corrected eq 73 (negative
-    semi-definite); ``lateral-bias`` (alias ``mfile``): the Appendix A m-file's variant, which
-    adds k4 e_l^2 to v (a bias from the lateral error alone) and k2 k5 sin(phi_e) e_l^2 to omega.
-    """
-
-    LYAPUNOV = "lyapunov"
-    LATERAL_BIAS = "lateral-bias"
-
-
-class NavigationAcceleration(_Choice):
-    """Desired accelerations of the tracked coordinates under navigation."""
-
-    COMMANDED = "commanded"
-    ZERO = "zero"
-    EXACT = "exact"
-
-
 class DutyLaw(_Choice):
     """Torque to duty cycle (thesis eq 110-113, 119).
 
@@ -95,7 +76,6 @@ class AdaptiveSign(_Choice):
 
 
 _ALIASES = {
-    "NavigationLaw": {"eq72": "lyapunov", "mfile": "lateral-bias"},
     "DutyLaw": {"corrected": "motor-inverse", "eq119": "scaled-back-emf"},
 }
 #: Planar path kinds of ``[navigation] path`` (``expr`` takes x and y expressions of t).

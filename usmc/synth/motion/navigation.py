@@ -33,11 +33,52 @@ Desired accelerations of the tracked coordinates (``acceleration``):
 
 from __future__ import annotations
 
+from enum import Enum
+
 import casadi as ca
 
 from usmc.errors import DesignError
 
-__all__ = ["error_rates", "lyapunov", "navigation_law", "posture_error", "rate_map"]
+__all__ = [
+    "NavigationAcceleration",
+    "NavigationLaw",
+    "error_rates",
+    "lyapunov",
+    "navigation_law",
+    "posture_error",
+    "rate_map",
+]
+
+
+class NavigationLaw(str, Enum):
+    """The outer loop's (v, omega) law.
+
+    ``lyapunov`` (alias ``eq72``): eq 72, whose V_dot is the corrected eq 73 (negative
+    semi-definite); ``lateral-bias`` (alias ``mfile``): the Appendix A m-file's variant, which
+    adds k4 e_l^2 to v (a bias from the lateral error alone) and k2 k5 sin(phi_e) e_l^2 to omega.
+    """
+
+    LYAPUNOV = "lyapunov"
+    LATERAL_BIAS = "lateral-bias"
+
+    @classmethod
+    def _missing_(cls, value):
+        target = {"eq72": "lyapunov", "mfile": "lateral-bias"}.get(value)
+        return cls(target) if target is not None else None
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+
+class NavigationAcceleration(str, Enum):
+    """Desired accelerations of the tracked coordinates under navigation."""
+
+    COMMANDED = "commanded"
+    ZERO = "zero"
+    EXACT = "exact"
+
+    def __str__(self) -> str:
+        return str(self.value)
 
 
 def posture_error(X, Y, phi, Xd, Yd, phid):
@@ -49,7 +90,7 @@ def posture_error(X, Y, phi, Xd, Yd, phid):
 def navigation_law(e_d, e_l, phi_e, v_d, w_d, k, law: str = "lyapunov"):
     """(v, omega) of eq 72 (``lyapunov``) or the Appendix A m-file's variant (``lateral-bias``)."""
     k1, k2, k3, k4, k5 = k
-    if str(law) == "lyapunov":  # the spec's NavigationLaw (aliases resolved when the design was read)
+    if NavigationLaw(law) is NavigationLaw.LYAPUNOV:
         v = v_d * ca.cos(phi_e) + k1 * e_d + k4 * e_d * e_l**2
         w = w_d + v_d * (k2 * e_l + k3 * ca.sin(phi_e)) + k5 * ca.sin(phi_e) * e_l**2
     else:

@@ -340,14 +340,14 @@ class CompiledRunner:
         return cache["extra"]
 
 
-def step_halving(design, controller: str = "usmc", nsub: int | None = None, **options) -> dict:
+def step_halving(design, synthesis, controller: str = "usmc", nsub: int | None = None, **options) -> dict:
     """Metrics at the runner's substep h and at h / 2, and their largest absolute change.
 
     Returns ``{"h": h, "metrics_h": ..., "metrics_h2": ..., "max_change": {metric: |diff|}}``
     over the scalar metrics (nested tables flattened with dots).
     """
-    r1 = CompiledRunner.build(design, controller, nsub=nsub)
-    r2 = CompiledRunner.build(design, controller, nsub=2 * r1.nsub)
+    r1 = CompiledRunner.build(design, controller, nsub=nsub, synthesis=synthesis)
+    r2 = CompiledRunner.build(design, controller, nsub=2 * r1.nsub, synthesis=synthesis)
     a, b = flatten(r1.run(**options).metrics), flatten(r2.run(**options).metrics)
     change = {k: abs(a[k] - b[k]) for k in a if k in b and a[k] is not None and b[k] is not None}
     return {"h": r1.h, "metrics_h": a, "metrics_h2": b, "max_change": change}

@@ -340,18 +340,22 @@ def linear_judgement(setup: RunSetup, sampled: dict) -> str:
     """Why the loop this run closes is unstable in its linearisation ("" when it is not).
 
     The synthesis's verdict of the same loop: sampled at the run's rate, the spectral radius of
-    :func:`sampled_metrics`; continuous, the synthesis's continuous loop (USMC and adaptive runs).
-    A run of a loop that ``usmc synthesize`` calls unstable is not ``ok``, whatever its bounds did.
+    :func:`sampled_metrics`; continuous, the synthesis's continuous loop (USMC runs).  A run of a
+    loop that ``usmc synthesize`` calls unstable is not ``ok``, whatever its bounds did.  Adaptive
+    runs are judged by their bounds only: their loop changes with the estimate (the linearisation
+    holds it at the controller's first belief, which the adaptation exists to leave).
     """
     from usmc.synth.gains.stability import Verdict, spectral_radius_verdict
 
+    if setup.kind == "adaptive":
+        return ""
     rho = sampled.get("spectral_radius")
     if setup.rate is not None and rho is not None:
         if spectral_radius_verdict(float(rho)) is Verdict.UNSTABLE:
             return f"the loop sampled at {setup.rate:g} Hz is unstable (spectral radius {float(rho):.6g} > 1)"
         return ""
     cont = getattr(setup.syn, "continuous", None)
-    if setup.rate is None and setup.kind in ("usmc", "adaptive") and cont is not None:
+    if setup.rate is None and setup.kind == "usmc" and cont is not None:
         if cont.verdict is Verdict.UNSTABLE:
             return f"the continuous loop is unstable ({cont.describe()})"
     return ""
