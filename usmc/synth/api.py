@@ -363,13 +363,13 @@ def closed_loop(s, sampled: bool = True):
     if not sampled or s.rate is None:
         A_cl = np.block([[A - B @ ctrl.K_x, -B @ Kz], [Zx, ctrl.Z_z]])
         B_cl = np.block([[B @ ctrl.K_x, B], [-Zx, np.zeros((nz, m))]])
-        dt = 0
+        dt = 0.0
     else:
         dt = 1.0 / float(s.rate)
         design = s.design
         delay = int(getattr(design.match, "delay", 0) or 0) if design.match is not None else 0
         motor = motor_loop(design, plant.x0)
-        A_cl = sampled_closed_loop(A, B, ctrl, dt, delay, motor)
+        A_cl = sampled_closed_loop(A, B, ctrl, dt, delay, motor)  # type: ignore[arg-type]
         _, Gam = zoh(motor.plant(A, B)[0] if motor is not None else A, B, dt)
         ref = np.vstack([Gam @ ctrl.K_x, -dt * Zx])
         load = np.vstack([Gam, np.zeros((nz, m))])

@@ -53,7 +53,8 @@ class Actuator:
         missing = [k for k, v in const.items() if v is None]
         if missing:
             raise DesignError(f"actuator: needs {', '.join(missing)} (as model parameters or in [actuator])")
-        return cls(design.motor_speed, *(float(const[k]) for k in CONSTANTS), spec.duty)
+        K_t, K_b, R_a, V_s = (float(const[k]) for k in CONSTANTS)  # type: ignore[arg-type]
+        return cls(design.motor_speed, K_t, K_b, R_a, V_s, spec.duty)
 
     def with_constants(self, c) -> "Actuator":
         """The actuator with its constants (K_t, K_b, R_a, V_s) replaced by the symbols ``c``."""

@@ -441,7 +441,8 @@ def match_gains(
         active = rho > sampled.rho_max
         if active:
             v, kv, obj, lbx = _fit_problem(Kfun, K_target, cols, n, opts.eps)
-            v_start = _gains_to_decision(*unpack_gains(k, n), n, opts.eps)
+            lam_k, Kd_k = unpack_gains(k, n)
+            v_start = _gains_to_decision(lam_k, Kd_k, n, opts.eps)
             k_fit, stats, cstats = _lyapunov_fit(v, obj, lbx, Kfun, kv, K_target, v_start, sampled, keep, opts)
             held = sorted(set(cols) | set(keep))
             hold = project(residual_function(Kfun, np.array(Kfun(k_fit)), held), k0, k_fit)
