@@ -30,7 +30,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "Model": ("usmc.models.model", "Model"),
     "Symbols": ("usmc.models.model", "Symbols"),
     "get_model": ("usmc.models", "get_model"),
-    "load_model": ("usmc.models.toml_model", "load_model_toml"),
+    "load_model": ("usmc.models", "load_model"),
     "builtin_models": ("usmc.models", "builtin_names"),
     "verify": ("usmc.models.verify", "verify"),
     "linearize": ("usmc.models.linearise", "linearize"),

@@ -12,7 +12,7 @@ from usmc.models.model import Model, Symbols
 if TYPE_CHECKING:
     from usmc.models.signature import ModelSignature
 
-__all__ = ["Model", "Symbols", "get_model", "builtin_names", "is_builtin", "register"]
+__all__ = ["Model", "Symbols", "get_model", "load_model", "builtin_names", "is_builtin", "register"]
 
 
 def builtin_names() -> list[str]:
@@ -79,16 +79,40 @@ def get_model(name_or_path: str, parameters: dict | None = None) -> Model:
         model = _REGISTERED[str(name_or_path)]
     elif is_builtin(str(name_or_path)):
         model = _builtin(str(name_or_path))
-    elif str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
-        from usmc.models.toml_model import load_model_toml
-
-        model = load_model_toml(name_or_path)
+    elif str(name_or_path).endswith((".toml", ".urdf", ".URDF")) or Path(name_or_path).is_file():
+        model = load_model(name_or_path)
     else:
         raise InputError(
             f"unknown model {name_or_path!r}: not a built-in ({', '.join(builtin_names())}, {CHAIN_FAMILY} for "
-            "N = 1..20) nor a .toml file"
+            "N = 1..20) nor a .toml or .urdf file"
         )
     return model.with_parameters(parameters) if parameters else model
+
+
+def load_model(path, overlay=None) -> Model:
+    """A model file: a model TOML file, or a URDF (``.urdf``) with its overlay (docs/urdf.md).
+
+    ``overlay`` (URDF only) is the overlay file; by default ``robot.usmc.toml`` beside
+    ``robot.urdf`` when it exists.
+
+    Raises
+    ------
+    ModelError
+        One line naming the file, the key or element and what is wrong.
+    """
+    from usmc.models.urdf_model import is_urdf
+
+    if is_urdf(path):
+        from usmc import progress
+        from usmc.models.urdf_model import load_model_urdf
+
+        progress.stage(f"deriving the equations of motion of {Path(path).name}")
+        return load_model_urdf(path, overlay)
+    if overlay is not None:
+        raise InputError(f"{path}: an overlay is read only with a URDF model (expected a .urdf file)")
+    from usmc.models.toml_model import load_model_toml
+
+    return load_model_toml(path)
 
 
 def model_signature(name_or_path: str) -> "ModelSignature":
@@ -115,8 +139,14 @@ def model_signature(name_or_path: str) -> "ModelSignature":
     links = chain_links(name_or_path)
     if links is not None:
         return ModelSignature.of(name_or_path, chain_symbols(links), POSITIVE)
+    from usmc.models.urdf_model import is_urdf
+
+    if is_urdf(name_or_path):
+        from usmc.models.urdf_model import urdf_signature
+
+        return urdf_signature(name_or_path)
     if str(name_or_path).endswith(".toml") or Path(name_or_path).is_file():
         from usmc.models.toml_model import toml_signature
 
         return toml_signature(name_or_path)
-    raise InputError(f"unknown model {name_or_path!r}: not a built-in ({', '.join(BUILTIN)}) nor a .toml file")
+    raise InputError(f"unknown model {name_or_path!r}: not a built-in ({', '.join(BUILTIN)}) nor a .toml or .urdf file")

@@ -99,7 +99,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
     """Validate a parsed design table against its model and derive the model (see :func:`load_design`)."""
     top = Table(data, "", label).only(TOP_KEYS)
     model_ref = top.string("model")
-    if model_ref.endswith(".toml") and folder is not None and not Path(model_ref).is_absolute():
+    if model_ref.endswith((".toml", ".urdf", ".URDF")) and folder is not None and not Path(model_ref).is_absolute():
         model_ref = str(folder / model_ref)
     try:
         sig = model_signature(model_ref)
