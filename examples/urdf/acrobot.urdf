@@ -7,14 +7,14 @@
     <inertial>
       <origin xyz="0 0 -0.5"/>
       <mass value="1.0"/>
-      <inertia ixx="0.083" iyy="0.083" izz="0.001"/>
+      <inertia ixx="0.083" iyy="0.083" izz="0.001" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="lower">
     <inertial>
       <origin xyz="0 0 -0.5"/>
       <mass value="1.0"/>
-      <inertia ixx="0.33" iyy="0.33" izz="0.001"/>
+      <inertia ixx="0.33" iyy="0.33" izz="0.001" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <joint name="q1" type="continuous">

@@ -7,7 +7,7 @@
     <inertial>
       <origin xyz="0 0 0.08"/>
       <mass value="2.0"/>
-      <inertia ixx="0.006" iyy="0.006" izz="0.004"/>
+      <inertia ixx="0.006" iyy="0.006" izz="0.004" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="link2">
@@ -21,14 +21,14 @@
     <inertial>
       <origin xyz="0 0 0.12"/>
       <mass value="0.8"/>
-      <inertia ixx="0.004" iyy="0.004" izz="0.0006"/>
+      <inertia ixx="0.004" iyy="0.004" izz="0.0006" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="tool">
     <inertial>
       <origin xyz="0 0 0.02"/>
       <mass value="0.3"/>
-      <inertia ixx="0.0002" iyy="0.0002" izz="0.0001"/>
+      <inertia ixx="0.0002" iyy="0.0002" izz="0.0001" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <joint name="waist" type="revolute">

@@ -7,20 +7,20 @@
   <link name="wheel_r">
     <inertial>
       <mass value="0.25"/>
-      <inertia ixx="0.00064516" iyy="0.00129032" izz="0.00064516"/>
+      <inertia ixx="0.00064516" iyy="0.00129032" izz="0.00064516" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="wheel_l">
     <inertial>
       <mass value="0.25"/>
-      <inertia ixx="0.00064516" iyy="0.00129032" izz="0.00064516"/>
+      <inertia ixx="0.00064516" iyy="0.00129032" izz="0.00064516" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="body">
     <inertial>
       <origin xyz="0 0 0.15"/>
       <mass value="1.0"/>
-      <inertia ixx="0.0094" iyy="0.0079" izz="0.0023"/>
+      <inertia ixx="0.0094" iyy="0.0079" izz="0.0023" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <joint name="psi_r" type="continuous">

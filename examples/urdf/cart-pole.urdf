@@ -6,14 +6,14 @@
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <mass value="4.0"/>
-      <inertia ixx="0.02" iyy="0.05" izz="0.05"/>
+      <inertia ixx="0.02" iyy="0.05" izz="0.05" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <link name="pole">
     <inertial>
       <origin xyz="0 0 0.35" rpy="0 0 0"/>
       <mass value="1.0"/>
-      <inertia ixx="0.0408" iyy="0.0408" izz="0.0002"/>
+      <inertia ixx="0.0408" iyy="0.0408" izz="0.0002" ixy="0" ixz="0" iyz="0"/>
     </inertial>
   </link>
   <joint name="x" type="prismatic">

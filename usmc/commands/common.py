@@ -85,7 +85,7 @@ def _main_options(
     _OPTIONS["verbose"] = verbose
 
 
-MODEL_HELP = "Built-in model name (see `usmc models`) or path to a model TOML file."
+MODEL_HELP = "Built-in model name (see `usmc models`), or path to a model TOML file or a URDF file."
 AT_HELP = "Operating point: name=value,... over states (theta, psi_dot) and inputs; others are 0."
 PARAM_HELP = "Parameter overrides: name=value,..."
 JSON_HELP = "Print machine-readable JSON on stdout."

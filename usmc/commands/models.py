@@ -129,15 +129,35 @@ _C_TEXT = {
 def models_cmd(
     name: Optional[str] = typer.Argument(None, help=MODEL_HELP + " Omit to list the built-in models."),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
+    toml_out: bool = typer.Option(
+        False, "--toml", help="Print a URDF model as the equivalent model TOML file (docs/urdf.md)."
+    ),
+    overlay: Optional[str] = typer.Option(
+        None, "--overlay", help="Overlay of a URDF model (default: robot.usmc.toml beside robot.urdf)."
+    ),
 ):
     """List the built-in models, or describe one: coordinates, inputs, parameters, conventions.
 
-    Example: usmc models cart-pole
+    Example: usmc models cart-pole; usmc models robot.urdf --toml > robot.toml
     """
-    from usmc.models import builtin_names, get_model
+    from usmc.models import builtin_names, get_model, load_model
 
+    if (toml_out or overlay is not None) and (name is None or not name.lower().endswith(".urdf")):
+        from usmc.errors import InputError
+
+        flag = "--toml" if toml_out else "--overlay"
+        raise InputError(f"{flag}: needs a URDF model (expected usmc models robot.urdf {flag} ...)")
+    if toml_out and json_out:
+        from usmc.errors import InputError
+
+        raise InputError("--toml: give either --toml or --json")
+    if toml_out:
+        from usmc.models.urdf_model import urdf_to_toml
+
+        typer.echo(urdf_to_toml(name, overlay), nl=False)
+        return
     if name is not None:
-        _describe_one(get_model(name), json_out)
+        _describe_one(load_model(name, overlay) if overlay is not None else get_model(name), json_out)
         return
     rows = []
     for key in builtin_names():

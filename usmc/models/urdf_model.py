@@ -550,7 +550,7 @@ def _quantities(plan: UrdfPlan, names: dict) -> Callable[[str], ca.SX]:
             value = float(ca.Function("v", [ca.vertcat(*params.values())], [out])(list(plan.parameters.values())))
             if not math.isclose(value, qty.value, rel_tol=1e-9, abs_tol=1e-12):
                 raise ModelError(
-                    f"{ov.label}: quantities.{ref}: is {value!r} at the default parameters but the URDF says {qty.value!r}"
+                    f"{ov.label}: quantities.{ref}: is {value:.6g} at the default parameters but the URDF says {qty.value:.6g}"
                 )
         cache[ref] = out
         return out

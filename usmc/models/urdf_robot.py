@@ -233,7 +233,7 @@ def _inertial(el: Element, fail) -> Inertial:
     inertia_el = el.first("inertia")
     if inertia_el is None:
         fail(el, "has no <inertia>")
-    inertia = {k: _number(inertia_el, k, fail, 0.0 if k in ("ixy", "ixz", "iyz") else None) for k in _INERTIA}
+    inertia = {k: _number(inertia_el, k, fail) for k in _INERTIA}
     out = Inertial(mass, xyz, rpy, inertia, el.line)
     eig = np.linalg.eigvalsh(out.tensor())
     if eig[0] < -1e-12 * max(1.0, float(np.max(np.abs(eig)))):
