@@ -59,7 +59,12 @@ def test_same_reduced_dynamics(pair, perturb):
         _close(fu["G"](q=q, p=p_u)["G"], fs["G"](q=q, p=p_s)["G"], 0.0, "G")
         _close(fu["B"](q=q, p=p_u)["B"], fs["B"](q=q, p=p_s)["B"], 0.0, "B")
         _close(fu["Cd"](q=q, p=p_u)["Cd"], fs["Cd"](q=q, p=p_s)["Cd"], 0.0, "Cd")
-        _close(fu["qe_dot"](q=q, q_dot=qd, p=p_u)["qe_dot"], fs["qe_dot"](q=q, q_dot=qd, p=p_s)["qe_dot"], 0.0, "X_dot, Y_dot")
+        _close(
+            fu["qe_dot"](q=q, q_dot=qd, p=p_u)["qe_dot"],
+            fs["qe_dot"](q=q, q_dot=qd, p=p_s)["qe_dot"],
+            0.0,
+            "X_dot, Y_dot",
+        )
         e_u = float(fu["energy"](q=q, q_dot=qd, p=p_u)["E"])
         e_s = float(fs["energy"](q=q, q_dot=qd, p=p_s)["E"])
         # The URDF's links sit on the axle at height R: the constant (m_p + 2 m_w) g R the built-in leaves out.
@@ -73,5 +78,8 @@ def test_overlay_quantities_must_match_the_urdf(tmp_path):
     text = (BALANCER.parent / "balancer.usmc.toml").read_text().replace('"psi_l.y" = "W/2"', '"psi_l.y" = "W/3"')
     (tmp_path / "balancer.urdf").write_text(BALANCER.read_text())
     (tmp_path / "balancer.usmc.toml").write_text(text)
-    with pytest.raises(ModelError, match=r"balancer.usmc.toml: quantities.psi_l.y: is 0.05 at the default parameters but the URDF says 0.075"):
+    with pytest.raises(
+        ModelError,
+        match=r"balancer.usmc.toml: quantities.psi_l.y: is 0.05 at the default parameters but the URDF says 0.075",
+    ):
         load_model(str(tmp_path / "balancer.urdf"))

@@ -161,8 +161,8 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
         link = robot.links[j.child]
         if j.child in moved and j.type in MOVING and link.inertial is None and not robot.children(j.child):
             raise ModelError(
-                f"{label}: line {link.line}: <link name={link.name!r}>: has no <inertial> but joint {j.name!r} moves it "
-                "(expected <inertial> with mass, origin and inertia)"
+                f"{label}: line {link.line}: <link name={link.name!r}>: has no <inertial> but joint {j.name!r} "
+                "moves it (expected <inertial> with mass, origin and inertia)"
             )
     # The numbers, and the parameters standing for them.
     links_by_name = robot.links
@@ -267,18 +267,20 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
         if len(rows) != len(coordinates) or any(len(r) != len(inputs) for r in rows):
             ofail("inputs.map", f"must be {len(coordinates)} x {len(inputs)} (coordinates x inputs)")
     elif ov.actuated is not None:
-        joints = [joint_of(n, "inputs.actuated") for n in ov.actuated]
-        inputs = tuple(input_name(j) for j in joints)
-        for k, j in enumerate(joints):
-            columns.append((coord_index[j], k, 1.0))
-            if joints_by_name[j].effort:
-                limits[inputs[k]] = float(joints_by_name[j].effort)
+        driven = [joint_of(n, "inputs.actuated") for n in ov.actuated]
+        inputs = tuple(input_name(name) for name in driven)
+        for k, name in enumerate(driven):
+            columns.append((coord_index[name], k, 1.0))
+            effort = joints_by_name[name].effort
+            if effort:
+                limits[inputs[k]] = float(effort)
     elif robot.transmissions:
         inputs = tuple(input_name(t.joint) for t in robot.transmissions if t.joint in coord_index)
         for k, t in enumerate(t for t in robot.transmissions if t.joint in coord_index):
             columns.append((coord_index[t.joint], k, t.reduction))
-            if joints_by_name[t.joint].effort:
-                limits[inputs[k]] = float(joints_by_name[t.joint].effort) / abs(t.reduction)
+            effort = joints_by_name[t.joint].effort
+            if effort:
+                limits[inputs[k]] = float(effort) / abs(t.reduction)
     else:
         raise ModelError(
             f"{label}: no actuated joint (expected <transmission> elements, or an overlay {beside(label).name} "
@@ -288,8 +290,8 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
         if len(ov.input_limits) != len(inputs):
             ofail("inputs.limits", f"must be {len(inputs)} numbers, one per input")
         limits = dict(zip(inputs, ov.input_limits))
-    for j, c in coordinates.items():
-        units[c] = "m" if joints_by_name[j].type == "prismatic" else "rad"
+    for name, c in coordinates.items():
+        units[c] = "m" if joints_by_name[name].type == "prismatic" else "rad"
     for u in inputs:
         cols = [c for c in columns if inputs[c[1]] == u]
         prismatic = cols and joints_by_name[list(coordinates)[cols[0][0]]].type == "prismatic"
@@ -343,11 +345,13 @@ def rpy_matrix(rpy) -> np.ndarray:
     r, p, y = rpy
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     return _snap(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
+        np.array(
+            [
+                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                [-sp, cp * sr, cp * cr],
+            ]
+        )
     )
 
 
@@ -466,7 +470,11 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
         r, p, y = (_parse(t, no_inputs, ov.label, f"base.rpy[{k}]") for k, t in enumerate(ov.base_rpy or ()))
         rd, pd, yd = rate(r), rate(p), rate(y)
         R0 = _rpy_sx(r, p, y)
-        w0 = [rd - yd * ca.sin(p), pd * ca.cos(r) + yd * ca.sin(r) * ca.cos(p), -pd * ca.sin(r) + yd * ca.cos(r) * ca.cos(p)]
+        w0 = [
+            rd - yd * ca.sin(p),
+            pd * ca.cos(r) + yd * ca.sin(r) * ca.cos(p),
+            -pd * ca.sin(r) + yd * ca.cos(r) * ca.cos(p),
+        ]
     else:
         b, R0, w0 = [zero] * 3, ident, [zero] * 3
     b_dot = [rate(v) for v in b]
@@ -550,7 +558,8 @@ def _quantities(plan: UrdfPlan, names: dict) -> Callable[[str], ca.SX]:
             value = float(ca.Function("v", [ca.vertcat(*params.values())], [out])(list(plan.parameters.values())))
             if not math.isclose(value, qty.value, rel_tol=1e-9, abs_tol=1e-12):
                 raise ModelError(
-                    f"{ov.label}: quantities.{ref}: is {value:.6g} at the default parameters but the URDF says {qty.value:.6g}"
+                    f"{ov.label}: quantities.{ref}: is {value:.6g} at the default parameters "
+                    f"but the URDF says {qty.value:.6g}"
                 )
         cache[ref] = out
         return out
@@ -563,7 +572,10 @@ def _input_map(plan: UrdfPlan, names: dict) -> list:
     if plan.overlay.input_names is not None:
         no_inputs = {k: v for k, v in names.items() if k not in plan.inputs}
         rows = plan.overlay.input_map or ()
-        return [[_parse(t, no_inputs, plan.overlay.label, f"inputs.map[{i}][{k}]") for k, t in enumerate(r)] for i, r in enumerate(rows)]
+        return [
+            [_parse(t, no_inputs, plan.overlay.label, f"inputs.map[{i}][{k}]") for k, t in enumerate(r)]
+            for i, r in enumerate(rows)
+        ]
     B = [[ca.SX(0) for _ in range(m)] for _ in range(n)]
     for i, k, gain in plan.input_columns:
         B[i][k] = ca.SX(gain)
@@ -601,7 +613,12 @@ def load_model_urdf(path, overlay=None) -> Model:
     B = _input_map(plan, names)
     Cd = _damping(plan, _quantities(plan, names))
     ov = plan.overlay
-    rates = {c: _parse(ov.rates[c], {k: v for k, v in names.items() if k not in plan.inputs}, ov.label, f"nonholonomic.{c}_dot") for c in ov.eliminate}
+    rates = {
+        c: _parse(
+            ov.rates[c], {k: v for k, v in names.items() if k not in plan.inputs}, ov.label, f"nonholonomic.{c}_dot"
+        )
+        for c in ov.eliminate
+    }
     try:
         return Model.declare(
             plan.name,

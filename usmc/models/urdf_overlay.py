@@ -149,7 +149,9 @@ def overlay_from_dict(data: dict, label: str) -> Overlay:
             fail("inputs.limits", "must be a list of positive numbers, one per input")
         limits = tuple(float(v) for v in lim)
     params = table("parameters")
-    new, addresses, positive = {}, {}, ()
+    new: dict[str, float] = {}
+    addresses: dict[str, str] = {}
+    positive: tuple[str, ...] = ()
     for key, value in params.items():
         if key == "positive":
             positive = strings(value, "parameters.positive")
@@ -201,7 +203,7 @@ def overlay_from_dict(data: dict, label: str) -> Overlay:
         name=data.get("name"),
         description=data.get("description"),
         reference=data.get("reference"),
-        gravity=gravity,
+        gravity=gravity,  # type: ignore[arg-type]  # three entries, checked above
         actuated=actuated,
         input_names=names,
         input_map=rows,
@@ -214,8 +216,8 @@ def overlay_from_dict(data: dict, label: str) -> Overlay:
         units=dict(units),
         eliminate=eliminate,
         rates=rates,
-        base_xyz=xyz,
-        base_rpy=rpy,
+        base_xyz=xyz,  # type: ignore[arg-type]  # three entries, checked above
+        base_rpy=rpy,  # type: ignore[arg-type]
     )
 
 
@@ -226,5 +228,8 @@ def _finite(value) -> bool:
 def _address(ref: str, key: str, fail) -> None:
     owner, dot, name = ref.rpartition(".")
     if not dot or not owner or name not in LINK_FIELDS + JOINT_FIELDS:
-        fail(key, f"{ref!r} is not an address (expected link.FIELD with FIELD in {', '.join(LINK_FIELDS)}, "
-             f"or joint.FIELD with FIELD in {', '.join(JOINT_FIELDS)})")
+        fail(
+            key,
+            f"{ref!r} is not an address (expected link.FIELD with FIELD in {', '.join(LINK_FIELDS)}, "
+            f"or joint.FIELD with FIELD in {', '.join(JOINT_FIELDS)})",
+        )

@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NoReturn
+from typing import Callable, NoReturn
 
 import numpy as np
 
 from usmc.errors import ModelError
 from usmc.models.urdf_xml import Element, read_urdf_xml
+
+#: How the readers below report an element's problem (never returns).
+Fail = Callable[[Element, str], NoReturn]
 
 #: Joint types that carry one coordinate, and the one without.
 MOVING = ("revolute", "continuous", "prismatic")
@@ -40,7 +43,8 @@ class Inertial:
         """The 3 x 3 inertia tensor about the centre of mass, in the inertial frame."""
         i = self.inertia
         return np.array(
-            [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]], dtype=float
+            [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]],
+            dtype=float,
         )
 
 
@@ -188,14 +192,14 @@ def _element(root: Element, tag: str, name: str) -> Element:
     return next(e for e in root.all(tag) if e.attrs.get("name") == name)
 
 
-def _name(el: Element, fail) -> str:
+def _name(el: Element, fail: Fail) -> str:
     name = el.attrs.get("name")
     if not name:
         fail(el, "has no name attribute")
     return str(name)
 
 
-def _numbers(el: Element, key: str, count: int, default, fail) -> tuple:
+def _numbers(el: Element, key: str, count: int, default, fail: Fail) -> tuple:
     text = el.attrs.get(key)
     if text is None:
         return tuple(default)
@@ -211,7 +215,7 @@ def _numbers(el: Element, key: str, count: int, default, fail) -> tuple:
     return values
 
 
-def _number(el: Element, key: str, fail, default: float | None = None) -> float:
+def _number(el: Element, key: str, fail: Fail, default: float | None = None) -> float:
     text = el.attrs.get(key)
     if text is None:
         if default is None:
@@ -220,7 +224,7 @@ def _number(el: Element, key: str, fail, default: float | None = None) -> float:
     return _numbers(el, key, 1, (default,), fail)[0]
 
 
-def _inertial(el: Element, fail) -> Inertial:
+def _inertial(el: Element, fail: Fail) -> Inertial:
     origin = el.first("origin")
     xyz = _numbers(origin, "xyz", 3, (0, 0, 0), fail) if origin is not None else (0.0, 0.0, 0.0)
     rpy = _numbers(origin, "rpy", 3, (0, 0, 0), fail) if origin is not None else (0.0, 0.0, 0.0)
@@ -237,22 +241,26 @@ def _inertial(el: Element, fail) -> Inertial:
     out = Inertial(mass, xyz, rpy, inertia, el.line)
     eig = np.linalg.eigvalsh(out.tensor())
     if eig[0] < -1e-12 * max(1.0, float(np.max(np.abs(eig)))):
-        fail(inertia_el, f"inertia tensor is indefinite (eigenvalues {', '.join(f'{e:.4g}' for e in eig)}; expected >= 0)")
+        fail(
+            inertia_el,
+            f"inertia tensor is indefinite (eigenvalues {', '.join(f'{e:.4g}' for e in eig)}; expected >= 0)",
+        )
     return out
 
 
 _INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
 
-def _joint(el: Element, links: dict, fail) -> Joint:
+def _joint(el: Element, links: dict, fail: Fail) -> Joint:
     name = _name(el, fail)
     kind = el.attrs.get("type")
     if kind is None:
         fail(el, "has no type attribute")
     if kind not in MOVING + ("fixed",) + FREE:
         fail(el, f"unknown joint type {kind!r} (expected revolute, continuous, prismatic or fixed)")
-    if el.first("mimic") is not None:
-        fail(el.first("mimic"), f"joint {name!r} mimics another joint: mimic joints are not supported")
+    mimic = el.first("mimic")
+    if mimic is not None:
+        fail(mimic, f"joint {name!r} mimics another joint: mimic joints are not supported")
     ends = []
     for tag in ("parent", "child"):
         sub = el.first(tag)
@@ -286,16 +294,19 @@ def _joint(el: Element, links: dict, fail) -> Joint:
         _number(limit, "velocity", fail, 0.0 if kind not in ("revolute", "prismatic") else None)
     dynamics = el.first("dynamics")
     damping = _number(dynamics, "damping", fail, 0.0) if dynamics is not None else 0.0
-    if damping < 0:
+    if damping < 0 and dynamics is not None:
         fail(dynamics, f"damping {damping!r} is negative (expected >= 0)")
     return Joint(name, kind, ends[0], ends[1], xyz, rpy, axis, effort or None, damping, el.line)
 
 
-def _transmission(el: Element, joints: dict, fail) -> Transmission:
+def _transmission(el: Element, joints: dict, fail: Fail) -> Transmission:
     name = el.attrs.get("name", "")
-    kind = el.attrs.get("type") or (el.first("type").text.strip() if el.first("type") is not None else "")
+    type_el = el.first("type")
+    kind = el.attrs.get("type") or (type_el.text.strip() if type_el is not None else "")
     if kind and not kind.endswith("SimpleTransmission"):
-        fail(el, f"transmission type {kind!r} is not supported (expected a SimpleTransmission: one joint, one actuator)")
+        fail(
+            el, f"transmission type {kind!r} is not supported (expected a SimpleTransmission: one joint, one actuator)"
+        )
     js, acts = el.all("joint"), el.all("actuator")
     if len(js) != 1 or len(acts) != 1:
         fail(el, f"has {len(js)} joints and {len(acts)} actuators (expected one of each)")
