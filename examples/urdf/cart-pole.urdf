@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- A cart on a rail (x, along the world x axis) carrying a pole (theta about y, 0 upright). -->
-<robot name="cart-pole">
+<robot name="cart-pole-urdf">
   <link name="rail"/>
   <link name="cart">
     <inertial>

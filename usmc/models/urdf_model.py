@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, NoReturn
 
@@ -297,7 +297,7 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
         prismatic = cols and joints_by_name[list(coordinates)[cols[0][0]]].type == "prismatic"
         units[u] = "N" if prismatic else "N m"
     units.update(ov.units)
-    return UrdfPlan(
+    plan = UrdfPlan(
         robot=robot,
         overlay=ov,
         name=ov.name or robot.name,
@@ -313,6 +313,37 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
         gravity=(gnorm, tuple(v / gnorm for v in gvec)),  # type: ignore[arg-type]
         description=ov.description or f"{robot.name} from {Path(label).name}",
         reference=ov.reference or label,
+    )
+    return _prune(plan)
+
+
+def _prune(plan: UrdfPlan) -> UrdfPlan:
+    """Leave out the URDF numbers named automatically that the equations do not depend on.
+
+    (The ixx of a link that only turns about y, g for motion in a horizontal plane.)  They become
+    numbers: being multiplied by a structural zero, they vanish from the expressions all the same.
+    Parameters the overlay names or adds are kept.
+    """
+    s = plan.symbols()
+    names = s.names()
+    T, V = _energies(plan, names, _Trace(False, {}, [], []), ca.vertcat(s.q, s.qe), ca.vertcat(s.q_dot, s.qe_dot))
+    quantity = _quantities(plan, names)
+    used = ca.vertcat(T, V, *[e for row in _input_map(plan, names) for e in row])
+    used = ca.vertcat(used, *[row[i] for i, row in enumerate(_damping(plan, quantity))])
+    kept = set(plan.overlay.addresses.values()) | set(plan.overlay.new_parameters)
+    drop = [k for k in plan.parameters if k not in kept and not ca.depends_on(used, names[k])]
+    if not drop:
+        return plan
+    quantities = {
+        ref: (replace(q, parameter=None, expression=repr(q.value)) if q.parameter in drop else q)
+        for ref, q in plan.quantities.items()
+    }
+    return replace(
+        plan,
+        quantities=quantities,
+        parameters={k: v for k, v in plan.parameters.items() if k not in drop},
+        positive=tuple(k for k in plan.positive if k not in drop),
+        units={k: v for k, v in plan.units.items() if k not in drop},
     )
 
 
@@ -355,85 +386,47 @@ def rpy_matrix(rpy) -> np.ndarray:
     )
 
 
-def _scale(c: float, x):
-    if c == 0:
-        return ca.SX(0)
-    if c == 1:
-        return x
-    if c == -1:
-        return -x
-    return c * x
+def _const(A: np.ndarray) -> ca.DM:
+    """A numeric matrix with its zeros structural, so that products skip them."""
+    return ca.sparsify(ca.DM(A))
 
 
-def _cmul(A: np.ndarray, v: list) -> list:
-    """A v for a numeric matrix A and a list of SX scalars (zero terms skipped)."""
-    out = []
-    for i in range(A.shape[0]):
-        acc = ca.SX(0)
-        for k in range(A.shape[1]):
-            if A[i, k] != 0:
-                acc = acc + _scale(float(A[i, k]), v[k])
-        out.append(acc)
-    return out
+def axis_rotation(axis, q) -> ca.SX:
+    """Rotation by q about the unit ``axis``: R = cos q I + sin q [a]x + (1 - cos q) a a^T (Rodrigues).
 
-
-def _mat_cmul(R: list, A: np.ndarray) -> list:
-    """R A for a 3 x 3 SX nested list R and a numeric A."""
-    cols = [_cmul(np.eye(3), [R[i][k] for i in range(3)]) for k in range(3)]  # columns of R
-    out = [[ca.SX(0)] * 3 for _ in range(3)]
-    for j in range(3):
-        for i in range(3):
-            acc = ca.SX(0)
-            for k in range(3):
-                if A[k, j] != 0:
-                    acc = acc + _scale(float(A[k, j]), cols[k][i])
-            out[i][j] = acc
-    return out
-
-
-def _mat_mul(R: list, S: list) -> list:
-    return [[sum((R[i][k] * S[k][j] for k in range(3)), ca.SX(0)) for j in range(3)] for i in range(3)]
-
-
-def _mat_vec(R: list, v: list, transpose: bool = False) -> list:
-    if transpose:
-        return [sum((R[k][i] * v[k] for k in range(3)), ca.SX(0)) for i in range(3)]
-    return [sum((R[i][k] * v[k] for k in range(3)), ca.SX(0)) for i in range(3)]
-
-
-def axis_rotation(axis, q) -> list:
-    """Rotation by q about the unit ``axis``: R = cos q I + sin q [a]x + (1 - cos q) a a^T (Rodrigues)."""
+    Entries are built one by one so that a coordinate axis gives the plain matrix (cos, sin, 1).
+    """
     a = [float(v) for v in axis]
     c, s = ca.cos(q), ca.sin(q)
     K = [[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]
-    out = [[ca.SX(0)] * 3 for _ in range(3)]
+    out = ca.SX(3, 3)
     for i in range(3):
         for j in range(3):
             aa = a[i] * a[j]
             if i == j and aa == 1:
-                out[i][j] = ca.SX(1)
+                out[i, j] = 1
                 continue
             term = c if i == j else ca.SX(0)
             if K[i][j] != 0:
-                term = term + _scale(K[i][j], s)
+                term = term + (s if K[i][j] == 1 else -s if K[i][j] == -1 else K[i][j] * s)
             if aa != 0:
-                term = term + _scale(aa, 1 - c)
-            out[i][j] = term
+                term = term + aa * (1 - c)
+            out[i, j] = term
     return out
 
 
-def _rpy_sx(r, p, y) -> list:
+def _rpy_sx(r, p, y) -> ca.SX:
     cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(p), ca.sin(p), ca.cos(y), ca.sin(y)
-    return [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ]
+    return ca.vertcat(
+        ca.horzcat(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        ca.horzcat(-sp, cp * sr, cp * cr),
+    )
 
 
 @dataclass
 class _Trace:
-    """How link quantities are kept: expanded (``fold`` is None) or as named definitions (model-file text)."""
+    """How link quantities are kept: expanded (``fold`` False) or as named definitions (model-file text)."""
 
     fold: bool
     definitions: dict  # name -> SX in earlier names
@@ -451,6 +444,15 @@ class _Trace:
             self.rates.append(ca.SX.sym(name + "_dot"))
         return sym
 
+    def keep_all(self, prefix: str, names: str, value: ca.SX, has_rate: bool) -> ca.SX:
+        """Keep each entry of a vector (``prefix`` + one letter of ``names`` each) or of a matrix (``"R"``)."""
+        out = ca.SX(value.shape[0], value.shape[1])
+        for i in range(value.shape[0]):
+            for j in range(value.shape[1]):
+                label = f"{prefix}_R{i}{j}" if names == "R" else f"{prefix}{names[i]}"
+                out[i, j] = self.keep(label, value[i, j], has_rate)
+        return out
+
 
 def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates: ca.SX):
     """T and V of the tree (module docstring), from the names table (coordinates, parameters, definitions)."""
@@ -462,52 +464,46 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
         d = ca.vertcat(q_rates, *trace.rates)
         return ca.jtimes(ca.SX(expr), v, d)
 
-    zero = ca.SX(0)
-    ident = [[ca.SX(1.0 if i == j else 0.0) for j in range(3)] for i in range(3)]
     no_inputs = {k: v for k, v in names.items() if k not in plan.inputs}
     if ov.base_xyz is not None:
-        b = [_parse(t, no_inputs, ov.label, f"base.xyz[{k}]") for k, t in enumerate(ov.base_xyz)]
+        b = ca.vertcat(*[_parse(t, no_inputs, ov.label, f"base.xyz[{k}]") for k, t in enumerate(ov.base_xyz)])
         r, p, y = (_parse(t, no_inputs, ov.label, f"base.rpy[{k}]") for k, t in enumerate(ov.base_rpy or ()))
         rd, pd, yd = rate(r), rate(p), rate(y)
         R0 = _rpy_sx(r, p, y)
-        w0 = [
+        w0 = ca.vertcat(  # body rates of R = Rz(y) Ry(p) Rx(r)
             rd - yd * ca.sin(p),
             pd * ca.cos(r) + yd * ca.sin(r) * ca.cos(p),
             -pd * ca.sin(r) + yd * ca.cos(r) * ca.cos(p),
-        ]
+        )
     else:
-        b, R0, w0 = [zero] * 3, ident, [zero] * 3
-    b_dot = [rate(v) for v in b]
-    gnorm, gdir = plan.gravity
-    g = names["g"]
-    frames = {plan.base: ([zero] * 3, R0, w0)}
+        b, R0, w0 = ca.SX(3, 1), ca.SX.eye(3), ca.SX(3, 1)
+    b_dot = rate(b)
+    g = names["g"] if "g" in names else ca.SX(plan.gravity[0])
+    down = _const(-np.array(plan.gravity[1]).reshape(1, 3))  # height = -d . position
+    frames = {plan.base: (ca.SX(3, 1), R0, w0)}
     T, V = ca.SX(0), ca.SX(0)
     for link_name in _subtree(robot, plan.base):
         link = robot.links[link_name]
+        key = _ident(link_name)
         if link_name != plan.base:
             j = robot.joint_to(link_name)
             assert j is not None
             o_p, R_p, w_p = frames[j.parent]
-            Ro = rpy_matrix(j.rpy)
-            t = [quantity(f"{j.name}.{f}") for f in "xyz"]
-            w_o = _cmul(Ro.T, w_p)
+            Ro = _const(rpy_matrix(j.rpy))
+            shift = ca.vertcat(*[quantity(f"{j.name}.{f}") for f in "xyz"])
+            w = ca.mtimes(Ro.T, w_p)
+            R = ca.mtimes(R_p, Ro)
+            coord = plan.coordinates.get(j.name)
             if j.type in ("revolute", "continuous"):
-                q, qd = names[plan.coordinates[j.name]], names[plan.coordinates[j.name] + "_dot"]
-                Ra = axis_rotation(j.axis, q)
-                w = [wi + _scale(a, qd) for wi, a in zip(_mat_vec(Ra, w_o, transpose=True), j.axis)]
-                shift = t
-                R = _mat_mul(_mat_cmul(R_p, Ro), Ra)
-            else:
-                w = w_o
-                R = _mat_cmul(R_p, Ro)
-                shift = t
-                if j.type == "prismatic":
-                    q = names[plan.coordinates[j.name]]
-                    shift = [ti + si for ti, si in zip(t, _cmul(Ro, [_scale(a, q) for a in j.axis]))]
-            o = [op + d for op, d in zip(o_p, _mat_vec(R_p, shift))]
+                Ra = axis_rotation(j.axis, names[coord])
+                w = ca.mtimes(Ra.T, w) + _const(np.array(j.axis).reshape(3, 1)) * names[coord + "_dot"]
+                R = ca.mtimes(R, Ra)
+            elif j.type == "prismatic":
+                shift = shift + ca.mtimes(Ro, _const(np.array(j.axis).reshape(3, 1))) * names[coord]
+            o = o_p + ca.mtimes(R_p, shift)
             if robot.children(link_name):
-                R = [[trace.keep(f"{_ident(link_name)}_R{i}{k}", R[i][k], True) for k in range(3)] for i in range(3)]
-                o = [trace.keep(f"{_ident(link_name)}_o{a}", o[n], True) for n, a in enumerate("xyz")]
+                R = trace.keep_all(key, "R", R, True)
+                o = trace.keep_all(f"{key}_o", "xyz", o, True)
             frames[link_name] = (o, R, w)
         o, R, w = frames[link_name]
         inertial = link.inertial
@@ -518,12 +514,11 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
         if mass.is_zero() and all(e.is_zero() for row in tensor for e in row):
             continue
         if link_name != plan.base or robot.children(link_name):
-            w = [trace.keep(f"{_ident(link_name)}_w{a}", w[n], False) for n, a in enumerate("xyz")]
-        c_in = [quantity(f"{link_name}.{f}") for f in "xyz"]
-        rel = [op + d for op, d in zip(o, _mat_vec(R, c_in))]
-        rel = [trace.keep(f"{_ident(link_name)}_p{a}", rel[n], True) for n, a in enumerate("xyz")]
-        v = [bd + rate(ri) for bd, ri in zip(b_dot, rel)]
-        wi = _cmul(rpy_matrix(inertial.rpy).T, w)
+            w = trace.keep_all(f"{key}_w", "xyz", w, False)
+        c_in = ca.vertcat(*[quantity(f"{link_name}.{f}") for f in "xyz"])
+        rel = trace.keep_all(f"{key}_p", "xyz", o + ca.mtimes(R, c_in), True)
+        v = b_dot + rate(rel)
+        wi = ca.mtimes(_const(rpy_matrix(inertial.rpy)).T, w)
         T = T + 0.5 * mass * (v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
         rot = ca.SX(0)
         for a in range(3):
@@ -532,11 +527,7 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
             if not tensor[a][c].is_zero():
                 rot = rot + 2 * tensor[a][c] * wi[a] * wi[c]
         T = T + 0.5 * rot
-        height = ca.SX(0)
-        for k in range(3):
-            if gdir[k] != 0:
-                height = height + _scale(-gdir[k], b[k] + rel[k])
-        V = V + mass * g * height
+        V = V + mass * g * ca.mtimes(down, b + rel)
     return T, V
 
 
