@@ -493,7 +493,7 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
             shift = ca.vertcat(*[quantity(f"{j.name}.{f}") for f in "xyz"])
             w = ca.mtimes(Ro.T, w_p)
             R = ca.mtimes(R_p, Ro)
-            coord = plan.coordinates.get(j.name)
+            coord = plan.coordinates.get(j.name, "")
             if j.type in ("revolute", "continuous"):
                 Ra = axis_rotation(j.axis, names[coord])
                 w = ca.mtimes(Ra.T, w) + _const(np.array(j.axis).reshape(3, 1)) * names[coord + "_dot"]
