@@ -81,3 +81,22 @@ def test_load_model_reads_a_urdf_and_its_overlay():
         b = np.array(ref.dynamics.functions["M"](q=q, p=pr)["M"])
         # the same masses, offsets and inertias about the centres: lc1, lc2, l1 are negative in the URDF (below)
         np.testing.assert_allclose(a, b, rtol=1e-12)
+
+
+def test_free_motion_of_a_urdf_keeps_its_energy():
+    """No damping in acrobot.urdf: T + V is conserved by the free motion (integrated at 1e-12)."""
+    code, out, err = cli(
+        "simulate",
+        URDF / "acrobot.urdf",
+        "--controller",
+        "none",
+        "--initial",
+        "q1=1.0,q2=-0.5",
+        "--t-end",
+        "2",
+        "--json",
+    )
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["verdict"] == "ok"
+    assert abs(data["metrics"]["energy_drift"]) < 1e-8
