@@ -348,11 +348,12 @@ def _prune(plan: UrdfPlan) -> UrdfPlan:
 
 
 def _subtree(robot: Robot, link: str) -> list[str]:
+    """``link`` and the links below it, depth first, children in file order (parents before children)."""
     out, todo = [], [link]
     while todo:
         here = todo.pop()
         out.append(here)
-        todo.extend(j.child for j in robot.children(here))
+        todo.extend(reversed([j.child for j in robot.children(here)]))
     return out
 
 
@@ -504,7 +505,7 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
             if robot.children(link_name):
                 R = trace.keep_all(key, "R", R, True)
                 o = trace.keep_all(f"{key}_o", "xyz", o, True)
-            frames[link_name] = (o, R, w)
+            frames[link_name] = (o, R, trace.keep_all(f"{key}_w", "xyz", w, False))
         o, R, w = frames[link_name]
         inertial = link.inertial
         if inertial is None:
@@ -513,8 +514,6 @@ def _energies(plan: UrdfPlan, names: dict, trace: _Trace, q_vars: ca.SX, q_rates
         tensor = [[quantity(f"{link_name}.i{min(a, c)}{max(a, c)}") for c in "xyz"] for a in "xyz"]
         if mass.is_zero() and all(e.is_zero() for row in tensor for e in row):
             continue
-        if link_name != plan.base or robot.children(link_name):
-            w = trace.keep_all(f"{key}_w", "xyz", w, False)
         c_in = ca.vertcat(*[quantity(f"{link_name}.{f}") for f in "xyz"])
         rel = trace.keep_all(f"{key}_p", "xyz", o + ca.mtimes(R, c_in), True)
         v = b_dot + rate(rel)
@@ -651,6 +650,7 @@ def urdf_model_table(path, overlay=None) -> dict:
     B = _input_map(plan, names)
     Cd = _damping(plan, _quantities(plan, names))
     n = len(plan.coordinates)
+    definitions = _used(trace.definitions, [T, V, *[e for row in B for e in row], *[Cd[i][i] for i in range(n)]])
     table: dict = {
         "name": plan.name,
         "description": plan.description,
@@ -658,7 +658,7 @@ def urdf_model_table(path, overlay=None) -> dict:
         "coordinates": list(plan.coordinates.values()),
         "parameters": {**plan.parameters, "positive": list(plan.positive)},
         "units": dict(plan.units),
-        "definitions": {**ov.definitions, **{k: sx_text(v) for k, v in trace.definitions.items()}},
+        "definitions": {**ov.definitions, **{k: sx_text(v) for k, v in definitions.items()}},
         "energy": {"kinetic": sx_text(T), "potential": sx_text(V)},
         "inputs": {"names": list(plan.inputs), "map": [[sx_text(e) for e in row] for row in B]},
     }
@@ -671,6 +671,19 @@ def urdf_model_table(path, overlay=None) -> dict:
     if ov.eliminate:
         table["nonholonomic"] = {"eliminate": list(ov.eliminate), **{c + "_dot": ov.rates[c] for c in ov.eliminate}}
     return table
+
+
+def _used(definitions: dict, roots: list) -> dict:
+    """The definitions the expressions ``roots`` need (directly, by their rates, or through other definitions)."""
+    need: set[str] = set()
+    todo = [v.name() for e in roots for v in ca.symvar(ca.SX(e))]
+    while todo:
+        name = todo.pop()
+        base = name[:-4] if name.endswith("_dot") and name[:-4] in definitions else name
+        if base in definitions and base not in need:
+            need.add(base)
+            todo.extend(v.name() for v in ca.symvar(definitions[base]))
+    return {k: v for k, v in definitions.items() if k in need}
 
 
 def urdf_to_toml(path, overlay=None) -> str:

@@ -68,7 +68,7 @@ def _text(e) -> tuple[str, int]:
         right, rp = _text(e.dep(1))
         if lp < prec:
             left = f"({left})"
-        if rp <= prec:
+        if rp <= prec or right.startswith("-"):  # no "a--b", "a+-b", "a*-b"
             right = f"({right})"
         return f"{left}{sign}{right}", prec
     if op == ca.OP_NEG:
