@@ -100,3 +100,18 @@ def test_free_motion_of_a_urdf_keeps_its_energy():
     data = json.loads(out)
     assert data["verdict"] == "ok"
     assert abs(data["metrics"]["energy_drift"]) < 1e-8
+
+
+def test_urdf_conventions_are_stated_in_the_docs_and_replace_a_builtin_name(tmp_path):
+    from usmc.commands.models import CONVENTIONS, URDF_CONVENTIONS
+
+    doc = " ".join((URDF.parents[1] / "docs" / "urdf.md").read_text().split())
+    for line in URDF_CONVENTIONS:
+        assert " ".join(line.split()) in doc, line
+    path = tmp_path / "cart-pole.urdf"  # a robot named like the built-in cart-pole
+    path.write_text((URDF / "cart-pole.urdf").read_text().replace("cart-pole-urdf", "cart-pole"))
+    code, out, err = cli("models", path, "--json")
+    assert code == 0, err
+    conventions = json.loads(out)["conventions"]
+    assert conventions[: len(URDF_CONVENTIONS)] == list(URDF_CONVENTIONS)
+    assert not set(CONVENTIONS["cart-pole"]) & set(conventions)

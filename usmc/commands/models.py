@@ -21,6 +21,16 @@ COMMON_CONVENTIONS: tuple[str, ...] = (
     "Gains follow u = -K (x - x_d) near the operating point; the thesis prints -K.",
 )
 
+#: Conventions of every model read from a URDF (docs/urdf.md states the same).
+URDF_CONVENTIONS: tuple[str, ...] = (
+    "Coordinates are the URDF's joints: angles about (revolute, continuous) or displacements along (prismatic) "
+    "each joint's axis, zero at the URDF's zero pose, positive by the right-hand rule.",
+    "Gravity acts along -z of the world frame (the root link's, unless the overlay places a base) "
+    "unless the overlay gives another gravity.",
+    "Parameters <link>_<field> and <joint>_<field> are the URDF's inertial (mass, centre of mass, inertia about it) "
+    "and joint-origin numbers; inertias are about the centre of mass in the inertial's frame.",
+)
+
 #: Sign conventions and parameter meanings of each built-in model (docs/conventions.md).
 CONVENTIONS: dict[str, tuple[str, ...]] = {
     "cart-pole": (
@@ -79,12 +89,15 @@ CONVENTIONS: dict[str, tuple[str, ...]] = {
 }
 
 
-def describe(model) -> dict:
+def describe(model, urdf: bool = False) -> dict:
     """The facts ``usmc models NAME`` prints, as strict-JSON-ready data.
 
     Parameters
     ----------
     model : usmc.models.model.Model
+    urdf : bool
+        The model was read from a URDF: its conventions are :data:`URDF_CONVENTIONS`, never a
+        built-in model's of the same name.
 
     Returns
     -------
@@ -94,9 +107,9 @@ def describe(model) -> dict:
         ``eliminated``, ``definitions`` ({name: expression text}), ``c_choice``, ``conventions``.
     """
     definitions = {name: str(expr) for name, expr in model.symbols.definitions.items()}
-    conventions = list(CONVENTIONS.get(model.name, ()))
+    conventions = list(URDF_CONVENTIONS if urdf else CONVENTIONS.get(model.name, ()))
     hidden = [k for k, v in model.symbols.definitions.items() if _is_coordinate_like(model, v)]
-    if not conventions and hidden:
+    if (urdf or not conventions) and hidden:
         conventions.append(f"{', '.join(hidden)}: coordinate-like definitions (functions of q), not states.")
     if model.c_choice:
         conventions.append(_C_TEXT.get(model.c_choice, f"C: {model.c_choice}."))
@@ -157,7 +170,8 @@ def models_cmd(
         typer.echo(urdf_to_toml(name, overlay), nl=False)
         return
     if name is not None:
-        _describe_one(load_model(name, overlay) if overlay is not None else get_model(name), json_out)
+        model = load_model(name, overlay) if overlay is not None else get_model(name)
+        _describe_one(model, json_out, urdf=name.lower().endswith(".urdf"))
         return
     rows = []
     for key in builtin_names():
@@ -179,8 +193,8 @@ def models_cmd(
     show(t)
 
 
-def _describe_one(model, json_out: bool) -> None:
-    data = describe(model)
+def _describe_one(model, json_out: bool, urdf: bool = False) -> None:
+    data = describe(model, urdf)
     if json_out:
         _emit_json(data)
         return
