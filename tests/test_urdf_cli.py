@@ -115,3 +115,12 @@ def test_urdf_conventions_are_stated_in_the_docs_and_replace_a_builtin_name(tmp_
     conventions = json.loads(out)["conventions"]
     assert conventions[: len(URDF_CONVENTIONS)] == list(URDF_CONVENTIONS)
     assert not set(CONVENTIONS["cart-pole"]) & set(conventions)
+
+
+def test_transmissions_give_the_input_map_and_limits():
+    """arm3.urdf: the waist's transmission has reduction 50 (joint torque = 50 x input), effort 20 N m."""
+    model = load_model(str(URDF / "arm3.urdf"))
+    assert model.inputs == ("tau_waist", "tau_shoulder", "tau_elbow")
+    B = np.array(model.dynamics.functions["B"](q=np.zeros(3), p=model.p_vector())["B"])
+    np.testing.assert_array_equal(B, np.diag([50.0, 1.0, 1.0]))
+    assert model.input_limits == {"tau_waist": 20.0 / 50.0, "tau_shoulder": 30.0, "tau_elbow": 12.0}

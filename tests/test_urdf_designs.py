@@ -23,6 +23,7 @@ pin = pytest.importorskip("pinocchio")
 URDF = Path(__file__).resolve().parents[1] / "examples" / "urdf"
 
 
+@pytest.mark.slow
 def test_cart_pole_design_matches_lqr_of_pinocchio_linearisation():
     design = load_design(str(URDF / "design-cart-pole.toml"))
     assert design.model.coordinates == ("x", "theta") and design.model.inputs == ("F_x",)
