@@ -181,6 +181,8 @@ OVERLAY_CASES = {
     "bad expression": ('[quantities]\n"a.ixx" = "0.1*mass"\n', r"quantities.a.ixx: position 4: unknown name 'mass'"),
     "map shape": ('[inputs]\nnames = ["u"]\nmap = [["1", "0"]]\n', r"inputs.map: must be 1 x 1"),
     "TOML syntax": ("[inputs\n", r"robot.usmc.toml: TOML syntax error"),
+    "unknown unit key": ('[units]\nmass = "kg"\n', r"units.mass: is not a parameter, coordinate or input"),
+    "above the base": ('[parameters]\nm = "world.mass"\n', r"parameters: 'world.mass': link 'world' has no <inertial>"),
 }
 
 

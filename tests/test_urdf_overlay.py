@@ -57,3 +57,24 @@ def test_gravity_from_the_overlay_equals_pinocchio_with_that_gravity(tmp_path):
         G_pin = pin.computeGeneralizedGravity(pmodel, data, pq)[idx]
         G = np.array(model.dynamics.functions["G"](q=q, p=model.p_vector())["G"]).ravel()
         assert np.linalg.norm(G - G_pin) <= 1e-10 * np.linalg.norm(G_pin)
+
+
+def test_a_number_above_the_base_cannot_be_a_parameter(tmp_path):
+    from usmc.errors import ModelError
+
+    text = (
+        (URDF / "balancer.urdf")
+        .read_text()
+        .replace(
+            '<link name="axle"/>',
+            '<link name="world"/>\n  <link name="axle"/>\n  <joint name="free" type="floating">'
+            '<parent link="world"/><child link="axle"/><origin xyz="0 0 0.3"/></joint>',
+        )
+    )
+    (tmp_path / "floating.urdf").write_text(text)
+    overlay = (URDF / "balancer.usmc.toml").read_text().replace('m_p = "body.mass"', 'm_p = "body.mass"\nz0 = "free.z"')
+    (tmp_path / "floating.usmc.toml").write_text(overlay)
+    with pytest.raises(
+        ModelError, match=r"parameters.z0: 'free.z' does not move with the model \(it is above its base 'axle'\)"
+    ):
+        load_model(str(tmp_path / "floating.urdf"))

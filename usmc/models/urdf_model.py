@@ -194,6 +194,9 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
             values[f"{j.name}.{f}"] = float(v)
         if j.type in MOVING:
             values[f"{j.name}.damping"] = j.damping
+    for ref in sorted(named - set(values)):
+        where = f"parameters.{ov.addresses[ref]}" if ref in ov.addresses else f"quantities.{ref}"
+        ofail(where, f"{ref!r} does not move with the model (it is above its base {base!r})")
     quantities: dict[str, Quantity] = {}
     parameters: dict[str, float] = {}
     positive: list[str] = []
@@ -286,6 +289,8 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
             f"{label}: no actuated joint (expected <transmission> elements, or an overlay {beside(label).name} "
             'with [inputs] actuated = ["joint", ...])'
         )
+    if not inputs:
+        raise ModelError(f"{label}: no transmission drives a joint that moves (expected at least one input)")
     if ov.input_limits is not None:
         if len(ov.input_limits) != len(inputs):
             ofail("inputs.limits", f"must be {len(inputs)} numbers, one per input")
@@ -296,6 +301,10 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
         cols = [c for c in columns if inputs[c[1]] == u]
         prismatic = cols and joints_by_name[list(coordinates)[cols[0][0]]].type == "prismatic"
         units[u] = "N" if prismatic else "N m"
+    known = [*parameters, *coordinates.values(), *ov.eliminate, *inputs]
+    for key in ov.units:
+        if key not in known:
+            ofail(f"units.{key}", f"is not a parameter, coordinate or input (has: {', '.join(known)})")
     units.update(ov.units)
     plan = UrdfPlan(
         robot=robot,
