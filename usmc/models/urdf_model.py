@@ -554,7 +554,8 @@ def _quantities(plan: UrdfPlan, names: dict) -> Callable[[str], ca.SX]:
             out = names[qty.parameter]
         else:
             out = _parse(str(qty.expression), params, ov.label, f"quantities.{ref}")
-            value = float(ca.Function("v", [ca.vertcat(*params.values())], [out])(list(plan.parameters.values())))
+            defaults = ca.DM([plan.parameters[k] for k in params])
+            value = float(ca.evalf(ca.substitute(out, ca.vertcat(*params.values()), defaults)))
             if not math.isclose(value, qty.value, rel_tol=1e-9, abs_tol=1e-12):
                 raise ModelError(
                     f"{ov.label}: quantities.{ref}: is {value:.6g} at the default parameters "
