@@ -208,3 +208,32 @@ def test_overlay_flag_names_another_file(tmp_path):
     assert '"m_a"' in result.stdout and '"tau_j1"' in result.stdout
     result = RUNNER.invoke(app, ["models", "cart-pole", "--toml"])
     assert result.exit_code == 2 and "--toml: needs a URDF model" in result.stderr
+
+
+def test_xacro_and_oversized_trees_are_refused(tmp_path):
+    xacro = tmp_path / "robot.urdf.xacro"
+    xacro.write_text(
+        '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">\n  <xacro:property name="l" value="1"/>\n</robot>\n'
+    )
+    with pytest.raises(
+        ModelError, match=r"line 2: <xacro:property name='l'>: is a xacro macro \(expected a plain URDF"
+    ):
+        load_model(str(xacro))
+    from usmc.models.urdf_model import MAX_JOINTS
+
+    n = MAX_JOINTS + 1
+    body = "".join(
+        _link(f"l{k}") + _joint(f"j{k}", "world" if k == 1 else f"l{k - 1}", f"l{k}") for k in range(1, n + 1)
+    )
+    big = tmp_path / "long.urdf"
+    big.write_text(_robot(body + TRANSMISSION))
+    with pytest.raises(ModelError, match=rf"long.urdf: {n} moving joints \(expected at most {MAX_JOINTS}"):
+        load_model(str(big))
+
+
+def test_a_urdf_without_the_suffix_is_read_as_a_urdf(tmp_path):
+    path = tmp_path / "robot.xml"
+    path.write_text(_robot(GOOD))
+    result = RUNNER.invoke(app, ["models", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+    assert '"tau_j1"' in result.stdout

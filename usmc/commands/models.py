@@ -155,7 +155,8 @@ def models_cmd(
     """
     from usmc.models import builtin_names, get_model, load_model
 
-    if (toml_out or overlay is not None) and (name is None or not name.lower().endswith(".urdf")):
+    urdf = name is not None and _is_urdf(name)
+    if (toml_out or overlay is not None) and not urdf:
         from usmc.errors import InputError
 
         flag = "--toml" if toml_out else "--overlay"
@@ -171,7 +172,7 @@ def models_cmd(
         return
     if name is not None:
         model = load_model(name, overlay) if overlay is not None else get_model(name)
-        _describe_one(model, json_out, urdf=name.lower().endswith(".urdf"))
+        _describe_one(model, json_out, urdf=urdf)
         return
     rows = []
     for key in builtin_names():
@@ -191,6 +192,12 @@ def models_cmd(
     for r in rows:
         t.add_row(r["name"], r["coordinates"], r["inputs"], r["reference"])
     show(t)
+
+
+def _is_urdf(name: str) -> bool:
+    from usmc.models.urdf_model import is_urdf
+
+    return is_urdf(name)
 
 
 def _describe_one(model, json_out: bool, urdf: bool = False) -> None:

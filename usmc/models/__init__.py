@@ -79,7 +79,7 @@ def get_model(name_or_path: str, parameters: dict | None = None) -> Model:
         model = _REGISTERED[str(name_or_path)]
     elif is_builtin(str(name_or_path)):
         model = _builtin(str(name_or_path))
-    elif str(name_or_path).endswith((".toml", ".urdf", ".URDF")) or Path(name_or_path).is_file():
+    elif str(name_or_path).lower().endswith((".toml", ".urdf", ".xacro")) or Path(name_or_path).is_file():
         model = load_model(name_or_path)
     else:
         raise InputError(

@@ -38,6 +38,8 @@ from usmc.models.urdf_overlay import JOINT_FIELDS, LINK_FIELDS, Overlay, beside,
 from usmc.models.urdf_robot import FREE, MOVING, Joint, Robot, load_robot
 from usmc.models.urdf_toml import model_toml, sx_text
 
+#: Most moving joints a URDF model may have (the derivation grows as n^3 and faster).
+MAX_JOINTS = 60
 #: Standard gravity (m/s^2), the default of the parameter ``g``.
 G0 = 9.81
 _UNITS = {"mass": "kg", "x": "m", "y": "m", "z": "m", "ixx": "kg m^2", "iyy": "kg m^2", "izz": "kg m^2"}
@@ -45,8 +47,17 @@ _UNITS.update(ixy="kg m^2", ixz="kg m^2", iyz="kg m^2")
 
 
 def is_urdf(path) -> bool:
-    """A path that names a URDF file (by its ``.urdf`` suffix)."""
-    return str(path).lower().endswith(".urdf")
+    """A path that names a URDF file: a ``.urdf`` (or ``.xacro``) suffix, or a file that starts with ``<``."""
+    if str(path).lower().endswith((".urdf", ".xacro")):
+        return True
+    if str(path).lower().endswith(".toml"):
+        return False
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256)
+    except OSError:
+        return False
+    return head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"<")
 
 
 @dataclass(frozen=True)
@@ -147,6 +158,11 @@ def plan_urdf(path, overlay=None) -> UrdfPlan:
             base = j.child
     under = set(_subtree(robot, base))
     moving = [j for j in robot.joints if j.type in MOVING and j.child in under]
+    if len(moving) > MAX_JOINTS:
+        raise ModelError(
+            f"{label}: {len(moving)} moving joints (expected at most {MAX_JOINTS}: the symbolic derivation of a larger "
+            "tree would run for hours)"
+        )
     coordinates = {j.name: _ident(j.name) for j in moving}
     if len(set(coordinates.values())) < len(coordinates):
         dup = next(c for c in coordinates.values() if list(coordinates.values()).count(c) > 1)
