@@ -213,7 +213,8 @@ def test_overlay_flag_names_another_file(tmp_path):
 def test_xacro_and_oversized_trees_are_refused(tmp_path):
     xacro = tmp_path / "robot.urdf.xacro"
     xacro.write_text(
-        '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">\n  <xacro:property name="l" value="1"/>\n</robot>\n'
+        '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">\n'
+        '  <xacro:property name="l" value="1"/>\n</robot>\n'
     )
     with pytest.raises(
         ModelError, match=r"line 2: <xacro:property name='l'>: is a xacro macro \(expected a plain URDF"
