@@ -134,15 +134,15 @@ def robot_from_xml(root: Element, label: str) -> Robot:
         what = f"<{el.tag} name={name!r}>" if name is not None else f"<{el.tag}>"
         raise ModelError(f"{label}: line {el.line}: {what}: {message}")
 
-    todo = [root]
-    while todo:
-        el = todo.pop()
+    elements = [root]
+    while elements:
+        el = elements.pop()
         if el.tag.startswith("xacro:"):
             fail(
                 el,
                 "is a xacro macro (expected a plain URDF: expand it first, e.g. xacro robot.urdf.xacro > robot.urdf)",
             )
-        todo.extend(el.children)
+        elements.extend(el.children)
     links: dict[str, Link] = {}
     for el in root.all("link"):
         name = _name(el, fail)
