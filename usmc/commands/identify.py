@@ -16,7 +16,9 @@ IDENTIFY_MODEL_HELP = "Built-in model name, 'dc-motor' (thesis eq 110-113), or p
 @_user_errors
 def identify_cmd(
     model: str = typer.Argument(..., help=IDENTIFY_MODEL_HELP),
-    data: str = typer.Option(..., "--data", help="CSV log: header t (time, optional), inputs, measured outputs."),
+    data: List[str] = typer.Option(
+        ..., "--data", help="CSV log: header t (time, optional), inputs, measured outputs (repeatable: one fit)."
+    ),
     fit: str = typer.Option(..., "--fit", help="Parameters to estimate: name,..."),
     param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP + " (first guesses of fitted ones)"),
     model_output: Optional[List[str]] = typer.Option(
@@ -25,57 +27,95 @@ def identify_cmd(
     ignore: Optional[str] = typer.Option(None, "--ignore", help="Columns to leave out: name,..."),
     bounds: Optional[str] = typer.Option(None, "--bounds", help="name=lo:hi,... (an empty side is unbounded)."),
     guess: Optional[str] = typer.Option(None, "--guess", help="Initial guesses: name=value,..."),
-    initial: Optional[str] = typer.Option(None, "--initial", help="Initial state of a time series: name=value,..."),
+    initial: Optional[str] = typer.Option(
+        None,
+        "--initial",
+        help="Initial state: name=value,... (the rest estimated), 'data' (first row of the logged states) "
+        "or 'estimate' (default, unless the log states it).",
+    ),
+    input_hold: Optional[str] = typer.Option(
+        None,
+        "--input-hold",
+        help="How the logged inputs were applied between samples: zoh (a digital loop's command; default "
+        "unless the log states it), linear or cubic (a sampled continuous signal).",
+    ),
+    method: str = typer.Option(
+        "auto", "--method", help="auto (segments from the model's unstable modes), single or multiple shooting."
+    ),
+    segments: Optional[int] = typer.Option(None, "--segments", min=1, help="Multiple-shooting segments per log."),
     steps: int = typer.Option(4, "--steps", min=1, help="RK4 steps per sample interval."),
-    plot: Optional[str] = typer.Option(None, "--plot", help="Write measured against fitted to this PNG file."),
-    toml_out: Optional[str] = typer.Option(None, "--toml", help="Write the [parameters] snippet to this file."),
+    plot: Optional[str] = typer.Option(
+        None, "--plot", help="Write measured against fitted, and residuals, to this PNG."
+    ),
+    toml_out: Optional[str] = typer.Option(
+        None, "--toml", help="Set the fitted values in this model or design file's [parameters] (created if absent)."
+    ),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Fit parameters of a model to logged data by least squares, with 95 % intervals.
 
-    Exit code 4 when the solver stops before converging (the results are still written).
+    Exit code 4 when the fit does not explain the data (the optimiser did not converge, the
+    replay diverges, a parameter is at its bound, or the residual is far above the noise); the
+    results are still written.
 
     Example: usmc identify dc-motor --data examples/data/motor_step.csv --fit J
     --model-output psi_right=psi,psi_left=psi
     """
+    from pathlib import Path
+
     from usmc.errors import InputError
     from usmc.models import get_model
     from usmc.models.expr import parse_assignments
     from usmc.synth.identify import MOTOR_MODEL, FitSpec, dc_motor_model, identify, read_csv
-    from usmc.synth.identify.report import plot_fit, toml_snippet
+    from usmc.synth.identify.report import plot_fit, toml_snippet, toml_update
     from usmc.writing import write_file
 
     names = tuple(n.strip() for n in fit.split(",") if n.strip())
     if not names:
         raise InputError("--fit: no parameter names (expected name,...)")
+    source = initial.strip() if initial and initial.strip() in ("data", "estimate") else None
+    if input_hold is not None and input_hold not in ("zoh", "linear", "cubic"):
+        raise InputError(f"--input-hold: {input_hold!r} (expected zoh, linear or cubic)")
+    if method not in ("auto", "single", "multiple"):
+        raise InputError(f"--method: {method!r} (expected auto, single or multiple)")
+    if segments is not None and method == "single" and segments > 1:
+        raise InputError(f"--segments: {segments} segments with --method single (expected --method multiple)")
     spec = FitSpec(
         fit=names,
         parameters=parse_assignments(param or "", "--param"),
         guess=parse_assignments(guess or "", "--guess"),
         bounds=_bounds(bounds or ""),
         outputs=_outputs(model_output or []),
-        initial=parse_assignments(initial or "", "--initial"),
+        initial={} if source else parse_assignments(initial or "", "--initial"),
+        initial_source=source,
+        hold=input_hold,
+        method="multiple" if segments is not None and segments > 1 and method == "auto" else method,
+        segments=segments,
         ignore=tuple(c.strip() for c in (ignore or "").split(",") if c.strip()),
         steps=steps,
     )
     m = dc_motor_model() if model == MOTOR_MODEL else get_model(model)
-    log = read_csv(data)
+    logs = [read_csv(d) for d in data]
+    target = None
+    if toml_out and Path(toml_out).is_file():
+        target = Path(toml_out).read_text()
     with _progress(f"fitting {', '.join(names)} of {m.name}"):
-        result = identify(m, log, spec)
+        result = identify(m, logs, spec)
     if plot:
         write_file(plot, plot_fit(result))
-    snippet = toml_snippet(result)
     if toml_out:
-        write_file(toml_out, snippet)
+        write_file(toml_out, toml_snippet(result) if target is None else toml_update(result, target, toml_out))
     if json_out:
         _emit_json(result.to_dict())
     else:
         _print_fit(result, m, spec)
         if toml_out:
-            typer.echo(f"wrote {toml_out} (the [parameters] snippet, values to 12 significant digits)")
+            what = "the [parameters] table" if target is None else "its [parameters]"
+            typer.echo(f"wrote {toml_out} ({what}, values to 12 significant digits)")
         else:
-            typer.echo("--toml FILE writes these values as a [parameters] snippet (12 significant digits)")
-    if not result.converged:
+            typer.echo("--toml FILE sets these values in a model or design file's [parameters]")
+    if not result.ok:
+        typer.echo(f"identify: {result.verdict}", err=True)
         raise typer.Exit(4)
 
 
@@ -133,35 +173,69 @@ def _split_top(text: str) -> list[str]:
 
 
 def _print_fit(result, model, spec) -> None:
-    """The estimates with their units, and the quality of the fit, as tables."""
+    """The estimates with their units, the initial states, and the quality of the fit, as tables."""
     from usmc.commands.human import key_value_table, number, show, table
     from usmc.models.units import units_of
 
     data = result.to_dict()
     units = {**units_of(model), **{k: str(v) for k, v in (model.units or {}).items()}}
+    files = ", ".join(data["data"])
     t = table(
-        f"fitted parameters of {data['model']} ({data['kind']} data {data['data']})",
+        f"fitted parameters of {data['model']} ({data['kind']} data {files})",
         *("parameter", "value", "stderr", "95 % interval", "unit"),
         right=("value", "stderr"),
         wrap=("95 % interval",),
     )
-    for name, e in data["parameters"].items():
+
+    def add(name, e, label=None):
         if e["ci95"] is None:
-            ci = e.get("reason") or "-"
+            ci = e.get("reason") or e.get("source") or "-"
         else:
             ci = f"{number(e['ci95'][0], 6)} to {number(e['ci95'][1], 6)}"
-        t.add_row(name, number(e["value"], 6), number(e["stderr"]), ci, units.get(name, ""))
+        t.add_row(label or name, number(e["value"], 6), number(e["stderr"]), ci, units.get(name, ""))
+
+    for name, e in data["parameters"].items():
+        add(name, e)
+    for block in data.get("initial", []):
+        for name, e in block["states"].items():
+            where = f" ({block['data']})" if len(data["data"]) > 1 else ""
+            add(name, e, f"{name}(t0){where}" + ("" if e.get("source") == "estimated" else f", {e['source']}"))
     measured = {units.get(spec.outputs.get(c, c).strip(), "") for c in data["outputs"]}
     unit = measured.pop() if len(measured) == 1 else ""
     facts = [
         ("rows", str(data["rows"])),
         ("outputs", ", ".join(data["outputs"])),
+        ("method", data["method"]),
+    ]
+    if data["kind"] == "dynamic":
+        why = {
+            "default": "the default: a digital loop's command, held until its next update",
+            "given": "as asked",
+            "stated in the log": "stated in the log",
+        }
+        holds = sorted({f"{h} ({why.get(data['input_hold_source'][f], '')})" for f, h in data["input_hold"].items()})
+        facts.append(("input hold", "; ".join(holds)))
+        facts.append(("segments", ", ".join(str(v) for v in data["segments"].values())))
+    facts += [
         ("SSR", number(data["residual"], 6) + (f" {unit}^2" if unit else "")),
         ("sigma", number(data["sigma"]) + (f" {unit}" if unit and data["sigma"] is not None else "")),
         ("degrees of freedom", str(data["dof"])),
-        ("converged", "yes" if data["converged"] else f"NO: {result.message}"),
+        ("converged", ("yes: " if data["converged"] else "NO: ") + result.message),
     ]
+    white = data["residual_whiteness"]
+    if white is not None:
+        verdict = "white" if white["white"] else "NOT white"
+        facts.append(("residuals", f"{verdict} (Ljung-Box, smallest p = {number(white['p_value'], 3)})"))
+    facts.append(
+        (
+            "intervals",
+            {"gauss-newton": "Gauss-Newton", "newey-west": "Newey-West (correlated residuals)"}.get(
+                data["intervals"], "none"
+            ),
+        )
+    )
     if data.get("integration_error") is not None:
         change = number(data["integration_error"], 2) + (f" {unit}" if unit else "")
         facts.append(("integration check", f"steps doubled: max output change {change}"))
+    facts.append(("verdict", data["verdict"]))
     show(t, key_value_table("fit", facts))

@@ -1,7 +1,10 @@
 """Logged data for identification: a CSV file read and checked row by row (docs/identify.md).
 
 The first non-comment line is a header of column names; every further line is one row of
-numbers.  Lines starting with ``#`` and blank lines are skipped (use them for provenance).
+numbers.  Lines starting with ``#`` and blank lines are skipped (use them for provenance), except
+comment lines ``# key: value`` whose key is one of :data:`META_KEYS`: they state how the data
+were taken (``input_hold``: how the inputs were applied between samples; ``initial``: the
+state at the first row) and are kept in :attr:`LogData.meta`.
 A column named ``t`` (time, s) makes the data a time series and must increase strictly; without
 it the rows are independent static operating points.  What the other columns mean is decided
 against a model by :mod:`usmc.synth.identify.fit`.
@@ -16,12 +19,16 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
 from usmc.errors import DataError
 
 TIME = "t"
+
+#: Comment keys a log may state about itself (``-`` may be written for ``_``).
+META_KEYS = ("input_hold", "initial")
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,8 @@ class LogData:
         1-based file line of each row (for messages).
     header_line : int
         1-based file line of the header.
+    meta : mapping str -> (str, int)
+        Comment keys of :data:`META_KEYS` found in the file: value and 1-based line.
     """
 
     path: str
@@ -47,6 +56,7 @@ class LogData:
     values: np.ndarray = field(repr=False)
     lines: tuple[int, ...] = field(repr=False)
     header_line: int = 1
+    meta: Mapping[str, tuple[str, int]] = field(default_factory=dict, repr=False)
 
     @property
     def rows(self) -> int:
@@ -85,6 +95,7 @@ def read_csv(path) -> LogData:
         reason = getattr(err, "strerror", None) or str(err)
         raise DataError(f"{label}: cannot read data file ({reason})") from None
     numbered = [(i, line) for i, line in enumerate(text.splitlines(), start=1)]
+    meta = _meta(label, numbered)
     numbered = [(i, line) for i, line in numbered if line.strip() and not line.lstrip().startswith("#")]
     if not numbered:
         raise DataError(f"{label}: empty file (expected a header row naming t, inputs and outputs, then data rows)")
@@ -106,7 +117,7 @@ def read_csv(path) -> LogData:
             raise DataError(f"{where}: {len(cells)} cells (expected {len(header)}, one per column)")
         rows.append([_number(cell, f"{where}, column {name!r}") for cell, name in zip(cells, header)])
         lines.append(line_no)
-    data = LogData(label, header, np.array(rows, dtype=float), tuple(lines), header_line)
+    data = LogData(label, header, np.array(rows, dtype=float), tuple(lines), header_line, meta)
     if data.timed:
         t = data.column(TIME)
         for k in range(1, data.rows):
@@ -116,6 +127,23 @@ def read_csv(path) -> LogData:
                     "expected strictly increasing time)"
                 )
     return data
+
+
+def _meta(label: str, numbered: list[tuple[int, str]]) -> dict[str, tuple[str, int]]:
+    """``# key: value`` comment lines with a key of :data:`META_KEYS` (each at most once)."""
+    out: dict[str, tuple[str, int]] = {}
+    for line_no, line in numbered:
+        text = line.strip()
+        if not text.startswith("#"):
+            continue
+        key, colon, value = text[1:].partition(":")
+        key = key.strip().replace("-", "_")
+        if not colon or key not in META_KEYS:
+            continue
+        if key in out:
+            raise DataError(f"{label}: line {line_no}: {key!r} stated twice (first on line {out[key][1]})")
+        out[key] = (value.strip(), line_no)
+    return out
 
 
 def _number(cell: str, where: str) -> float:

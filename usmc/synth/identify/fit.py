@@ -1,40 +1,57 @@
 """Least-squares identification of model parameters from logged data (docs/identify.md).
 
-Residuals r(theta) = y_model(theta) - y_measured over every data row and output column, with
-theta the fitted parameters and the others fixed.  Two kinds of data:
+Residuals r = y_model - y_measured over every data row and output column of one or more logs,
+with theta the fitted parameters (shared by all logs) and the others fixed.  Two kinds of data:
 
 * static rows (no ``t`` column): each row is an operating point; the columns that name states
   or inputs give its values (others are 0) and each output is an algebraic expression, e.g.
   the motor equation V = R_a i + K_b psi_dot (thesis eq 112) fitted to voltage, current and
   speed rows;
-* a time series (``t`` column): the model x_dot = f(x, u, p) is simulated from the initial
-  state (rest unless given) with the logged inputs held over each sample interval, by a
-  fixed-step RK4 (``steps`` steps per interval) written in CasADi, and the outputs are compared
-  at the sample times.
+* a time series (``t`` column): x_dot = f(x, u, p) integrated with the logged inputs applied by
+  the stated hold (:mod:`.hold`), from an initial state that is estimated with theta unless it is
+  given, over one segment (single shooting) or several joined by continuity constraints
+  (multiple shooting, :mod:`.problem`), solved by :mod:`.solve`.
 
-The fit is single shooting: residuals and their Jacobian dr/dtheta come from one CasADi
-Function (algorithmic differentiation through the RK4 steps, exact to rounding), minimised by
-Gauss-Newton in a trust region with bounds (scipy's ``least_squares``, method ``trf``).  At the
-optimum, with k parameters and N residuals, sigma^2 = SSR / (N - k),
-cov = sigma^2 (J^T J)^{-1} and the 95 % interval is value +- t_{0.975, N-k} stderr (Student t).
+At the optimum the covariance is Gauss-Newton's when the residuals are white and Newey-West's
+when they are not (:mod:`.stats`); the 95 % interval is value +- t_{0.975, N-p} stderr.  The
+verdict says whether the fit explains the data: ``ok``, or the optimiser did not converge, the
+replay diverges from the data, a parameter sits at its bound, or the residual is far above the
+measurement noise estimated from the data (:data:`NOISE_RATIO`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, Sequence
 
-import casadi as ca
 import numpy as np
 
-from usmc.errors import DataError, ExpressionError, InputError, ModelError
-from usmc.models.expr import parse_expression
+from usmc.errors import DataError, ExpressionError, InputError
+from usmc.models.expr import parse_assignments
 from usmc.models.model import Model
 from usmc.synth.identify.data import TIME, LogData
+from usmc.synth.identify.hold import HOLDS
+from usmc.synth.identify.problem import (
+    Layout,
+    assemble,
+    auto_segments,
+    observable_states,
+    output_expressions,
+    rows,
+    state_guess,
+)
+from usmc.synth.identify.solve import evaluate, solve
+from usmc.synth.identify.stats import WHITENESS_LEVEL, covariance, ljung_box, noise_level
 
-#: Condition number of the column-scaled Jacobian above which parameters count as not identifiable.
-IDENTIFIABLE_COND = 1e10
+#: A residual whose RMS exceeds this many times the data's noise level does not explain the data.
+NOISE_RATIO = 3.0
+
+#: The ways of fitting a time series: the default picks the segment count from the model.
+METHODS = ("auto", "single", "multiple")
+
+#: Where a time series' initial state comes from when no values are given.
+INITIAL_SOURCES = ("estimate", "data")
 
 
 @dataclass(frozen=True)
@@ -55,13 +72,22 @@ class FitSpec:
         Column name -> model expression it measures, for columns whose header is not itself an
         expression of model names; the expression may also name other (non-model) columns.
     initial : mapping str -> float
-        Initial state of a time series by state name (default rest, all zero).
+        States at the first row fixed at these values (every log); the others are estimated.
+    initial_source : str or None
+        ``"estimate"`` or ``"data"`` (the first row of the states the log measures directly) for
+        the states ``initial`` does not give; None: what the log states (``# initial:``), else estimate.
+    hold : str or None
+        Input hold (:data:`usmc.synth.identify.hold.HOLDS`); None: the log's ``# input_hold:``, else ``zoh``.
+    method : str
+        ``auto`` (segments from the model's fastest unstable mode), ``single`` or ``multiple``.
+    segments : int or None
+        Multiple-shooting segments per log (None: automatic).
     ignore : tuple of str
         Columns to leave out of the fit.
     steps : int
         RK4 steps per sample interval.
     max_evaluations : int
-        Residual evaluations allowed to the solver.
+        Residual evaluations (single shooting) or iterations (multiple shooting) allowed.
     """
 
     fit: tuple[str, ...]
@@ -70,6 +96,10 @@ class FitSpec:
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     outputs: Mapping[str, str] = field(default_factory=dict)
     initial: Mapping[str, float] = field(default_factory=dict)
+    initial_source: str | None = None
+    hold: str | None = None
+    method: str = "auto"
+    segments: int | None = None
     ignore: tuple[str, ...] = ()
     steps: int = 4
     max_evaluations: int = 200
@@ -77,19 +107,37 @@ class FitSpec:
 
 @dataclass(frozen=True)
 class Estimate:
-    """One fitted parameter: value, standard error and 95 % interval (None with a reason)."""
+    """One fitted unknown: value, standard error and 95 % interval (None with a reason)."""
 
     name: str
     value: float
     stderr: float | None
     ci95: tuple[float, float] | None
     reason: str | None = None
+    source: str | None = None  # initial states: "estimated", "given" or "data"
 
     def to_dict(self) -> dict:
         out: dict = {"value": self.value, "stderr": self.stderr, "ci95": None if self.ci95 is None else list(self.ci95)}
+        if self.source is not None:
+            out["source"] = self.source
         if self.reason is not None:
             out["reason"] = self.reason
         return out
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Measured and fitted outputs of one log, for plots: rows x outputs."""
+
+    data: str
+    abscissa: np.ndarray = field(repr=False)
+    outputs: tuple[str, ...]
+    measured: np.ndarray = field(repr=False)
+    fitted: np.ndarray = field(repr=False)
+    hold: str | None
+    hold_source: str | None
+    segments: int
+    initial: tuple[Estimate, ...]
 
 
 @dataclass(frozen=True)
@@ -98,8 +146,8 @@ class FitResult:
 
     Attributes
     ----------
-    model, data : str
-        Model name and data file.
+    model : str
+        Model name.
     kind : str
         ``"dynamic"`` (time series) or ``"static"`` (independent rows).
     estimates : tuple of Estimate
@@ -109,25 +157,31 @@ class FitResult:
     residual : float
         Sum of squared residuals (SSR) at the optimum.
     rows, dof : int
-        Data rows; residual degrees of freedom N - k.
+        Data rows (all logs); residual degrees of freedom N - p (p: parameters and estimated
+        states, less continuity constraints).
     sigma : float or None
         sqrt(SSR / dof), None when dof = 0.
     converged : bool
-        Whether the solver met its tolerances within ``max_evaluations``.
+        Whether the optimiser met its tolerances (not whether the fit explains the data).
     message : str
-        The solver's account of its stop.
-    outputs : tuple of str
-        The measured columns.
-    abscissa : numpy.ndarray
-        Time of each row (dynamic) or row number (static), for plots.
-    measured, fitted : numpy.ndarray, shape (rows, outputs)
-        Data and model outputs at the optimum.
+        The optimiser's account of its stop.
+    method : str
+        ``static``, ``single shooting`` or ``multiple shooting``.
+    traces : tuple of Trace
+        Per log: measured and fitted outputs, hold, segments and initial state.
+    whiteness : dict or None
+        The Ljung-Box test of the residuals of each series (None for static rows).
+    intervals : str or None
+        ``gauss-newton`` or ``newey-west`` (residuals not white); None without intervals.
+    noise : dict
+        ``data:output`` -> (rms of the residual, noise level estimated from the data).
+    verdict : str
+        ``ok`` or why the fit does not explain the data.
     integration_error : float or None
         max |y(steps) - y(2 steps)| at the optimum for a time series (None for static rows).
     """
 
     model: str
-    data: str
     kind: str
     estimates: tuple[Estimate, ...]
     parameters: dict
@@ -137,11 +191,38 @@ class FitResult:
     sigma: float | None
     converged: bool
     message: str
-    outputs: tuple[str, ...]
-    abscissa: np.ndarray = field(repr=False)
-    measured: np.ndarray = field(repr=False)
-    fitted: np.ndarray = field(repr=False)
+    method: str
+    traces: tuple[Trace, ...]
+    whiteness: dict | None
+    intervals: str | None
+    noise: dict
+    verdict: str
     integration_error: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.verdict == "ok"
+
+    @property
+    def data(self) -> tuple[str, ...]:
+        return tuple(tr.data for tr in self.traces)
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(o for tr in self.traces for o in tr.outputs))
+
+    @property
+    def abscissa(self) -> np.ndarray:
+        """Time of each row (dynamic) or row number (static) of the first log."""
+        return self.traces[0].abscissa
+
+    @property
+    def measured(self) -> np.ndarray:
+        return self.traces[0].measured
+
+    @property
+    def fitted(self) -> np.ndarray:
+        return self.traces[0].fitted
 
     def estimate(self, name: str) -> Estimate:
         """The estimate of one fitted parameter."""
@@ -151,7 +232,7 @@ class FitResult:
         """Plain data with the documented keys (strict JSON: None where a number is undefined)."""
         out = {
             "model": self.model,
-            "data": self.data,
+            "data": list(self.data),
             "kind": self.kind,
             "parameters": {e.name: e.to_dict() for e in self.estimates},
             "residual": self.residual,
@@ -159,102 +240,301 @@ class FitResult:
             "dof": self.dof,
             "sigma": self.sigma,
             "converged": self.converged,
+            "message": self.message,
+            "verdict": self.verdict,
             "outputs": list(self.outputs),
+            "method": self.method,
+            "intervals": self.intervals,
+            "residual_whiteness": self.whiteness,
+            "noise": {k: {"residual_rms": a, "noise": b} for k, (a, b) in self.noise.items()},
         }
         if self.kind == "dynamic":
+            out["input_hold"] = {tr.data: tr.hold for tr in self.traces}
+            out["input_hold_source"] = {tr.data: tr.hold_source for tr in self.traces}
+            out["segments"] = {tr.data: tr.segments for tr in self.traces}
+            out["initial"] = [
+                {"data": tr.data, "states": {e.name: e.to_dict() for e in tr.initial}} for tr in self.traces
+            ]
             out["integration_error"] = self.integration_error
         return out
 
 
-@dataclass(frozen=True)
-class _Problem:
-    """The assembled residual: CasADi Functions of theta and the data they compare with."""
-
-    residual: ca.Function  # theta -> (r, J)
-    predict: ca.Function  # theta -> fitted (outputs x rows)
-    check: ca.Function | None  # theta -> fitted with 2 steps per interval (time series)
-    measured: np.ndarray  # outputs x rows
-    outputs: tuple[str, ...]
-
-
-def identify(model: Model, data: LogData, spec: FitSpec) -> FitResult:
-    """Fit ``spec.fit`` of ``model`` to ``data`` by least squares (see module docstring).
+def identify(model: Model, data: LogData | Sequence[LogData], spec: FitSpec) -> FitResult:
+    """Fit ``spec.fit`` of ``model`` to one or more logs by least squares (see module docstring).
 
     Raises
     ------
     InputError
         A fitted name that is not a parameter, a bound or guess for a parameter not fitted, a
-        guess outside its bounds, or a guess at which the model's outputs are not finite.
+        guess outside its bounds, an unknown state, hold or method, or a guess at which the
+        model's outputs are not finite.
     DataError
-        An unknown column, a missing input column, or fewer rows than fitted parameters.
+        An unknown column, a missing input column, fewer rows than unknowns, a bad comment key,
+        or time series mixed with static rows.
     """
-    from scipy.optimize import least_squares
-
+    logs = [data] if isinstance(data, LogData) else list(data)
+    if not logs:
+        raise InputError("data: no logs (expected at least one)")
+    if len({log.timed for log in logs}) > 1:
+        raise DataError(f"{logs[0].path}: time series and static rows cannot be fitted together (expected one kind)")
     theta0, lower, upper = _start(model, spec)
-    if data.rows < len(spec.fit):
-        raise DataError(
-            f"{data.path}: {data.rows} data rows for {len(spec.fit)} fitted parameters "
-            f"(expected at least {len(spec.fit)} rows)"
+    if spec.method not in METHODS:
+        raise InputError(f"method: {spec.method!r} (expected one of {', '.join(METHODS)})")
+    if spec.segments is not None and spec.segments < 1:
+        raise InputError(f"segments: {spec.segments} (expected a whole number of at least 1)")
+    if spec.hold is not None and spec.hold not in HOLDS:
+        raise InputError(f"input hold: {spec.hold!r} (expected one of {', '.join(HOLDS)})")
+    if spec.initial_source is not None and spec.initial_source not in INITIAL_SOURCES:
+        raise InputError(
+            f"initial: {spec.initial_source!r} (expected {' or '.join(INITIAL_SOURCES)}, or name=value,...)"
         )
-    problem = _assemble(model, data, spec)
-    cache: dict = {}
-
-    def evaluate(theta):
-        key = tuple(np.asarray(theta, dtype=float))
-        if key not in cache:
-            cache.clear()
-            out = problem.residual(theta=ca.DM(key))
-            cache[key] = (np.array(out["r"], dtype=float).ravel(), np.array(out["J"], dtype=float))
-        return cache[key]
-
-    r0 = evaluate(theta0)[0]
+    for name in spec.initial:
+        if name not in model.state:
+            raise InputError(
+                f"initial: {name!r} is not a state of model {model.name!r} (has: {', '.join(model.state)})"
+            )
+    p_fixed = _full_p(model, spec)
+    p0 = p_fixed.copy()
+    for n, v in zip(spec.fit, theta0):
+        p0[model.parameters.index(n)] = v
+    layouts = [_layout(model, log, spec, p0) for log in logs]
+    problem = assemble(
+        model, logs, layouts, spec.fit, p_fixed, theta0, (lower, upper), dict(spec.outputs), spec.ignore, spec.steps
+    )
+    n_rows = sum(log.rows for log in logs)
+    if problem.measured.size < problem.w0.size:
+        raise DataError(
+            f"{logs[0].path}: {n_rows} data rows for {len(spec.fit)} fitted parameters "
+            f"and {problem.w0.size - len(spec.fit)} estimated states (expected at least {problem.w0.size} residuals)"
+        )
+    r0 = evaluate(problem, problem.w0)[0]
     if not np.all(np.isfinite(r0)):
         guess = ", ".join(f"{n}={v:g}" for n, v in zip(spec.fit, theta0))
         raise InputError(
-            f"{data.path}: the model's outputs are not finite at the initial guess {guess} "
+            f"{logs[0].path}: the model's outputs are not finite at the initial guess {guess} "
             "(expected a guess at which the model stays finite)"
         )
-    sol = least_squares(
-        lambda th: evaluate(th)[0],
-        theta0,
-        jac=lambda th: evaluate(th)[1],
-        bounds=(lower, upper),
-        method="trf",
-        x_scale="jac",
-        xtol=1e-15,
-        ftol=1e-15,
-        gtol=1e-15,
-        max_nfev=spec.max_evaluations,
+    sol = solve(problem, spec.max_evaluations)
+    w = sol.w
+    r, J, c, G = evaluate(problem, w)
+    timed = logs[0].timed
+    whiteness = _whiteness(problem, r) if timed else None
+    white = whiteness is None or whiteness["white"]
+    cov = covariance(J, G, r, w, problem.series)
+    chosen = cov.gauss_newton if white else cov.newey_west
+    intervals = None if chosen is None else ("gauss-newton" if white else "newey-west")
+    dof = cov.dof
+    ssr = float(r @ r)
+    sigma = math.sqrt(ssr / dof) if dof > 0 else None
+    entries = _entries(w, chosen, dof, cov.reason)
+    estimates = tuple(
+        Estimate(spec.fit[i], entries[i].value, entries[i].stderr, entries[i].ci95, entries[i].reason)
+        for i in range(problem.k)
     )
-    theta = np.asarray(sol.x, dtype=float)
-    r, jac = evaluate(theta)
-    estimates, dof, sigma = _statistics(spec.fit, theta, r, jac, lower, upper)
-    fitted = np.array(problem.predict(theta=theta)["y"], dtype=float)
+    y = problem.evaluate(w, jacobian=False)["y"]
     integration_error = None
-    if problem.check is not None:
-        finer = np.array(problem.check(theta=theta)["y"], dtype=float)
-        integration_error = float(np.max(np.abs(finer - fitted))) if fitted.size else 0.0
-    values = dict(zip(model.parameters, _full_p(model, spec).tolist()))
-    values.update(zip(spec.fit, theta.tolist()))
-    abscissa = data.column(TIME) if data.timed else np.arange(1.0, data.rows + 1.0)
+    if timed:
+        finer = problem.evaluate(w, jacobian=False, steps=2 * spec.steps)["y"]
+        integration_error = float(np.max(np.abs(finer - y))) if y.size else 0.0
+    traces = _traces(model, problem, layouts, y, w, entries)
+    noise = _noise(problem, r) if timed else {}
+    verdict = _verdict(sol, problem, traces, estimates, lower, upper, noise, y)
+    values = dict(zip(model.parameters, p_fixed.tolist()))
+    values.update(zip(spec.fit, w[: problem.k].tolist()))
+    segs = {len(ex.bounds) - 1 for ex in problem.experiments}
+    method = "static" if not timed else ("multiple shooting" if max(segs) > 1 else "single shooting")
     return FitResult(
         model=model.name,
-        data=data.path,
-        kind="dynamic" if data.timed else "static",
+        kind="dynamic" if timed else "static",
         estimates=estimates,
         parameters=values,
-        residual=float(r @ r),
-        rows=data.rows,
+        residual=ssr,
+        rows=n_rows,
         dof=dof,
         sigma=sigma,
-        converged=bool(sol.status > 0),
-        message=str(sol.message),
-        outputs=problem.outputs,
-        abscissa=abscissa,
-        measured=problem.measured.T.copy(),
-        fitted=fitted.T.copy(),
+        converged=sol.converged,
+        message=sol.message,
+        method=method,
+        traces=traces,
+        whiteness=whiteness,
+        intervals=intervals,
+        noise=noise,
+        verdict=verdict,
         integration_error=integration_error,
     )
+
+
+def _layout(model: Model, log: LogData, spec: FitSpec, p0: np.ndarray) -> Layout:
+    """Hold, initial state and segment count of one log (spec first, then the log's comment keys)."""
+    if not log.timed:
+        return Layout("zoh", {}, {}, 0)
+    hold, hold_source = spec.hold, "given"
+    if hold is None and "input_hold" in log.meta:
+        value, line = log.meta["input_hold"]
+        if value not in HOLDS:
+            raise DataError(f"{log.path}: line {line}: input_hold {value!r} (expected one of {', '.join(HOLDS)})")
+        hold, hold_source = value, "stated in the log"
+    if hold is None:
+        hold, hold_source = HOLDS[0], "default"
+    exprs = output_expressions(model, log, dict(spec.outputs), spec.ignore)[0]
+    guess, direct = state_guess(model, log, exprs)
+    fixed: dict = {}
+    sources: dict = {}
+    source = spec.initial_source
+    if spec.initial:
+        fixed, sources = dict(spec.initial), {s: "given" for s in spec.initial}
+    elif source is None and "initial" in log.meta:
+        value, line = log.meta["initial"]
+        if value in INITIAL_SOURCES:
+            source = value
+        else:
+            try:
+                fixed = parse_assignments(value, f"{log.path}: line {line}: initial")
+            except ExpressionError as err:
+                raise DataError(str(err)) from None
+            for name in fixed:
+                if name not in model.state:
+                    raise DataError(
+                        f"{log.path}: line {line}: initial: {name!r} is not a state of model {model.name!r} "
+                        f"(has: {', '.join(model.state)})"
+                    )
+            sources = {s: "given" for s in fixed}
+    if source == "data":
+        for i, s in enumerate(model.state):
+            if s in direct and s not in fixed:
+                fixed[s], sources[s] = float(guess[i, 0]), "data"
+    seen = observable_states(model, exprs)
+    for i, s in enumerate(model.state):
+        if s not in fixed and s not in seen:
+            fixed[s], sources[s] = float(guess[i, 0]), "unobservable"
+        sources.setdefault(s, "estimated")
+    if spec.method == "single":
+        segments = 1
+    else:
+        columns = {c: log.column(c) for c in log.columns}
+        U = rows([u if u in columns and u not in spec.ignore else "" for u in model.inputs], columns, log.rows)
+        automatic = auto_segments(model, log.column(TIME), guess, U, p0)
+        segments = spec.segments or (max(2, automatic) if spec.method == "multiple" else automatic)
+    return Layout(hold, fixed, sources, segments, hold_source)
+
+
+def _entries(w, cov, dof, reason) -> list[Estimate]:
+    """Value, standard error and Student-t 95 % interval of every entry of w."""
+    from scipy.stats import t as student_t
+
+    out = []
+    quantile = float(student_t.ppf(0.975, dof)) if dof > 0 else math.nan
+    for i, value in enumerate(w.tolist()):
+        if cov is None:
+            out.append(Estimate("", value, None, None, reason))
+            continue
+        se = float(math.sqrt(max(cov[i, i], 0.0)))
+        out.append(Estimate("", value, se, (value - quantile * se, value + quantile * se)))
+    return out
+
+
+def _at_bound(value: float, lo: float, hi: float) -> float | None:
+    for b in (lo, hi):
+        if math.isfinite(b) and abs(value - b) <= 1e-9 * max(1.0, abs(b)):
+            return b
+    return None
+
+
+def _traces(model, problem, layouts, y, w, entries) -> tuple[Trace, ...]:
+    out = []
+    for e, (ex, layout) in enumerate(zip(problem.experiments, layouts)):
+        parts = [s for s in problem.series if s.experiment == e]
+        fitted = np.column_stack([y[s.start : s.stop] for s in parts])
+        initial = []
+        if ex.bounds:
+            for s in model.state:
+                if s in problem.start_index[e]:
+                    i = problem.start_index[e][s]
+                    initial.append(
+                        Estimate(
+                            s, entries[i].value, entries[i].stderr, entries[i].ci95, entries[i].reason, "estimated"
+                        )
+                    )
+                else:
+                    initial.append(Estimate(s, float(ex.fixed[s]), None, None, None, ex.sources[s]))
+        out.append(
+            Trace(
+                ex.path,
+                ex.t,
+                ex.outputs,
+                ex.measured.T.copy(),
+                fitted,
+                layout.hold if ex.bounds else None,
+                layout.hold_source if ex.bounds else None,
+                max(len(ex.bounds) - 1, 0),
+                tuple(initial),
+            )
+        )
+    return tuple(out)
+
+
+def _whiteness(problem, r) -> dict:
+    series = []
+    for s in problem.series:
+        p, lags = ljung_box(r[s.start : s.stop])
+        series.append({"data": problem.experiments[s.experiment].path, "output": s.output, "p_value": p, "lags": lags})
+    level = WHITENESS_LEVEL / max(len(series), 1)
+    p_min = min(s["p_value"] for s in series)
+    return {
+        "test": "ljung-box",
+        "level": WHITENESS_LEVEL,
+        "p_value": p_min,
+        "white": bool(p_min > level),
+        "series": series,
+    }
+
+
+def _noise(problem, r) -> dict:
+    out = {}
+    for s in problem.series:
+        ex = problem.experiments[s.experiment]
+        y = ex.measured[ex.outputs.index(s.output)]
+        level = noise_level(ex.t, y)
+        rms = float(math.sqrt(np.mean(r[s.start : s.stop] ** 2)))
+        out[f"{ex.path}:{s.output}"] = (rms, level)
+    return out
+
+
+def _verdict(sol, problem, traces, estimates, lower, upper, noise, y) -> str:
+    if not sol.converged:
+        return f"the optimiser did not converge ({sol.message})"
+    for tr in traces:
+        if tr.hold is None:
+            continue
+        for j, name in enumerate(tr.outputs):
+            meas, fit = tr.measured[:, j], tr.fitted[:, j]
+            span = float(np.max(meas) - np.min(meas)) or max(float(np.max(np.abs(meas))), 1.0)
+            bad = np.flatnonzero(~np.isfinite(fit) | (np.abs(fit - meas) > span))
+            if bad.size:
+                return (
+                    f"the model's replay diverges from the data at t = {tr.abscissa[bad[0]]:g} s "
+                    f"({name} of {tr.data} off by more than its range)"
+                )
+    for e, lo, hi in zip(estimates, lower, upper):
+        b = _at_bound(e.value, lo, hi)
+        if b is not None:
+            return f"{e.name} is at its bound {b:g} (the data pull it beyond; widen the bound or fix the model)"
+    worst = None
+    for key, (rms, level) in noise.items():
+        if level is None:
+            continue
+        scale = float(np.max(np.abs(problem.measured))) or 1.0
+        if rms > NOISE_RATIO * level and rms > 1e-9 * scale:
+            ratio = rms / level if level > 0 else math.inf
+            if worst is None or ratio > worst[0]:
+                worst = (ratio, key, rms, level)
+    if worst is not None:
+        ratio, key, rms, level = worst
+        return (
+            f"the residual is {ratio:.3g} times the measurement noise estimated from the data ({key}: rms "
+            f"{rms:.3g} against {level:.3g}); the model does not explain the data"
+        )
+    return "ok"
 
 
 def _full_p(model: Model, spec: FitSpec) -> np.ndarray:
@@ -286,167 +566,3 @@ def _start(model: Model, spec: FitSpec) -> tuple[np.ndarray, np.ndarray, np.ndar
         if not lo < g < hi:
             raise InputError(f"guess: {n} = {g:g} is not strictly inside its bounds [{lo:g}, {hi:g}]")
     return theta0, lower, upper
-
-
-def _statistics(names, theta, r, jac, lower, upper) -> tuple[tuple[Estimate, ...], int, float | None]:
-    """Standard errors sigma^2 (J^T J)^{-1} and Student-t 95 % intervals at the optimum."""
-    from scipy.stats import t as student_t
-
-    n_res, k = jac.shape
-    dof = n_res - k
-    ssr = float(r @ r)
-    reason = None
-    sigma = math.sqrt(ssr / dof) if dof > 0 else None
-    cov = None
-    if dof <= 0:
-        reason = f"no residual degrees of freedom ({n_res} residuals for {k} parameters)"
-    else:
-        scale = np.linalg.norm(jac, axis=0)
-        if np.any(scale == 0):
-            reason = "the outputs do not depend on every fitted parameter (a zero Jacobian column)"
-        else:
-            js = jac / scale
-            cond = np.linalg.cond(js)
-            if not cond < IDENTIFIABLE_COND:
-                reason = f"parameters not identifiable from these data (scaled Jacobian condition number {cond:.2g})"
-            else:
-                cov = (ssr / dof) * np.linalg.inv(js.T @ js) / np.outer(scale, scale)
-    out = []
-    for i, name in enumerate(names):
-        value = float(theta[i])
-        if cov is None:
-            out.append(Estimate(name, value, None, None, reason))
-            continue
-        se = float(math.sqrt(max(cov[i, i], 0.0)))
-        half = float(student_t.ppf(0.975, dof)) * se
-        note = "at a bound: the interval assumes the bound is not active" if value in (lower[i], upper[i]) else None
-        out.append(Estimate(name, value, se, (value - half, value + half), note))
-    return tuple(out), dof, sigma
-
-
-def _assemble(model: Model, data: LogData, spec: FitSpec) -> _Problem:
-    """Residual and prediction Functions of theta for static rows or a time series."""
-    s = model.symbols
-    names = s.names()
-    inputs = set(model.inputs)
-    states = set(model.state)
-    for what, cols in (("outputs", spec.outputs), ("ignore", spec.ignore)):
-        absent = sorted(set(cols) - set(data.columns))
-        if absent:
-            raise InputError(f"{what}: column {absent[0]!r} is not in {data.path} (has: {', '.join(data.columns)})")
-    extra = {c: ca.SX.sym(c) for c in data.columns if c not in names and c != TIME and c.isidentifier()}
-    extra = {c: sym for c, sym in extra.items() if c not in spec.ignore}
-    output_exprs: dict[str, ca.SX] = {}
-    used_extra: set[str] = set()
-    for col, text in spec.outputs.items():
-        try:
-            ex = parse_expression(text, {**names, **extra})
-        except ExpressionError as err:
-            raise InputError(f"outputs: {col}: position {err.position}: {err.message}") from None
-        output_exprs[col] = ex
-        used_extra |= {c for c, sym in extra.items() if ca.depends_on(ex, sym)}
-    known = [c for c in data.columns if c != TIME and c not in spec.outputs and c not in spec.ignore]
-    known_states = [] if data.timed else [c for c in known if c in states]
-    for col in known:
-        if col in inputs or col in known_states or col in used_extra:
-            continue
-        try:
-            output_exprs[col] = parse_expression(col, names)
-        except ExpressionError as err:
-            kinds = "t, an input" + ("" if data.timed else ", a state")
-            raise DataError(
-                f"{data.where(None, col)}: unknown column: {err.message} (expected {kinds}, or an expression of "
-                f"model names; map other names to model expressions with an output mapping)"
-            ) from None
-    if not output_exprs:
-        raise DataError(f"{data.where(None)}: no measured output column (expected at least one)")
-    if data.timed:
-        missing = [u for u in model.inputs if u not in data.columns]
-        if missing:
-            raise DataError(
-                f"{data.where(None)}: no column for input {missing[0]!r} "
-                "(expected one column per model input in a time series)"
-            )
-    hidden = ca.vertcat(s.qe, s.qe_dot)
-    for col, ex in output_exprs.items():
-        if hidden.numel() and ca.depends_on(ex, hidden):
-            raise DataError(
-                f"{data.where(None, col)}: depends on an eliminated coordinate, which is not simulated "
-                f"(expected an expression of {', '.join(model.state)}, inputs and parameters)"
-            )
-    outputs = tuple(output_exprs)
-    e_names = sorted(used_extra)
-    e_sym = ca.vertcat(*[extra[c] for c in e_names]) if e_names else ca.SX(0, 1)
-    x_sym = ca.vertcat(s.q, s.q_dot)
-    g = ca.Function(
-        "g", [x_sym, s.u, s.p, e_sym], [ca.vertcat(*[output_exprs[c] for c in outputs])], ["x", "u", "p", "e"], ["y"]
-    )
-    measured = np.vstack([data.column(c) for c in outputs])
-    columns = {c: data.column(c) for c in data.columns}
-    U = _rows([u if u in known else "" for u in model.inputs], columns, data.rows)
-    E = _rows(e_names, columns, data.rows)
-    theta = ca.MX.sym("theta", len(spec.fit))
-    p = _p_of_theta(model, spec, theta)
-    P = ca.repmat(p, 1, data.rows)
-    gmap = g.map(data.rows)
-
-    def fitted(steps: int) -> ca.MX:
-        X = (
-            _simulate(model, spec, columns[TIME], U, p, steps)
-            if data.timed
-            else ca.MX(ca.DM(_rows(_state_rows(model, known_states), columns, data.rows)))
-        )
-        return gmap(x=X, u=ca.DM(U), p=P, e=ca.DM(E))["y"]
-
-    y = fitted(spec.steps)
-    r = ca.vec(y - ca.DM(measured))
-    residual = ca.Function("residual", [theta], [r, ca.jacobian(r, theta)], ["theta"], ["r", "J"])
-    predict = ca.Function("predict", [theta], [y], ["theta"], ["y"])
-    check = ca.Function("check", [theta], [fitted(2 * spec.steps)], ["theta"], ["y"]) if data.timed else None
-    return _Problem(residual, predict, check, measured, outputs)
-
-
-def _state_rows(model: Model, given: list[str]) -> list[str]:
-    """State names in x order, with those not given by the data marked empty (they are 0)."""
-    return [name if name in given else "" for name in model.state]
-
-
-def _rows(names, columns: dict, n: int) -> np.ndarray:
-    """Stack named data columns as rows (an empty name is a row of zeros)."""
-    if not names:
-        return np.zeros((0, n))
-    return np.vstack([columns[c] if c else np.zeros(n) for c in names])
-
-
-def _p_of_theta(model: Model, spec: FitSpec, theta: ca.MX) -> ca.MX:
-    p_fixed = _full_p(model, spec)
-    entries = [
-        theta[spec.fit.index(n)] if n in spec.fit else ca.MX(float(v)) for n, v in zip(model.parameters, p_fixed)
-    ]
-    return ca.vertcat(*entries)
-
-
-def _simulate(model: Model, spec: FitSpec, t: np.ndarray, U: np.ndarray, p: ca.MX, steps: int) -> ca.MX:
-    """States at the sample times: RK4 over each interval with the input of its first row held."""
-    n_x = 2 * model.n
-    f = model.dynamics.functions["f"]  # type: ignore[attr-defined]
-    x, u, pp, dt = ca.MX.sym("x", n_x), ca.MX.sym("u", model.m), ca.MX.sym("p", p.shape[0]), ca.MX.sym("dt")
-    h = dt / steps
-    xk = x
-    for _ in range(steps):
-        k1 = f(x=xk, u=u, p=pp)["x_dot"]
-        k2 = f(x=xk + h / 2 * k1, u=u, p=pp)["x_dot"]
-        k3 = f(x=xk + h / 2 * k2, u=u, p=pp)["x_dot"]
-        k4 = f(x=xk + h * k3, u=u, p=pp)["x_dot"]
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    interval = ca.Function("interval", [x, u, pp, dt], [xk], ["x", "u", "p", "dt"], ["x_next"])
-    try:
-        x0 = model.state_vector(dict(spec.initial))
-    except ModelError as err:
-        raise InputError(f"initial: {err}") from None
-    n = len(t)
-    if n == 1:
-        return ca.MX(ca.DM(x0))
-    run = interval.mapaccum("run", n - 1)
-    X = run(x=ca.DM(x0), u=ca.DM(U[:, :-1]), p=ca.repmat(p, 1, n - 1), dt=ca.DM(np.diff(t)).T)["x_next"]
-    return ca.horzcat(ca.DM(x0), X)
