@@ -115,7 +115,7 @@ def identify_cmd(
         else:
             typer.echo("--toml FILE sets these values in a model or design file's [parameters]")
     if not result.ok:
-        typer.echo(f"identify: {result.verdict}", err=True)
+        typer.echo(f"usmc: identify: {result.verdict}", err=True)
         raise typer.Exit(4)
 
 
