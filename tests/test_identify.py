@@ -107,16 +107,54 @@ def _closed_form_fit(t, y):
     return sol.x[0], math.sqrt(s2 / float(jac(sol.x)[:, 0] @ jac(sol.x)[:, 0]))
 
 
+#: J fitted to the printed rows of Table 10 before the input hold, estimated initial states and
+#: multiple shooting existed (both wheels; the right wheel alone): the rows must still give it.
+TABLE10_J = 0.0019892426172781323
+TABLE10_J_RIGHT = 0.0019756405265232333
+
+
+def _newey_west_se(jac, resid, length):
+    """Newey-West standard error of one parameter, written out: series of ``length`` rows, Bartlett
+    weights over L = floor(4 (n/100)^(2/9)) lags, times N / (N - 1)."""
+    n_res = resid.size
+    lags = int(4 * (length / 100) ** (2 / 9))
+    a = float(jac @ jac)
+    b = 0.0
+    for start in range(0, n_res, length):
+        g = jac[start : start + length] * resid[start : start + length]
+        for i in range(length):
+            for j in range(length):
+                if abs(i - j) <= lags:
+                    b += (1 - abs(i - j) / (lags + 1)) * g[i] * g[j]
+    return math.sqrt(b * n_res / (n_res - 1)) / a
+
+
 def test_table10_fit_of_J_on_the_printed_rows():
+    """The printed rows from rest give today's J to 1e-3 (in fact to rounding); their residuals are
+    correlated (the rows lag the model, see the next test), so the interval is Newey-West's, and the
+    verdict says the model does not explain the data."""
     data = read_csv(STEP)
     res = identify(dc_motor_model(), data, FitSpec(fit=("J",), parameters=MOTOR, outputs=BOTH_WHEELS))
     est = res.estimate("J")
     t = data.column("t")
-    J_ref, se_ref = _closed_form_fit(np.r_[t, t], np.r_[data.column("psi_right"), data.column("psi_left")])
+    tt, y = np.r_[t, t], np.r_[data.column("psi_right"), data.column("psi_left")]
+    J_ref, se_ref = _closed_form_fit(tt, y)
+    assert est.value == pytest.approx(TABLE10_J, rel=1e-3)
     assert est.value == pytest.approx(J_ref, rel=1e-8)
-    assert est.stderr == pytest.approx(se_ref, rel=1e-6)
-    assert est.value == pytest.approx(0.0019892, abs=1e-7)  # recorded in docs/identify.md
-    assert res.rows == 15 and res.dof == 29
+    assert res.rows == 15 and res.dof == 29 and res.method == "single shooting"
+    assert {e.name: (e.value, e.source) for e in res.traces[0].initial} == {
+        "psi": (0.0, "given"),
+        "psi_dot": (0.0, "given"),
+    }
+    assert res.traces[0].hold == "zoh" and res.traces[0].hold_source == "stated in the log"
+    assert not res.whiteness["white"] and res.intervals == "newey-west"
+    K, Ra, V = MOTOR["K_t"], MOTOR["R_a"], MOTOR["V_s"]
+    b1, w = K * K / (Ra * J_ref), V / K
+    jac = -(b1 / J_ref) * w * (-np.expm1(-b1 * tt) / b1**2 - tt * np.exp(-b1 * tt) / b1)
+    resid = step_response(tt, J_ref, K, K, Ra, V) - y
+    assert est.stderr == pytest.approx(_newey_west_se(jac, resid, 15), rel=1e-6)
+    assert est.stderr > se_ref  # wider than the Gauss-Newton error that assumes white residuals
+    assert not res.ok and "measurement noise" in res.verdict
     lo, hi = est.ci95
     assert not lo <= 0.00157 <= hi  # the thesis's J used rows that are not printed
     right = identify(
@@ -126,7 +164,7 @@ def test_table10_fit_of_J_on_the_printed_rows():
     )
     J_right, _ = _closed_form_fit(t, data.column("psi_right"))
     assert right.estimate("J").value == pytest.approx(J_right, rel=1e-8)
-    assert right.estimate("J").value == pytest.approx(0.0019756, abs=1e-7)
+    assert right.estimate("J").value == pytest.approx(TABLE10_J_RIGHT, rel=1e-3)
 
 
 def test_table10_misfit_is_a_delay():
@@ -154,7 +192,13 @@ def test_synthetic_step_recovers_J_and_K_b(tmp_path):
     clean = step_response(t, true["J"], MOTOR["K_t"], true["K_b"], MOTOR["R_a"], MOTOR["V_s"])
     y = clean + rng.normal(0.0, 2e-3, t.size)
     path = _csv(tmp_path / "step.csv", ["t", "D", "psi"], [(float(a), 1, float(b)) for a, b in zip(t, y)])
-    spec = FitSpec(fit=("J", "K_b"), parameters=MOTOR, guess=dict(J=1e-3, K_b=0.7), bounds=dict(J=(1e-5, 1.0)))
+    spec = FitSpec(
+        fit=("J", "K_b"),
+        parameters=MOTOR,
+        guess=dict(J=1e-3, K_b=0.7),
+        bounds=dict(J=(1e-5, 1.0)),
+        initial=dict(psi=0.0, psi_dot=0.0),
+    )
     res = identify(dc_motor_model(), read_csv(path), spec)
     assert res.converged
     for name, value in true.items():
@@ -325,10 +369,14 @@ def test_cli_json_toml_and_plot(tmp_path):
         "--plot",
         png,
     )
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 4, result.output  # the rows lag the model: the fit says so
+    lines = [line for line in result.stderr.splitlines() if line.startswith("usmc: identify:")]
+    assert len(lines) == 1 and "measurement noise" in lines[0]
     data = _strict_json(result.stdout)
-    assert {"parameters", "residual", "rows"} <= set(data)
+    assert {"parameters", "residual", "rows", "initial", "residual_whiteness", "verdict"} <= set(data)
+    assert data["verdict"] == lines[0].removeprefix("usmc: identify: ")
     assert set(data["parameters"]["J"]) == {"value", "stderr", "ci95"}
+    assert data["initial"][0]["states"]["psi"] == {"value": 0.0, "stderr": None, "ci95": None, "source": "given"}
     assert data["rows"] == 15 and data["parameters"]["J"]["value"] == pytest.approx(0.0019892, abs=1e-7)
     snippet = tomllib.loads(toml_path.read_text())
     assert snippet["parameters"]["J"] == pytest.approx(data["parameters"]["J"]["value"], rel=1e-11)

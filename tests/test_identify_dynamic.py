@@ -116,9 +116,9 @@ def test_hold_stated_in_the_log(tmp_path):
     path, _ = hanging_log(tmp_path / "swing.csv", t_end=1.0)
     text = path.read_text()
     path.write_text("# input_hold: cubic\n" + text)
-    res = identify(get_model("cart-pole"), read_csv(path), FitSpec(fit=("J",)))
+    res = identify(get_model("cart-pole"), read_csv(path), FitSpec(fit=("J",), parameters={"m_p": TRUE["m_p"]}))
     assert res.traces[0].hold == "cubic" and res.traces[0].hold_source == "stated in the log"
-    assert res.estimate("J").value == pytest.approx(TRUE["J"] * 1.0, rel=1e-3) or res.estimate("J").value > 0
+    assert res.estimate("J").value == pytest.approx(TRUE["J"], rel=1e-4)
     path.write_text("# input_hold: spline\n" + text)
     result = runner.invoke(app, ["identify", "cart-pole", "--data", str(path), "--fit", "J"])
     assert result.exit_code == 2 and "line 1: input_hold 'spline'" in result.stderr
@@ -240,7 +240,9 @@ def test_fit_that_cannot_explain_the_data_exits_4(tmp_path):
     """The pendulum of the data has viscous friction (b = 0.05 N m s) that the model lacks: exit 4
     and one line on stderr saying the residual is far above the measurement noise."""
     path, _ = hanging_log(tmp_path / "damped.csv", seed=1, noise=1e-4, t_end=3.0, rate=50.0, b=0.05)
-    result = runner.invoke(app, ["identify", "cart-pole", "--data", str(path), "--fit", "m_p,J", "--input-hold", "cubic"])
+    result = runner.invoke(
+        app, ["identify", "cart-pole", "--data", str(path), "--fit", "m_p,J", "--input-hold", "cubic"]
+    )
     assert result.exit_code == 4, result.output
     lines = [line for line in result.stderr.splitlines() if line.startswith("usmc: identify:")]
     assert len(lines) == 1 and "times the measurement noise" in lines[0]

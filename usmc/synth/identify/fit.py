@@ -403,7 +403,9 @@ def _layout(model: Model, log: LogData, spec: FitSpec, p0: np.ndarray) -> Layout
         for i, s in enumerate(model.state):
             if s in direct and s not in fixed:
                 fixed[s], sources[s] = float(guess[i, 0]), "data"
-    seen = observable_states(model, exprs)
+    columns = {c: log.column(c) for c in log.columns}
+    U = rows([u if u in columns and u not in spec.ignore else "" for u in model.inputs], columns, log.rows)
+    seen = observable_states(model, exprs, guess, U, p0)
     for i, s in enumerate(model.state):
         if s not in fixed and s not in seen:
             fixed[s], sources[s] = float(guess[i, 0]), "unobservable"
@@ -411,8 +413,6 @@ def _layout(model: Model, log: LogData, spec: FitSpec, p0: np.ndarray) -> Layout
     if spec.method == "single":
         segments = 1
     else:
-        columns = {c: log.column(c) for c in log.columns}
-        U = rows([u if u in columns and u not in spec.ignore else "" for u in model.inputs], columns, log.rows)
         automatic = auto_segments(model, log.column(TIME), guess, U, p0)
         segments = spec.segments or (max(2, automatic) if spec.method == "multiple" else automatic)
     return Layout(hold, fixed, sources, segments, hold_source)

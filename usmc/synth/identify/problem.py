@@ -440,21 +440,29 @@ def assemble(
     )
 
 
-def observable_states(model: Model, exprs: dict) -> set[str]:
-    """States the outputs can reveal, structurally: those the outputs depend on, and every state
-    the right-hand side of such a state depends on, to closure (a cart's position, which no force
-    or output depends on, is not among them when only the angle is measured)."""
+def observable_states(model: Model, exprs: dict, guess: np.ndarray, U: np.ndarray, p0: np.ndarray) -> set[str]:
+    """States the outputs can reveal: those the outputs depend on, and every state whose value
+    the right-hand side of such a state depends on, to closure.  The dependence of f_i on x_j is
+    df_i/dx_j not zero (relative 1e-12) at some guessed sample (a cart's position and speed, on
+    which the pendulum's motion does not depend, are not among them when only the angle is
+    measured)."""
     f = model.dynamics.functions["f"]  # type: ignore[attr-defined]
     x, u, p = ca.SX.sym("x", f.size1_in(0)), ca.SX.sym("u", f.size1_in(1)), ca.SX.sym("p", f.size1_in(2))
-    rhs = f(x, u, p)
+    A = ca.Function("A", [x, u, p], [ca.jacobian(f(x, u, p), x)])
+    n = guess.shape[1]
+    stride = max(1, n // 50)
+    depends = np.zeros((x.numel(), x.numel()), dtype=bool)
+    for k in range(0, n, stride):
+        a = np.abs(np.array(A(guess[:, k], U[:, k], p0), dtype=float))
+        depends |= a > 1e-12 * max(1.0, float(np.max(a)) if a.size else 1.0)
     s = model.symbols
     x_model = ca.vertcat(s.q, s.q_dot)
     seen = {i for i in range(x.numel()) if any(ca.depends_on(ex, x_model[i]) for ex in exprs.values())}
     frontier = list(seen)
     while frontier:
         i = frontier.pop()
-        for j in range(x.numel()):
-            if j not in seen and ca.depends_on(rhs[i], x[j]):
+        for j in np.flatnonzero(depends[i]).tolist():
+            if j not in seen:
                 seen.add(j)
                 frontier.append(j)
     return {model.state[i] for i in seen}
