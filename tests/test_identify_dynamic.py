@@ -90,7 +90,7 @@ def test_hold_coefficients_follow_their_rule():
 
 def test_noise_free_smooth_input_recovers_parameters_with_the_right_hold(tmp_path):
     """F = 6 sin 7t logged at 100 Hz, no noise: the cubic hold recovers m_p, J and the initial state
-    to 1e-4 relative (in fact ~1e-8); the zero-order hold of the same log is biased a hundred times
+    to 1e-4 relative (in fact ~1e-10); the zero-order hold of the same log is biased a hundred times
     more, its residuals are not white (so its intervals are Newey-West's), and its verdict says the
     fit does not explain the data."""
     path, X = hanging_log(tmp_path / "swing.csv")

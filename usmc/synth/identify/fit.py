@@ -14,8 +14,8 @@ with theta the fitted parameters (shared by all logs) and the others fixed.  Two
 
 At the optimum the covariance is Gauss-Newton's when the residuals are white and Newey-West's
 when they are not (:mod:`.stats`); the 95 % interval is value +- t_{0.975, N-p} stderr.  The
-verdict says whether the fit explains the data: ``ok``, or the optimiser did not converge, the
-replay diverges from the data, a parameter sits at its bound, or the residual is far above the
+verdict says whether the fit explains the data: ``ok``, or the replay diverges from the data,
+the optimiser did not converge, a parameter sits at its bound, or the residual is far above the
 measurement noise estimated from the data (:data:`NOISE_RATIO`).
 """
 
@@ -501,8 +501,6 @@ def _noise(problem, r) -> dict:
 
 
 def _verdict(sol, problem, traces, estimates, lower, upper, noise, y) -> str:
-    if not sol.converged:
-        return f"the optimiser did not converge ({sol.message})"
     for tr in traces:
         if tr.hold is None:
             continue
@@ -515,6 +513,8 @@ def _verdict(sol, problem, traces, estimates, lower, upper, noise, y) -> str:
                     f"the model's replay diverges from the data at t = {tr.abscissa[bad[0]]:g} s "
                     f"({name} of {tr.data} off by more than its range)"
                 )
+    if not sol.converged:
+        return f"the optimiser did not converge ({sol.message})"
     for e, lo, hi in zip(estimates, lower, upper):
         b = _at_bound(e.value, lo, hi)
         if b is not None:
