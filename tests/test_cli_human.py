@@ -15,8 +15,7 @@ from usmc.cli import app
 
 runner = CliRunner()
 
-IDENTIFY = ["dc-motor", "--data", "examples/data/motor_step.csv", "--fit", "J"]
-IDENTIFY += ["--model-output", "psi_right=psi,psi_left=psi"]
+IDENTIFY = ["cart-pole", "--data", "examples/data/cart_pole_swing.csv", "--fit", "m_p,J"]
 SWEEP = ["cart-pole-theta", "--grid", "theta=-0.5:0.5:3", "--t-end", "1", "--workers", "0"]
 
 #: Every command's human form, and a unit it must show (taken from the model's units).
@@ -156,7 +155,7 @@ def test_synthesize_shows_the_gains_json_rounded(tmp_path):
 
 def test_identify_and_sweep_show_the_json_rounded(tmp_path):
     text, data = _invoke(["identify", *IDENTIFY], tmp_path), _json(["identify", *IDENTIFY], tmp_path)
-    J = _rows(text, "fitted parameters of dc-motor")["J"]
+    J = _rows(text, "fitted parameters of cart-pole")["J"]
     _close(J[0], data["parameters"]["J"]["value"], 6)
     _close(J[1], data["parameters"]["J"]["stderr"], 4)
     assert J[-1] == "kg m^2"

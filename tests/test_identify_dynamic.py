@@ -320,3 +320,63 @@ def test_noise_level_from_the_data_alone():
     t = np.cumsum(rng.uniform(0.005, 0.015, 2000))
     y = np.sin(2 * t) + rng.normal(0.0, 0.01, t.size)
     assert noise_level(t, y) == pytest.approx(0.01, rel=0.1)
+
+
+# ----------------------------------------------------------------------------- the documented examples
+
+
+@pytest.mark.slow
+def test_documented_pendulum_examples(tmp_path):
+    """The numbers docs/identify.md gives for the logs of examples/data/make_cart_pole_logs.py."""
+    swing_log, loop_log = (
+        str(ROOT / "examples" / "data" / n) for n in ("cart_pole_swing.csv", "cart_pole_balancing.csv")
+    )
+    swing_ = _json(runner.invoke(app, ["identify", "cart-pole", "--data", swing_log, "--fit", "m_p,J", "--json"]))
+    assert swing_["verdict"] == "ok" and swing_["method"] == "single shooting"
+    assert swing_["input_hold_source"][swing_log] == "stated in the log"
+    assert swing_["parameters"]["m_p"]["value"] == pytest.approx(1.20006, abs=1e-5)
+    assert swing_["parameters"]["J"]["value"] == pytest.approx(0.249961, abs=1e-6)
+    result = runner.invoke(app, ["identify", "cart-pole", "--data", loop_log, "--fit", "m_p,J", "--json"])
+    loop = _json(result)
+    assert result.exit_code == 0 and loop["segments"][loop_log] == 10 and loop["method"] == "multiple shooting"
+    assert loop["parameters"]["m_p"]["value"] == pytest.approx(1.20268, abs=1e-5)
+    assert loop["parameters"]["J"]["value"] == pytest.approx(0.251036, abs=1e-6)
+    for name, value in TRUE.items():
+        assert loop["parameters"][name]["ci95"][0] < value < loop["parameters"][name]["ci95"][1]
+    single = runner.invoke(app, ["identify", "cart-pole", "--data", loop_log, "--fit", "m_p,J", "--method", "single"])
+    assert (
+        single.exit_code == 4
+        and "usmc: identify: the model's replay diverges from the data at t = 0.78 s" in single.stderr
+    )
+
+
+# ----------------------------------------------------------------------------- bad options
+
+BAD_OPTIONS = {
+    "hold": (["--input-hold", "spline"], "--input-hold: 'spline'"),
+    "method": (["--method", "shooting"], "--method: 'shooting'"),
+    "initial": (["--initial", "phi=1"], "initial: 'phi' is not a state of model 'cart-pole'"),
+    "segments": (["--segments", "3", "--method", "single"], "--segments: 3 segments with --method single"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_OPTIONS))
+def test_bad_options_exit_2_with_one_line(tmp_path, case):
+    path, _ = hanging_log(tmp_path / "swing.csv", t_end=0.2, rate=50.0)
+    extra, expected = BAD_OPTIONS[case]
+    result = runner.invoke(app, ["identify", "cart-pole", "--data", str(path), "--fit", "J", *extra])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], lines
+
+
+def test_initial_from_the_data_fixes_the_measured_states(tmp_path):
+    """--initial data: x and theta from the first row, the rates estimated."""
+    path, X = hanging_log(tmp_path / "swing.csv", t_end=1.0, rate=50.0)
+    args = ["identify", "cart-pole", "--data", str(path), "--fit", "m_p,J", "--input-hold", "cubic"]
+    result = runner.invoke(app, [*args, "--initial", "data", "--json"])
+    states = _json(result)["initial"][0]["states"]
+    assert states["x"] == {"value": X[0, 0], "stderr": None, "ci95": None, "source": "data"}
+    assert states["theta"]["source"] == "data" and states["theta"]["value"] == X[1, 0]
+    assert states["theta_dot"]["source"] == "estimated"
+    assert states["theta_dot"]["value"] == pytest.approx(0.3, abs=1e-6)

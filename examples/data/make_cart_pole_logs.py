@@ -65,7 +65,9 @@ def balancing():
     for k in range(t.size):
         F.append(float(-K @ X[-1] + 3.0 * np.sin(2.3 * t[k]) + 2.0 * np.sin(5.1 * t[k])))
         if k + 1 < t.size:
-            seg = solve_ivp(lambda s, x: rhs(x, F[-1]), (t[k], t[k + 1]), X[-1], method="DOP853", rtol=1e-12, atol=1e-12)
+            seg = solve_ivp(
+                lambda s, x: rhs(x, F[-1]), (t[k], t[k + 1]), X[-1], method="DOP853", rtol=1e-12, atol=1e-12
+            )
             X.append(seg.y[:, -1])
     comments = [
         "Cart-pole balanced upright by a digital state feedback at 50 Hz, simulated by make_cart_pole_logs.py",
