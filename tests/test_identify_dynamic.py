@@ -380,3 +380,19 @@ def test_initial_from_the_data_fixes_the_measured_states(tmp_path):
     assert states["theta"]["source"] == "data" and states["theta"]["value"] == X[1, 0]
     assert states["theta_dot"]["source"] == "estimated"
     assert states["theta_dot"]["value"] == pytest.approx(0.3, abs=1e-6)
+
+
+def test_toml_writes_into_a_design_files_parameters(tmp_path):
+    """A design file without [parameters] gets the table; it still loads, with the fitted plant values."""
+    from usmc.synth.design import load_design
+
+    design = tmp_path / "lqr.toml"
+    shutil.copy(ROOT / "examples" / "designs" / "cart-pole-lqr.toml", design)
+    path, _ = hanging_log(tmp_path / "swing.csv", seed=2, noise=1e-3, t_end=1.0, rate=50.0)
+    args = ["identify", "cart-pole", "--data", str(path), "--fit", "m_p,J", "--input-hold", "cubic"]
+    result = runner.invoke(app, [*args, "--toml", str(design), "--json"])
+    assert result.exit_code == 0, result.output
+    fitted = _json(result)["parameters"]
+    assert "[gains]" in design.read_text() and "# LQR match" in design.read_text()
+    loaded = load_design(str(design))
+    assert loaded.model.defaults["J"] == pytest.approx(fitted["J"]["value"], rel=1e-11)
