@@ -338,7 +338,7 @@ def identify(model: Model, data: LogData | Sequence[LogData], spec: FitSpec) -> 
         integration_error = float(np.max(np.abs(finer - y))) if y.size else 0.0
     traces = _traces(model, problem, layouts, y, w, entries)
     noise = _noise(problem, r) if timed else {}
-    verdict = _verdict(sol, problem, traces, estimates, lower, upper, noise, y)
+    verdict = _verdict(sol, problem, traces, estimates, lower, upper, noise)
     values = dict(zip(model.parameters, p_fixed.tolist()))
     values.update(zip(spec.fit, w[: problem.k].tolist()))
     segs = {len(ex.bounds) - 1 for ex in problem.experiments}
@@ -500,7 +500,7 @@ def _noise(problem, r) -> dict:
     return out
 
 
-def _verdict(sol, problem, traces, estimates, lower, upper, noise, y) -> str:
+def _verdict(sol, problem, traces, estimates, lower, upper, noise) -> str:
     for tr in traces:
         if tr.hold is None:
             continue
