@@ -27,6 +27,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from usmc import progress
 from usmc.errors import DataError, ExpressionError, InputError
 from usmc.models.expr import parse_assignments
 from usmc.models.model import Model
@@ -297,6 +298,7 @@ def identify(model: Model, data: LogData | Sequence[LogData], spec: FitSpec) -> 
     p0 = p_fixed.copy()
     for n, v in zip(spec.fit, theta0):
         p0[model.parameters.index(n)] = v
+    progress.stage("assembling the residuals of " + ", ".join(log.path for log in logs))
     layouts = [_layout(model, log, spec, p0) for log in logs]
     problem = assemble(
         model, logs, layouts, spec.fit, p_fixed, theta0, (lower, upper), dict(spec.outputs), spec.ignore, spec.steps
@@ -314,7 +316,11 @@ def identify(model: Model, data: LogData | Sequence[LogData], spec: FitSpec) -> 
             f"{logs[0].path}: the model's outputs are not finite at the initial guess {guess} "
             "(expected a guess at which the model stays finite)"
         )
+    segments = max((len(ex.bounds) - 1 for ex in problem.experiments), default=0)
+    how = f"multiple shooting ({segments} segments per log at most)" if problem.constrained else "least squares"
+    progress.stage(f"fitting {problem.w0.size} unknowns by {how}")
     sol = solve(problem, spec.max_evaluations)
+    progress.stage("testing the residuals")
     w = sol.w
     r, J, c, G = evaluate(problem, w)
     timed = logs[0].timed
