@@ -396,3 +396,16 @@ def test_toml_writes_into_a_design_files_parameters(tmp_path):
     assert "[gains]" in design.read_text() and "# LQR match" in design.read_text()
     loaded = load_design(str(design))
     assert loaded.model.defaults["J"] == pytest.approx(fitted["J"]["value"], rel=1e-11)
+
+
+def test_multiple_shooting_of_a_stable_log_has_the_single_shooting_optimum(tmp_path):
+    """--segments 4 on a swing: at the solution the segments join, so the estimates and their
+    standard errors are single shooting's (to 1e-6), with the constraints taking the extra unknowns."""
+    path, _ = hanging_log(tmp_path / "swing.csv", seed=8, noise=1e-3, t_end=1.5, rate=50.0)
+    args = ["identify", "cart-pole", "--data", str(path), "--fit", "m_p,J", "--input-hold", "cubic", "--json"]
+    single, multiple = (_json(runner.invoke(app, [*args, *extra])) for extra in ([], ["--segments", "4"]))
+    assert single["method"] == "single shooting" and multiple["method"] == "multiple shooting"
+    assert multiple["segments"][str(path)] == 4 and multiple["dof"] == single["dof"]
+    for name in ("m_p", "J"):
+        assert multiple["parameters"][name]["value"] == pytest.approx(single["parameters"][name]["value"], rel=1e-6)
+        assert multiple["parameters"][name]["stderr"] == pytest.approx(single["parameters"][name]["stderr"], rel=1e-4)
