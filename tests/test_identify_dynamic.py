@@ -409,3 +409,12 @@ def test_multiple_shooting_of_a_stable_log_has_the_single_shooting_optimum(tmp_p
     for name in ("m_p", "J"):
         assert multiple["parameters"][name]["value"] == pytest.approx(single["parameters"][name]["value"], rel=1e-6)
         assert multiple["parameters"][name]["stderr"] == pytest.approx(single["parameters"][name]["stderr"], rel=1e-4)
+
+
+def test_toml_target_that_is_not_toml_exits_2_before_fitting(tmp_path):
+    target = tmp_path / "notes.toml"
+    target.write_text("this is = = not toml\n")
+    path, _ = hanging_log(tmp_path / "swing.csv", t_end=0.2, rate=50.0)
+    result = runner.invoke(app, ["identify", "cart-pole", "--data", str(path), "--fit", "J", "--toml", str(target)])
+    assert result.exit_code == 2 and f"{target}: not a TOML file" in result.stderr
+    assert target.read_text() == "this is = = not toml\n"

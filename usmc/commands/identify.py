@@ -67,7 +67,7 @@ def identify_cmd(
     from usmc.models import get_model
     from usmc.models.expr import parse_assignments
     from usmc.synth.identify import MOTOR_MODEL, FitSpec, dc_motor_model, identify, read_csv
-    from usmc.synth.identify.report import plot_fit, toml_snippet, toml_update
+    from usmc.synth.identify.report import check_toml_target, plot_fit, toml_snippet, toml_update
     from usmc.writing import write_file
 
     names = tuple(n.strip() for n in fit.split(",") if n.strip())
@@ -99,6 +99,7 @@ def identify_cmd(
     target = None
     if toml_out and Path(toml_out).is_file():
         target = Path(toml_out).read_text()
+        check_toml_target(target, toml_out)
     with _progress(f"fitting {', '.join(names)} of {m.name}"):
         result = identify(m, logs, spec)
     if plot:

@@ -34,6 +34,26 @@ def toml_snippet(result: FitResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _parse_target(text: str, where: str):
+    """The tomlkit document of a model or design file, its ``parameters`` checked to be a table."""
+    import tomlkit
+    from tomlkit.exceptions import TOMLKitError
+
+    try:
+        doc = tomlkit.parse(text)
+    except TOMLKitError as err:
+        raise InputError(f"{where}: not a TOML file ({err}); expected a model or design file") from None
+    table = doc.get("parameters")
+    if table is not None and not isinstance(table, dict):
+        raise InputError(f"{where}: 'parameters' is not a table (expected [parameters])")
+    return doc
+
+
+def check_toml_target(text: str, where: str) -> None:
+    """Raise the error :func:`toml_update` would raise for ``text``, before any fitting."""
+    _parse_target(text, where)
+
+
 def toml_update(result: FitResult, text: str, where: str) -> str:
     """``text`` (a model or design file) with the fitted values set in its ``[parameters]`` table.
 
@@ -46,18 +66,12 @@ def toml_update(result: FitResult, text: str, where: str) -> str:
         When ``text`` is not TOML, or its ``parameters`` is not a table.
     """
     import tomlkit
-    from tomlkit.exceptions import TOMLKitError
 
-    try:
-        doc = tomlkit.parse(text)
-    except TOMLKitError as err:
-        raise InputError(f"{where}: not a TOML file ({err}); expected a model or design file") from None
+    doc = _parse_target(text, where)
     table = doc.get("parameters")
     if table is None:
         table = tomlkit.table()
         doc["parameters"] = table
-    elif not isinstance(table, dict):
-        raise InputError(f"{where}: 'parameters' is not a table (expected [parameters])")
     for e in result.estimates:
         item = tomlkit.item(float(f"{e.value:.12g}"))
         item.comment(_note(e))
