@@ -1,42 +1,21 @@
 """The faster pipeline computes what the slower one did.
 
-- The numpy matrix exponential (scaling and squaring, Pade) against mpmath at 50 digits, a
-  rotation and a double integrator in closed form, and scipy.linalg.expm on the ZOH matrices of
-  the built-in designs (to 1e-12 relative).
+- The ZOH discretisation (one block matrix exponential) against a double integrator in closed
+  form and, on the built-in designs, against Phi = e^{A dt} with Gamma = int_0^dt e^{A s} ds B
+  integrated by Gauss-Legendre quadrature (to 1e-10 relative).
 - Mapped (one-call) evaluations equal the per-sample loops they replace, bit for bit.
 """
 
 from __future__ import annotations
 
-import mpmath
 import numpy as np
 import pytest
 import scipy.linalg
 
 from usmc.synth.design.loader import builtin_designs, load_design
-from usmc.synth.gains.expm import expm
 from usmc.synth.gains.stability import zoh
 
-# --------------------------------------------------------------------------- expm
-
-
-def _mp_expm(A) -> np.ndarray:
-    with mpmath.workdps(50):
-        return np.array(mpmath.expm(mpmath.matrix(np.asarray(A).tolist())).tolist(), dtype=float)
-
-
-@pytest.mark.parametrize("n, scale", [(1, 0.3), (2, 1e-3), (3, 0.05), (4, 0.5), (5, 2.0), (6, 8.0), (8, 30.0)])
-def test_expm_matches_mpmath_at_50_digits(n, scale):
-    """Every Pade order (3 ... 13) and the squaring branch: the norms span 1e-3 to ~100."""
-    A = np.random.default_rng(n).normal(size=(n, n)) * scale
-    ref = _mp_expm(A)
-    np.testing.assert_allclose(expm(A), ref, rtol=0, atol=1e-13 * np.max(np.abs(ref)))
-
-
-@pytest.mark.parametrize("w", [1e-4, 0.7, 3.0, 40.0])
-def test_expm_of_a_rotation_generator_is_the_rotation(w):
-    E = expm(np.array([[0.0, -w], [w, 0.0]]))
-    np.testing.assert_allclose(E, [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]], rtol=0, atol=1e-13 * (1 + w))
+# --------------------------------------------------------------------------- zoh
 
 
 @pytest.mark.parametrize("dt", [1e-4, 0.002, 0.01, 1.0, 30.0])
@@ -44,15 +23,6 @@ def test_zoh_of_a_double_integrator_in_closed_form(dt):
     Phi, Gam = zoh([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], dt)
     np.testing.assert_allclose(Phi, [[1.0, dt], [0.0, 1.0]], rtol=1e-14, atol=0)
     np.testing.assert_allclose(Gam, [[dt**2 / 2], [dt]], rtol=1e-14, atol=0)
-
-
-def test_expm_edge_cases():
-    assert expm(np.zeros((0, 0))).shape == (0, 0)
-    np.testing.assert_array_equal(expm(np.zeros((3, 3))), np.eye(3))
-    with pytest.raises(ValueError, match="square"):
-        expm(np.zeros((2, 3)))
-    with pytest.raises(ValueError, match="not finite"):
-        expm(np.array([[np.nan]]))
 
 
 def _design_zoh_matrices():
@@ -72,18 +42,23 @@ def _design_zoh_matrices():
     return out
 
 
-def test_zoh_matches_scipy_on_the_builtin_designs():
+def test_zoh_equals_its_integral_on_the_builtin_designs():
+    """Gamma = int_0^dt e^{A s} ds B by 40-point Gauss-Legendre (exact to rounding for these
+    dt |A|), Phi = e^{A dt}: the block exponential's two blocks are the two integrals."""
     cases = _design_zoh_matrices()
     assert len(cases) >= 30
+    nodes, weights = np.polynomial.legendre.leggauss(40)
+    checked = 0
     for label, A, B, dt in cases:
-        n, m = B.shape
-        M = np.zeros((n + m, n + m))
-        M[:n, :n], M[:n, n:] = A, B
-        ref = scipy.linalg.expm(M * dt)
+        if dt * np.max(np.abs(np.linalg.eigvals(A))) > 20:  # quadrature of a fast mode: not a fair reference
+            continue
+        s = 0.5 * dt * (nodes + 1.0)
+        ref_gam = sum(w * 0.5 * dt * scipy.linalg.expm(A * si) for w, si in zip(weights, s)) @ B
         Phi, Gam = zoh(A, B, dt)
-        scale = np.max(np.abs(ref[:n]))
-        assert np.max(np.abs(Phi - ref[:n, :n])) <= 1e-12 * scale, label
-        assert np.max(np.abs(Gam - ref[:n, n:])) <= 1e-12 * scale, label
+        np.testing.assert_allclose(Phi, scipy.linalg.expm(A * dt), rtol=0, atol=1e-12 * np.max(np.abs(Phi)))
+        assert np.max(np.abs(Gam - ref_gam)) <= 1e-10 * max(np.max(np.abs(ref_gam)), 1e-300), label
+        checked += 1
+    assert checked >= 20
 
 
 # --------------------------------------------------------------------------- mapped evaluations

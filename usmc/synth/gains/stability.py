@@ -32,8 +32,7 @@ from enum import Enum
 from typing import Protocol, Sequence
 
 import numpy as np
-
-from usmc.synth.gains.expm import expm
+from scipy.linalg import expm
 
 #: Relative tolerance of the verdicts (see module docstring).  Eigenvalues are computed to about
 #: eps ||A||; a double eigenvalue at the boundary (a position integrator behind a velocity one)
@@ -193,7 +192,7 @@ def zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: (Phi, Gamma) = (e^{A dt}, int_0^dt e^{A s} ds B).
 
     Both from one matrix exponential, expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]
-    (:func:`usmc.synth.gains.expm.expm`, scaling and squaring with a Pade approximant).
+    (``scipy.linalg.expm``).
     """
     A = np.atleast_2d(np.asarray(A, float))
     B = np.asarray(B, float).reshape(A.shape[0], -1)
