@@ -1,4 +1,4 @@
-"""Start-up of the command line: what importing it loads, the plain parameter conversion, its error wrapper.
+"""Start-up of the command line: what importing it loads, its help, its error wrapper.
 
 Which modules a fresh interpreter holds after ``import usmc.cli`` is checked in a subprocess
 (``sys.modules``); no time is measured here (bench/simulate.py measures the whole process).
@@ -59,9 +59,9 @@ def _invoke(*args: str):
 @pytest.mark.parametrize(
     "args,message",
     [
-        (["simulate", "cart-pole-x", "--t-end", "abc"], "'abc' is not a valid number"),
-        (["sweep", "segbot", "--samples", "3.5", "--out"], "'3.5' is not a valid integer"),
-        (["synthesize", "segbot", "--dt", "0", "--out"], "0.0 is out of range (expected >= 1e-06)"),
+        (["simulate", "cart-pole-x", "--t-end", "abc"], "Invalid value for '--t-end'"),
+        (["sweep", "segbot", "--samples", "3.5", "--out"], "Invalid value for '--samples'"),
+        (["synthesize", "segbot", "--dt", "0", "--out"], "greater than or equal to 0.000001"),
     ],
 )
 def test_plain_parameters_refuse_bad_values(args, message, tmp_path):
@@ -72,17 +72,24 @@ def test_plain_parameters_refuse_bad_values(args, message, tmp_path):
     assert not out.exists()
 
 
-def test_plain_conversion_values():
-    from usmc.commands.typer_compat import _leaf
+@pytest.mark.parametrize("name", ["sweep", "synthesize", "simulate", "report"])
+def test_help_shows_option_text_literally_and_flags_without_a_type(name):
+    """typer's markdown help is given every option's help as written (no emoji codes such as
+    ``:b:`` turned into pictures), and a boolean flag has no ``<bool>`` type column."""
+    import usmc.cli
 
-    assert _leaf(float, "1e-3") == 1e-3 and isinstance(_leaf(float, "2"), float)
-    assert _leaf(int, "7") == 7 and _leaf(int, "4.0") == 4
-    assert _leaf(bool, "yes") is True and _leaf(bool, "Off") is False
-    assert _leaf(str, b"theta=1") == "theta=1"
-    with pytest.raises(ValueError):
-        _leaf(int, "4.5")
-    with pytest.raises(ValueError):
-        _leaf(bool, "maybe")
+    command = next(c for c in usmc.cli.app.registered_commands if (c.name or c.callback.__name__) == name)
+    import inspect
+
+    helps = [p.default.help for p in inspect.signature(command.callback).parameters.values() if p.default.help]
+    from typer.testing import CliRunner
+
+    out = CliRunner().invoke(usmc.cli.app, [name, "--help"], terminal_width=400, env={"COLUMNS": "400"})
+    assert out.exit_code == 0
+    text = " ".join(out.output.split())
+    for h in helps:
+        assert " ".join(h.replace("`", "").split()) in text, h
+    assert "<bool>" not in out.output and all(ord(ch) < 0x2500 or 0x2500 <= ord(ch) < 0x2600 for ch in out.output)
 
 
 def test_a_list_option_reaches_the_command(tmp_path):

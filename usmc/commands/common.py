@@ -27,26 +27,44 @@ from typing import Iterator, Optional
 import typer
 from typer.core import TyperGroup
 
-from usmc.commands import typer_compat
+#: The base class of every usage error the parser raises (unknown option, missing argument, a
+#: value of the wrong type): the click exception class that typer's public ``BadParameter``
+#: derives from, found by name, since typer vendors its own copy of click.
+_USAGE_ERROR = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
 
-try:  # typer >= 0.20 vendors click
-    from typer._click import exceptions as _cx
-except ImportError:  # pragma: no cover - older typer on click
-    from click import exceptions as _cx  # type: ignore[no-redef]
+
+def _flags_as_flags(command, ctx) -> None:
+    """A boolean flag's help row shows no type column (``--json``, not ``--json <bool>``): its
+    ``metavar`` is set to the empty text, which typer's help prints instead of the type."""
+    for param in command.get_params(ctx):
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
 
 
 class _Group(TyperGroup):
-    """The top-level group: usage errors as one line ``usmc: error: ...`` and exit 2."""
+    """The top-level group: usage errors as one line ``usmc: error: ...`` and exit 2; flags
+    shown as flags in every command's help (:func:`_flags_as_flags`)."""
+
+    def get_command(self, ctx, cmd_name):
+        command = super().get_command(ctx, cmd_name)
+        if command is not None:
+            _flags_as_flags(command, ctx)
+        return command
+
+    def format_help(self, ctx, formatter):
+        _flags_as_flags(self, ctx)
+        return super().format_help(ctx, formatter)
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):  # type: ignore[override]
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
-        except getattr(_cx, "NoArgsIsHelpError", ()) as err:
-            typer.echo(err.ctx.get_help() if err.ctx else "usmc --help", err=True)
-            sys.exit(2)
-        except _cx.ClickException as err:
+        except _USAGE_ERROR as err:
+            if type(err).__name__ == "NoArgsIsHelpError":  # a group called without a command: its help
+                ctx = getattr(err, "ctx", None)
+                typer.echo(ctx.get_help() if ctx else "usmc --help", err=True)
+                sys.exit(2)
             where = err.ctx.command_path if getattr(err, "ctx", None) else "usmc"  # type: ignore[attr-defined]
             message = " ".join(err.format_message().split())
             typer.echo(f"usmc: error: {where}: {message} (see {where} --help)", err=True)
@@ -56,8 +74,6 @@ class _Group(TyperGroup):
             sys.exit(1)
         sys.exit(rv if isinstance(rv, int) else 0)
 
-
-typer_compat.install()  # flags shown as flags, literal help text, no pydantic at start-up
 
 # Markdown help: the lines of a docstring paragraph are joined and rewrapped, and [simulation]
 # or [s] stay text (rich markup would take them for style tags and drop them).

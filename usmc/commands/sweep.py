@@ -14,10 +14,10 @@ from usmc.commands.common import DESIGN_HELP, JSON_HELP, _assignments, _emit_jso
 @_user_errors
 def sweep_cmd(
     design: str = typer.Argument(..., help=DESIGN_HELP),
-    grid: List[str] = typer.Option([], "--grid", help="NAME=a:b:n initial values of a state (repeatable)."),
+    grid: List[str] = typer.Option([], "--grid", help="NAME=lo:hi:n initial values of a state (repeatable)."),
     samples: int = typer.Option(0, "--samples", help="Monte-Carlo draws of the varied parameters per grid point."),
     vary: List[str] = typer.Option(
-        [], "--vary", help="NAME=uniform:a:b or NAME=normal:mu:sd, a plant parameter (repeatable)."
+        [], "--vary", help="NAME=uniform:lo:hi or NAME=normal:mu:sd, a plant parameter (repeatable)."
     ),
     controller: List[str] = typer.Option(["usmc"], "--controller", help="Controller (repeatable)."),
     compare: List[str] = typer.Option([], "--compare", help="Also sweep this controller over the same runs."),
