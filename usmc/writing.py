@@ -42,7 +42,7 @@ from typing import Callable, Iterable, Mapping
 from usmc import interrupt
 from usmc.errors import InputError
 
-__all__ = ["write_folder", "write_file"]
+__all__ = ["replace_file", "write_file", "write_files", "write_folder"]
 
 _KNOWN = ("gains.json", "report.pdf")
 _AT_FDCWD = -100
@@ -205,6 +205,62 @@ def write_folder(folder, files: Mapping[str, str | bytes], label: str | None = N
     return folder
 
 
+def replace_file(path: Path, content: str | bytes, durable: bool = False) -> None:
+    """The one primitive of every file usmc writes, output or cache entry: ``content`` into a
+    temporary sibling of ``path`` (mode 0666 less the umask, as ``open`` would give), flushed
+    (and synced when ``durable``), then renamed over ``path``.  A SIGINT/SIGTERM before the
+    rename aborts it; the temporary file never stays behind.
+
+    Raises
+    ------
+    OSError
+        As raised by the file system (the callers say what it means for them).
+    """
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = Path(tmp_name)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private; the result is an ordinary file
+        binary = isinstance(content, bytes)
+        with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
+            fh.write(content)
+            fh.flush()
+            if durable:
+                os.fsync(fh.fileno())
+        interrupt.check()
+        with interrupt.deferred():
+            os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_files(files: Mapping[Path, str | bytes], label: str | None = None) -> list[Path]:
+    """Write several files with :func:`write_file`, each checked before any is written (a
+    missing folder or a folder in a file's place is reported before the first file changes)."""
+    paths = [Path(p) for p in files]
+    for path in paths:
+        _check_file(path, label)
+    return [write_file(path, files[path], label) for path in paths]
+
+
+def _check_file(path: Path, label: str | None) -> None:
+    _check_name(path, label)
+    parent = path.parent
+    if not parent.is_dir():
+        raise InputError(f"{_where(path, label)}: the folder {parent} does not exist")
+    if path.is_dir():
+        raise InputError(f"{_where(path, label)}: is a folder (expected a file name)")
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError as err:
+        raise _oserror(path, label, err, "write the file") from None
+    if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+        # a device or a pipe (/dev/full, /dev/stdout): a rename would replace it
+        raise InputError(f"{_where(path, label)}: exists and is not a regular file (expected a file name)")
+
+
 def write_file(path, content: str | bytes, label: str | None = None) -> Path:
     """Write one file through a temporary sibling and ``os.replace`` (all or nothing).
 
@@ -223,41 +279,9 @@ def write_file(path, content: str | bytes, label: str | None = None) -> Path:
         When SIGINT/SIGTERM arrived before the commit (nothing is written).
     """
     path = Path(path)
-    _check_name(path, label)
-    parent = path.parent
-    if not parent.is_dir():
-        raise InputError(f"{_where(path, label)}: the folder {parent} does not exist")
-    if path.is_dir():
-        raise InputError(f"{_where(path, label)}: is a folder (expected a file name)")
+    _check_file(path, label)
     try:
-        st = os.lstat(path)
-    except FileNotFoundError:
-        pass
+        replace_file(path, content, durable=True)
     except OSError as err:
         raise _oserror(path, label, err, "write the file") from None
-    else:
-        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
-            # a device or a pipe (/dev/full, /dev/stdout): a rename would replace it
-            raise InputError(f"{_where(path, label)}: exists and is not a regular file (expected a file name)")
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
-    except OSError as err:
-        raise _oserror(path, label, err, "write in its folder") from None
-    tmp = Path(tmp_name)
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())
-        binary = isinstance(content, bytes)
-        with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
-            fh.write(content)
-            fh.flush()
-            os.fsync(fh.fileno())
-        interrupt.check()
-        with interrupt.deferred():
-            os.replace(tmp, path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise _oserror(path, label, err, "write the file") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path

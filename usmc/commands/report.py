@@ -24,12 +24,18 @@ def report_cmd(
         None, "--sweep", help="Output folder of `usmc sweep` (summary.json, runs.csv) to include."
     ),
     param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP_DESIGN),
+    source: bool = typer.Option(
+        False, "--source", help="Also keep the Typst source FILE.typ and its figures (FILE.figures/) beside the PDF."
+    ),
 ):
     """Write the PDF report of a design: model, verification, controllability, synthesis, simulation.
 
-    The readable M, C, G, B are cached per model in the user cache folder, so a second report of
-    the same model is faster; the PDF is the same on every run.  Next to FILE.pdf goes
-    FILE.dynamics.json with every entry of M, C, G, B in full.
+    The report is a Typst document compiled to PDF: numbered sections with PDF bookmarks,
+    equations and matrices in math mode, tables that break across pages.  The readable M, C, G,
+    B and the figures are cached in the user cache folder, so a second report of the same design
+    is faster; the PDF is the same on every run.  Next to FILE.pdf goes FILE.dynamics.json with
+    every entry of M, C, G, B in full; with `--source` also FILE.typ and FILE.figures/, which
+    `typst compile FILE.typ` turns into the same PDF.
 
     Example: usmc report segbot --out segbot.pdf
     """
@@ -48,5 +54,5 @@ def report_cmd(
     with _progress(f"writing the report of {d.name}"):
         from usmc.reports.pdf import report  # the plotting library's import counts to this stage
 
-        report(result, path)
+        report(result, path, with_source=source)
     typer.echo(f"wrote {path}")

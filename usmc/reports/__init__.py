@@ -7,15 +7,15 @@
 Modules: :mod:`~usmc.reports.data` (the Run as plain report data),
 :mod:`~usmc.reports.dynamics` (readable M, C, G, B, cached per model; the dynamics.json
 appendix), :mod:`~usmc.reports.expressions` (SX -> sympy, bounded simplification),
-:mod:`~usmc.reports.latex` (names and mathtext), :mod:`~usmc.reports.formatting` (numbers),
-:mod:`~usmc.reports.figures` (plots that take an ``ax``), :mod:`~usmc.reports.layout`
-(blocks flowed onto pages), :mod:`~usmc.reports.canvas` (pages as PDF content),
-:mod:`~usmc.reports.plot` (axes drawn on a page), :mod:`~usmc.reports.typeset` (strings as
-mathtext parses), :mod:`~usmc.reports.pdfwriter` (the PDF file), :mod:`~usmc.reports.pdf`
-(the report).
+:mod:`~usmc.reports.typstmath` (names and expressions as Typst math),
+:mod:`~usmc.reports.formatting` (numbers), :mod:`~usmc.reports.markup` (Typst markup),
+:mod:`~usmc.reports.figures` (plots that take an ``ax``), :mod:`~usmc.reports.render`
+(figures as cached SVG), :mod:`~usmc.reports.summary`, :mod:`~usmc.reports.document` and
+:mod:`~usmc.reports.simulation` (the sections), :mod:`~usmc.reports.pdf` (the Typst document
+compiled to PDF); ``template.typ`` is the Typst template.
 """
 
-__all__ = ["ReportData", "collect", "render_pages", "report", "write_pdf"]
+__all__ = ["ReportData", "collect", "report", "report_files"]
 
 
 def __getattr__(name):
@@ -23,7 +23,7 @@ def __getattr__(name):
         from usmc.reports import data
 
         return getattr(data, name)
-    if name in ("render_pages", "report", "write_pdf"):
+    if name in ("report", "report_files"):
         from usmc.reports import pdf
 
         return getattr(pdf, name)

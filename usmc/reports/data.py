@@ -18,18 +18,22 @@ import casadi as ca
 import numpy as np
 
 from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
-from usmc.reports.formatting import literal  # design text drawn as written (no mathtext)
-from usmc.reports.latex import symbol_latex
+from usmc.reports.typstmath import symbol_typst
 
 __all__ = ["Equation", "MatrixData", "ReportData", "collect"]
 
 
+def _text(value) -> str:
+    """Design and model text as written (the report escapes it where it is typeset)."""
+    return str(value or "")
+
+
 @dataclass(frozen=True)
 class ParameterRow:
-    """A model parameter: name, LaTeX symbol, plant value, unit, and the controller's belief."""
+    """A model parameter: name, Typst math symbol, plant value, unit, and the controller's belief."""
 
     name: str
-    latex: str
+    symbol: str
     value: float
     unit: str
     controller_value: float | None = None
@@ -197,8 +201,8 @@ class ReportData:
     free_reference : str
     units : dict name -> str
         Units of coordinates, rates and inputs (parameters carry theirs in ``parameters``).
-    latex_names : dict name -> str
-        Mathtext symbol of every coordinate, rate, input, eliminated coordinate and parameter.
+    symbols : dict name -> str
+        Typst math symbol of every coordinate, rate, input, eliminated coordinate and parameter.
     parameters : tuple of ParameterRow
     definitions : tuple of Equation
         Holonomic substitutions (the Segbot's phi).
@@ -236,6 +240,14 @@ class ReportData:
         The ``usmc verify`` command that prints the same check figures.
     timings : dict step -> seconds
         Informative; not printed (the report is the same on every run).
+    sample_rate : float or None
+        The rate [Hz] of the simulated loop (sampled with a zero-order hold), None when the
+        simulation integrates the continuous law (CVODES).
+    match_rate : float or None
+        The rate [Hz] of the discrete LQR target (``[match] rate``), None for the continuous LQR.
+    gain_units : dict
+        Units of the gains' entries, as the CLI prints them: ``Kd`` (n x n: generalised force
+        per rate), ``K`` (m x 2n: input per state; for K_lqr and K_linearized).
     """
 
     design: str
@@ -253,7 +265,7 @@ class ReportData:
     free: tuple
     free_reference: str
     units: dict
-    latex_names: dict
+    symbols: dict
     parameters: tuple
     definitions: tuple
     constraints: tuple
@@ -275,6 +287,9 @@ class ReportData:
     appendix_name: str = ""
     verify_command: str = ""
     timings: dict = field(default_factory=dict)
+    sample_rate: float | None = None
+    match_rate: float | None = None
+    gain_units: dict = field(default_factory=dict)
 
     @property
     def all_checks_passed(self) -> bool:
@@ -294,7 +309,7 @@ _LENGTH_COORDINATES = {"x", "y", "z", "X", "Y", "Z"}
 def coordinate_unit(model, name: str) -> str:
     """Unit of a coordinate: the model's ``units`` entry if any, else m for x/y/z, rad otherwise."""
     if name in model.units:
-        return literal(model.units[name])
+        return _text(model.units[name])
     return "m" if name in _LENGTH_COORDINATES else "rad"
 
 
@@ -302,7 +317,7 @@ def input_unit(model, name: str) -> str:
     """Unit of an input: the model's ``units`` entry if any, else N for an input acting on a
     length coordinate alone (the cart's force), N m otherwise."""
     if name in model.units:
-        return literal(model.units[name])
+        return _text(model.units[name])
     try:
         B = np.array(
             ca.Function("B", [model.symbols.q, model.symbols.p], [model.dynamics.B])(
@@ -456,7 +471,11 @@ def _match_target(match) -> str:
         return ""
     if match.K is not None:
         return "given K"
-    return "LQR (Bryson's rule)" if match.bryson is not None else "LQR (Q, R)"
+    weights = "Bryson's rule" if match.bryson is not None else "Q, R"
+    rate = getattr(match, "rate", None)
+    if rate:
+        return f"discrete LQR of the ZOH model at {float(rate):g} Hz ({weights})"
+    return f"continuous LQR ({weights})"
 
 
 def _loop_verdict(question: str, loop) -> VerdictRow:
@@ -503,9 +522,9 @@ def _parameters(model, ctrl_model) -> tuple:
     return tuple(
         ParameterRow(
             k,
-            symbol_latex(k),
+            symbol_typst(k),
             float(v),
-            literal(model.units.get(k, "")),
+            _text(model.units.get(k, "")),
             float(ctrl_values[k]) if abs(ctrl_values[k] - v) > 1e-15 * max(1.0, abs(v)) else None,
         )
         for k, v in zip(model.parameters, model.p_vector())
@@ -554,13 +573,13 @@ def collect(run, version: str = "") -> ReportData:
     names += list(model.inputs) + list(model.parameters) + list(model.symbols.definitions)
     gains = _plain(run.synthesis.gains_json())
     return ReportData(
-        design=literal(design.name),
+        design=_text(design.name),
         design_source=str(design.source),
-        design_description=literal(design.description),
-        thesis=literal(design.thesis),
-        model=literal(model.name),
-        model_description=literal(model.description),
-        model_reference=literal(model.reference),
+        design_description=_text(design.description),
+        thesis=_text(design.thesis),
+        model=_text(model.name),
+        model_description=_text(model.description),
+        model_reference=_text(model.reference),
         c_choice=model.c_choice,
         coordinates=tuple(model.coordinates),
         inputs=tuple(model.inputs),
@@ -569,7 +588,7 @@ def collect(run, version: str = "") -> ReportData:
         free=tuple(design.free),
         free_reference=str(getattr(design.free_reference, "value", design.free_reference)),
         units=_units(model),
-        latex_names={k: symbol_latex(k) for k in names},
+        symbols={k: symbol_typst(k) for k in names},
         parameters=_parameters(model, design.controller_model()),
         definitions=readable.definitions,
         constraints=readable.constraints,
@@ -588,11 +607,29 @@ def collect(run, version: str = "") -> ReportData:
         free_desired_given=_free_desired_given(design),
         version=version,
         appendix=appendix_json(model, readable),
-        verify_command=literal(
-            _verify_command(design.model_ref or model.name, getattr(run, "parameter_overrides", {}))
-        ),
+        verify_command=_text(_verify_command(design.model_ref or model.name, getattr(run, "parameter_overrides", {}))),
         timings=dict(run.timings),
+        sample_rate=_rate(getattr(design.simulation, "rate", None)),
+        match_rate=_rate(getattr(design.match, "rate", None)),
+        gain_units=_gain_units(model, gains),
     )
+
+
+def _gain_units(model, gains: dict) -> dict:
+    """Units of Kd and K entries (the rules of the CLI's tables, :mod:`usmc.commands.human`)."""
+    from usmc.commands.human import Dims, dims, entry_units, generalised_force, per
+    from usmc.models.units import units_of
+
+    units = units_of(model)
+    q = [dims(units.get(n)) for n in model.coordinates]
+    kd = entry_units([generalised_force(x) for x in q], q, Dims(s=1))
+    state = list(gains.get("state", []))
+    K = [[per(units.get(u, ""), units.get(c, "")) for c in state] for u in model.inputs]
+    return {"Kd": kd, "K": K}
+
+
+def _rate(value) -> float | None:
+    return None if value is None else float(value)
 
 
 def appendix_path(pdf_path) -> Path:

@@ -2,31 +2,29 @@
 
 :func:`readable_dynamics` converts the model's SX matrices to sympy, simplifies every entry
 (:func:`usmc.reports.expressions.simplify`: deterministic, bounded by size) and typesets it
-(:func:`usmc.reports.latex.expression_latex`).  Besides the matrices it gives the Coriolis
+(:func:`usmc.reports.typstmath.expression_typst`).  Besides the matrices it gives the Coriolis
 vector C(q, q_dot) q_dot grouped by products of rates (the form an engineer reads when the
 entries of C are long), the holonomic definitions and the rolling constraints.
 
 The result depends on the model's equations only, so it is cached in the user cache folder
-(the ``expressions`` folder of the user cache, :mod:`usmc.cache`) under a hash of the
-serialised M, C, G, B, Cd, constraints and definitions; a cache that cannot be read or written
-is ignored.  :func:`appendix_json` is the ``dynamics.json`` written next to a report.
+(the ``expressions`` entries of :mod:`usmc.cache`) under a hash of the serialised M, C, G, B,
+Cd, constraints and definitions; a cache that cannot be read or written is ignored.
+:func:`appendix_json` is the ``dynamics.json`` written next to a report.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import casadi as ca
 
-from usmc.reports.latex import Expression, expression_latex, symbol_latex
+from usmc import cache
+from usmc.reports.typstmath import Expression, expression_typst, symbol_typst
 
 #: Bumped whenever the simplification or the typesetting changes what is cached.
-CACHE_VERSION = 5
+CACHE_VERSION = 6
 
 
 @dataclass(frozen=True)
@@ -54,7 +52,7 @@ class MatrixData:
 
 @dataclass(frozen=True)
 class Equation:
-    """``lhs = rhs`` with a LaTeX left side and a readable right side."""
+    """``lhs = rhs`` with a Typst math left side and a readable right side."""
 
     lhs: str
     rhs: Expression
@@ -105,7 +103,7 @@ class _Readable:
         self.coordinates = [self.symbols[n] for n in model.coordinates] + [self.symbols[n] for n in s.definitions]
         self.rates = [self.symbols[n + "_dot"] for n in model.coordinates]
         self.kinematic = self.coordinates + self.rates
-        self.latex = {sym: symbol_latex(n) for n, sym in self.symbols.items()}
+        self.names = {sym: symbol_typst(n) for n, sym in self.symbols.items()}
         self.definitions = []
         for name, ex in s.definitions.items():
             if not ca.depends_on(ex, ca.vertcat(s.q_dot, s.u)):
@@ -119,7 +117,7 @@ class _Readable:
         key = (raw, fold)
         if key not in self._cache:
             result = simplify(raw, self.kinematic, self.definitions if fold else (), ca.n_nodes(sx))
-            self._cache[key] = expression_latex(result.expr, self.latex, result.status)
+            self._cache[key] = expression_typst(result.expr, self.names, result.status)
         return self._cache[key]
 
     def velocity_grouped(self, sx) -> Expression:
@@ -131,7 +129,7 @@ class _Readable:
         raw = sx_to_sympy(sx, self.symbols)[0, 0]
         result = simplify(raw, self.kinematic, self.definitions, ca.n_nodes(sx))
         if result.status == "too large":
-            return expression_latex(result.expr, self.latex, result.status)
+            return expression_typst(result.expr, self.names, result.status)
         rates = set(self.rates)
         groups: dict = {}
         for term in sp.Add.make_args(sp.expand(result.expr)):
@@ -145,7 +143,7 @@ class _Readable:
             collected = simplify(coeff, self.coordinates).expr
             parts.append(sp.Mul(collected, mono, evaluate=False) if mono != 1 else collected)
         grouped = sp.Add(*parts, evaluate=False) if len(parts) > 1 else (parts[0] if parts else sp.Integer(0))
-        return expression_latex(grouped, self.latex, "simplified", size=tree_size(grouped))
+        return expression_typst(grouped, self.names, "simplified", size=tree_size(grouped))
 
     def matrix(self, name: str, sx) -> MatrixData:
         rows, cols = sx.shape
@@ -168,12 +166,12 @@ def _compute(model, key: str) -> ReadableDynamics:
     coriolis = MatrixData("Cqdot", tuple((r.velocity_grouped(cq[i]),) for i in range(model.n)))
     definitions = tuple(
         Equation(
-            symbol_latex(sym.name), r.entry(model.symbols.definitions[sym.name], fold=False), "holonomic", sym.name
+            symbol_typst(sym.name), r.entry(model.symbols.definitions[sym.name], fold=False), "holonomic", sym.name
         )
         for sym, _ in r.definitions
     )
     constraints = tuple(
-        Equation(symbol_latex(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint", c + "_dot")
+        Equation(symbol_typst(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint", c + "_dot")
         for k, c in enumerate(model.eliminated)
     )
     return ReadableDynamics(matrices, coriolis, definitions, constraints, key)
@@ -204,22 +202,11 @@ def sympy_version() -> str:
 def model_key(model) -> str:
     """Hash of the model's serialised equations (M, C, G, B, Cd, constraints, definitions)."""
     d = model.dynamics
-    h = hashlib.sha256()
-    h.update(f"usmc-readable-{CACHE_VERSION}-sympy-{sympy_version()}\n".encode())
     parts = [d.M, d.C, d.G, d.B, d.Cd, ca.SX(model.eliminated_rates), *model.symbols.definitions.values()]
     names = [*model.state, *model.eliminated, *model.parameters, *model.inputs, *model.symbols.definitions]
-    h.update(" ".join(names).encode())
-    for part in parts:
-        h.update(b"\n")
-        h.update(str(ca.SX(part)).encode())
-    return h.hexdigest()
-
-
-def cache_folder() -> Path:
-    """The ``expressions`` folder of the user cache (:mod:`usmc.cache`)."""
-    from usmc.cache import cache_folder as user_cache
-
-    return user_cache("expressions")
+    return cache.key(
+        f"usmc-readable-{CACHE_VERSION}-sympy-{sympy_version()}", " ".join(names), *(str(ca.SX(p)) for p in parts)
+    )
 
 
 def _expression(data: dict) -> Expression:
@@ -257,45 +244,29 @@ def from_dict(data: dict) -> ReadableDynamics:
     )
 
 
-def _read_cache(path: Path, key: str) -> ReadableDynamics | None:
-    try:
-        data = json.loads(path.read_text())
-        if data.get("key") != key:
-            return None
-        return from_dict(data)
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
-def _write_cache(path: Path, readable: ReadableDynamics) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w") as fh:
-            json.dump(to_dict(readable), fh)
-        os.replace(tmp, path)
-    except OSError:
-        return  # a read-only or full cache folder: the report is made all the same
-
-
-def readable_dynamics(model, cache: bool = True) -> ReadableDynamics:
+def readable_dynamics(model, use_cache: bool = True) -> ReadableDynamics:
     """Readable M, C, G, B (Cd), C q_dot, definitions and constraints of a model (cached).
 
     Parameters
     ----------
     model : Model
-    cache : bool
-        Read and write the user cache folder (:func:`cache_folder`).
+    use_cache : bool
+        Read and write the ``expressions`` entries of the user cache (:mod:`usmc.cache`).
     """
     key = model_key(model)
-    path = cache_folder() / f"{key}.json"
-    if cache:
-        hit = _read_cache(path, key)
-        if hit is not None:
-            return hit
+    name = f"{key}.json"
+    if use_cache:
+        raw = cache.load("expressions", name)
+        if raw is not None:
+            try:
+                data = json.loads(raw)
+                if data.get("key") == key:
+                    return from_dict(data)
+            except (ValueError, KeyError, TypeError):
+                pass  # a damaged entry: computed again and replaced
     readable = _compute(model, key)
-    if cache:
-        _write_cache(path, readable)
+    if use_cache:
+        cache.store("expressions", name, json.dumps(to_dict(readable)))
     return readable
 
 
@@ -303,16 +274,16 @@ def readable_dynamics(model, cache: bool = True) -> ReadableDynamics:
 
 
 def appendix_json(model, readable: ReadableDynamics) -> dict:
-    """The ``dynamics.json`` appendix: every entry in plain sympy syntax and in LaTeX.
+    """The ``dynamics.json`` appendix: every entry in plain sympy syntax, in LaTeX and in Typst math.
 
     Keys: ``model``, ``coordinates``, ``rates``, ``inputs``, ``parameters`` (name -> value),
     ``equation`` (the form of the equations of motion), ``matrices`` (name -> rows of
-    ``{"text", "latex", "size"}``), ``coriolis`` (C q_dot, one entry per coordinate),
+    ``{"text", "latex", "typst", "size", "status"}``), ``coriolis`` (C q_dot, one entry per coordinate),
     ``definitions`` and ``constraints`` (name -> entry).
     """
 
     def entry(e: Expression) -> dict:
-        return {"text": e.text, "latex": e.latex, "size": e.size, "status": e.status}
+        return {"text": e.text, "latex": e.latex, "typst": e.typst, "size": e.size, "status": e.status}
 
     return {
         "model": model.name,

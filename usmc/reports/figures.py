@@ -1,12 +1,14 @@
 """Figures of a report.  Each takes plain data and an ``ax`` and returns the figure.
 
 With ``ax=None`` a new :class:`matplotlib.figure.Figure` with constrained layout is made, so
-the functions work standalone (notebooks, tests under Agg); on a report page ``ax`` is a
-:class:`usmc.reports.plot.Axes`, which draws the same calls without matplotlib.  No function
-touches pyplot's global state.
+the functions work standalone (notebooks, tests under Agg); the report passes the Axes of its
+own figure (:mod:`usmc.reports.render`).  No function touches pyplot's global state.  Keys
+sit above the axes and notes below them, never over the data.
 """
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -26,6 +28,60 @@ def _axes(ax, size=(5.0, 3.0)):
         fig = Figure(figsize=size, layout="constrained")
         ax = fig.add_subplot()
     return ax
+
+
+GREEK = (
+    "alpha beta gamma delta epsilon zeta eta theta iota kappa lambda mu nu xi pi rho sigma tau upsilon phi chi "
+    "psi omega Gamma Delta Theta Lambda Xi Pi Sigma Upsilon Phi Psi Omega"
+).split()
+
+
+def symbol_mathtext(name: str) -> str:
+    """A model name as matplotlib mathtext for axis labels: ``psi_r_dot`` -> ``\\dot{\\psi}_{r}``,
+    ``I1`` -> ``I_{1}``, ``m_p`` -> ``m_{p}`` (without dollar signs)."""
+    accent = ""
+    for suffix, acc in (("_ddot", r"\ddot"), ("_dot", r"\dot")):
+        if name.endswith(suffix) and len(name) > len(suffix):
+            name, accent = name[: -len(suffix)], acc
+            break
+    if "_" in name.strip("_"):
+        head, sub = name.split("_", 1)
+    else:
+        m = re.fullmatch(r"([A-Za-z]+?)(\d+)", name)
+        head, sub = (m.group(1), m.group(2)) if m else (name, "")
+    out = "\\" + head if head in GREEK else head
+    if accent:
+        out = f"{accent}{{{out}}}"
+    if sub:
+        parts = [
+            "\\" + p if p in GREEK else (r"\mathrm{" + p + "}" if len(p) > 1 and p.isalpha() else p)
+            for p in sub.split("_")
+            if p
+        ]
+        out += "_{" + ",".join(parts) + "}"
+    return out
+
+
+def key_above(ax, ncol: int | None = None, fontsize: float = 7.0) -> None:
+    """The legend above the axes, in one row when it fits (outside the data)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    ax.legend(
+        loc="lower left",
+        bbox_to_anchor=(0.0, 1.01),
+        ncol=ncol or min(len(labels), 3),
+        fontsize=fontsize,
+        frameon=False,
+        borderaxespad=0.1,
+        handlelength=1.8,
+        columnspacing=1.0,
+    )
+
+
+def note_below(ax, text: str) -> None:
+    """A note under the axes' x label (outside the data)."""
+    ax.set_xlabel(f"{ax.get_xlabel()}\n{text}" if ax.get_xlabel() else text)
 
 
 def _label(name_latex: str, unit: str) -> str:
@@ -81,7 +137,7 @@ def plot_checks(checks, ax=None):
     ax.set_ylim(-0.6, len(checks) - 0.4)
     ax.set_xlim(lo, hi * 1e7)
     ax.set_xlabel("|value| and tolerance (log scale; units of each check, see table)")
-    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, fontsize=7, frameon=False, borderaxespad=0.2)
+    key_above(ax, ncol=2)
     ax.grid(axis="x", which="major", alpha=0.3)
     return ax.figure
 
@@ -132,7 +188,57 @@ def plot_eigenvalues(sets: dict, ax=None):
     ax.margins(x=0.06, y=0.12)
     if np.all(np.abs(all_z.imag) <= 1e-9 * np.maximum(1.0, np.abs(all_z))):
         ax.set_ylim(-1.0, 1.0)  # all real: a symmetric band instead of a zoom into rounding noise
-    ax.legend(fontsize=7, loc="best")
+    key_above(ax)
+    ax.grid(alpha=0.3)
+    return ax.figure
+
+
+def plot_sampled_eigenvalues(rate: float, values, ax=None):
+    """Eigenvalues of the sampled (ZOH) loop in the z-plane, with the unit circle: a sampled
+    loop is stable when every eigenvalue lies inside it.
+
+    Parameters
+    ----------
+    rate : float
+        The sample rate [Hz] (in the legend).
+    values : sequence of complex, or of [re, im] pairs
+    """
+    ax = _axes(ax)
+    z = as_complex(values)
+    w = np.linspace(0.0, 2.0 * np.pi, 361)
+    ax.plot(np.cos(w), np.sin(w), color="0.35", linewidth=0.9, label="unit circle")
+    inside = np.abs(z) < 1.0
+    ax.scatter(
+        z.real[inside],
+        z.imag[inside],
+        marker="o",
+        s=40,
+        facecolors="none",
+        edgecolors=SERIES_COLORS[0],
+        linewidths=1.3,
+        label=f"inside (stable) at {rate:g} Hz",
+        zorder=3,
+    )
+    if np.any(~inside):
+        ax.scatter(
+            z.real[~inside],
+            z.imag[~inside],
+            marker="x",
+            s=44,
+            c=FAIL_COLOR,
+            linewidths=1.5,
+            label="on or outside (unstable)",
+            zorder=3,
+        )
+    ax.axhline(0.0, color="0.6", linewidth=0.6)
+    ax.axvline(0.0, color="0.6", linewidth=0.6)
+    r = max(1.1, float(np.max(np.abs(z), initial=0.0)) * 1.1)
+    ax.set_xlim(-r, r)
+    ax.set_ylim(-r, r)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    key_above(ax, ncol=1)
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -172,7 +278,7 @@ def plot_tracking(t, actual, desired, name_latex: str, unit: str, ax=None, label
         ax.axvline(t_diverged, color=FAIL_COLOR, linewidth=0.8, linestyle=":", label="diverged")
     ax.set_xlabel("t (s)")
     ax.set_ylabel(_label(name_latex, unit))
-    ax.legend(fontsize=7, loc="best")
+    key_above(ax)
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -194,7 +300,7 @@ def plot_inputs(t, u, names_latex, units, ax=None):
     ax.set_xlabel("t (s)")
     same = len(set(units)) == 1
     ax.set_ylabel(f"input ({units[0]})" if same and units else "input")
-    ax.legend(fontsize=7, loc="best")
+    key_above(ax)
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -237,10 +343,10 @@ def plot_compare(runs, ylabel: str, ax=None, desired=None, t_diverged=None, zero
             ax.axvline(td, color=_style(name)["color"], linewidth=0.8, linestyle=":")
     if zero_line:
         ax.axhline(0.0, color="0.5", linewidth=0.6)
-    _fit_first(ax, runs, desired)
     ax.set_xlabel("t (s)")
+    _fit_first(ax, runs, desired)
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=6.5, loc="best")
+    key_above(ax, fontsize=6.5)
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -264,13 +370,7 @@ def _fit_first(ax, runs, desired) -> None:
     if others.min() >= lo - FIT_FACTOR * span and others.max() <= hi + FIT_FACTOR * span:
         return
     ax.set_ylim(lo - 0.15 * span, hi + 0.15 * span)
-    ax.annotate(
-        f"axis fitted to {runs[0][0]}; other runs leave it",
-        (0.01, 0.02),
-        xycoords="axes fraction",
-        fontsize=6.0,
-        color="0.3",
-    )
+    note_below(ax, f"axis fitted to {runs[0][0]}; other runs leave it")
 
 
 def transient_limits(t, values, fraction: float = 0.05):
@@ -329,19 +429,12 @@ def plot_inputs_clipped(t, u, names_latex, units, ax=None, limits=None, controll
         if limits is not None:
             lo, hi = min(lo, limits[0] * 1.05), max(hi, limits[1] * 1.05)
         ax.set_ylim(lo, hi)
-        ax.annotate(
-            f"axis clipped: initial peak {peak:.4g}",
-            (0.99, 0.02),
-            xycoords="axes fraction",
-            ha="right",
-            va="bottom",
-            fontsize=6.5,
-            color="0.3",
-        )
     ax.set_xlabel("t (s)")
+    if peak is not None:
+        note_below(ax, f"axis clipped: initial peak {peak:.4g}")
     same = len(set(units)) == 1
     ax.set_ylabel(f"{controller} input ({units[0]})" if same and units else f"{controller} input")
-    ax.legend(fontsize=6.5, loc="upper right")
+    key_above(ax, fontsize=6.5)
     ax.grid(alpha=0.3)
     return ax.figure, peak
 
@@ -360,6 +453,7 @@ def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
     if desired is not None and np.size(desired):
         d = np.asarray(desired)
         ax.plot(d[:, 0], d[:, 1], color="black", linestyle="--", linewidth=0.9, label=desired_label)
+    fitted = False
     if runs:
         _, X, Y = runs[0]
         ax.plot(X[:1], Y[:1], marker="o", color="black", linestyle="none", markersize=3.5, label="start")
@@ -378,17 +472,13 @@ def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
             ):
                 ax.set_xlim(lo[0] - 0.1 * span[0], hi[0] + 0.1 * span[0])
                 ax.set_ylim(lo[1] - 0.1 * span[1], hi[1] + 0.1 * span[1])
-                ax.annotate(
-                    f"axes fitted to {runs[0][0]}; other runs leave them",
-                    (0.01, 0.02),
-                    xycoords="axes fraction",
-                    fontsize=6.0,
-                    color="0.3",
-                )
+                fitted = True
     ax.set_xlabel("X (m)")
+    if fitted:
+        note_below(ax, f"axes fitted to {runs[0][0]}; other runs leave them")
     ax.set_ylabel("Y (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=6.5, loc="best")
+    key_above(ax, fontsize=6.5)
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -403,6 +493,71 @@ def plot_sweep(values, label: str, ax=None):
     ax.set_xlabel(label)
     ax.set_ylabel("runs")
     ax.grid(alpha=0.3)
+    return ax.figure
+
+
+def plot_survival_line(values, survived, name: str, nominal=None, bounds=(), ax=None, title: str = ""):
+    """Verdict against the varied value of a one-axis sweep: survived (1) or diverged (0) per
+    grid value, the nominal value dashed and the boundaries found dotted.
+
+    Parameters
+    ----------
+    values : (N,) array
+        Grid values.
+    survived : (N,) array of 0/1 (or the fraction of runs that survived at each value)
+    name : str
+        The varied name (axis label).
+    nominal : float, optional
+    bounds : sequence of float
+        Survival boundaries (the midpoints of the bisected brackets).
+    """
+    ax = _axes(ax)
+    v, ok = np.asarray(values, float), np.asarray(survived, float)
+    order = np.argsort(v)
+    ax.step(v[order], ok[order], where="mid", color="0.5", linewidth=0.8)
+    ax.scatter(v[ok >= 0.5], ok[ok >= 0.5], color=PASS_COLOR, s=18, zorder=3, label="survived")
+    ax.scatter(v[ok < 0.5], ok[ok < 0.5], color=FAIL_COLOR, marker="x", s=22, zorder=3, label="diverged")
+    if nominal is not None:
+        ax.axvline(nominal, color="black", linestyle="--", linewidth=0.9, label="nominal")
+    for k, b in enumerate(bounds):
+        ax.axvline(b, color=SERIES_COLORS[3], linestyle=":", linewidth=1.2, label="boundary" if k == 0 else None)
+    ax.set_ylim(-0.15, 1.15)
+    ax.set_yticks([0.0, 1.0], ["diverged", "survived"])
+    ax.set_xlabel(name)
+    if title:
+        ax.set_title(title, fontsize=8, loc="left", pad=16)
+    key_above(ax, ncol=4, fontsize=6.5)
+    ax.grid(alpha=0.3)
+    return ax.figure
+
+
+def plot_survival_map(xs, ys, grid, names, nominal=None, ax=None, title: str = ""):
+    """Survival over a two-axis grid: green where the run survived, red where it diverged
+    (the fraction that survived per cell where several runs share it), the boundary between
+    them drawn as the 0.5 contour, the nominal point starred.
+
+    Parameters
+    ----------
+    xs, ys : (nx,), (ny,) arrays
+        Grid values of the two axes.
+    grid : (ny, nx) array
+        Fraction of the runs at each point that survived (nan where none ran).
+    names : (str, str)
+    nominal : (float, float), optional
+    """
+    ax = _axes(ax)
+    xs, ys, g = np.asarray(xs, float), np.asarray(ys, float), np.asarray(grid, float)
+    ax.pcolormesh(xs, ys, g, cmap="RdYlGn", vmin=0.0, vmax=1.0, shading="nearest")
+    if len(xs) > 1 and len(ys) > 1 and np.nanmin(g) < 0.5 < np.nanmax(g):
+        ax.contour(xs, ys, np.nan_to_num(g, nan=0.0), levels=[0.5], colors="black", linewidths=1.2)
+        ax.plot([], [], color="black", linewidth=1.2, label="boundary")
+    if nominal is not None:
+        ax.plot([nominal[0]], [nominal[1]], marker="*", color="black", markersize=10, linestyle="none", label="nominal")
+    ax.set_xlabel(names[0])
+    ax.set_ylabel(names[1])
+    if title:
+        ax.set_title(title, fontsize=8, loc="left", pad=16)
+    key_above(ax, ncol=2, fontsize=6.5)
     return ax.figure
 
 
@@ -437,7 +592,7 @@ def plot_path(X, Y, desired=None, ax=None, desired_label="desired path", label="
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7, loc="best")
+    key_above(ax)
     ax.grid(alpha=0.3)
     return ax.figure
 
@@ -452,8 +607,7 @@ def simulation_figure(res, coordinate_units=None):
     """
     from matplotlib.figure import Figure
 
-    from usmc.reports.latex import symbol_latex
-
+    symbol_latex = symbol_mathtext
     n = res.desired.shape[1]
     panels = n + 2 + (1 if res.path.size else 0)
     cols = 2

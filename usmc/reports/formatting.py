@@ -4,7 +4,8 @@ One rule, so that a reader (or a test searching the PDF's text) finds the same n
 same way everywhere: gains and matrix entries to :data:`DIGITS` significant digits with
 ``%g`` (``2.307``, ``-32.91``, ``0``, ``1.5e-05``), check values and tolerances in scientific
 notation with three digits (``4.54e-03``).  Negative zero prints as ``0``.  Numbers are
-plain text (a hyphen-minus, never the typographic minus mathtext would draw).
+plain text (a hyphen-minus, never the typographic minus of math mode), so that the PDF's text
+holds the number as the CLI prints it.
 """
 
 from __future__ import annotations
@@ -65,12 +66,3 @@ def complex_number(re: float, im: float, digits: int = DIGITS) -> str:
 def seconds(value) -> str:
     """A time in s: ``"0.5 s"``, ``"-"`` for None."""
     return "-" if value is None else f"{number(value, 3)} s"
-
-
-def literal(text) -> str:
-    """Design text (names, descriptions, units, references) drawn as written.
-
-    Matplotlib reads a string with two unescaped ``$`` as mathtext (``$\\frob$`` is then a
-    parse error); each ``$`` is escaped as ``\\$``, which matplotlib draws as a dollar sign.
-    """
-    return str(text or "").replace("$", r"\$")

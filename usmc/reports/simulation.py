@@ -1,275 +1,325 @@
-"""The simulation section of a report: tracking errors, coordinates, inputs, paths, comparison, sweep."""
+"""Section 5 of the report as Typst markup: the runs (tracking errors, coordinates, inputs,
+paths), the comparison of controllers, and a sweep read with the Run (``report --sweep``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from usmc.reports import figures
+from usmc.reports.figures import symbol_mathtext
 from usmc.reports.formatting import number
-from usmc.reports.layout import SMALL, Column
-from usmc.reports.text import FAIL, PASS
-from usmc.reports.text import tex as _tex
-from usmc.reports.text import unit as _unit
+from usmc.reports.markup import bullets, esc, heading, note, panels, paragraph, sym, table, unit
+from usmc.reports.render import Figures
 
 
-def _panels(doc, panels, caption: str, height_per_row: float = 2.3):
-    """Panels (callables taking an ``ax``) two per row, in one figure block with a caption."""
-    nrows = (len(panels) + 1) // 2
-    notes: list[str] = []
-
-    def draw(axes):
-        for ax, fn in zip(axes, panels):
-            fn(ax)
-        for ax in axes[len(panels) :]:
-            ax.set_visible(False)
-        if _one_legend(axes[: len(panels)]):
-            notes.append(" The key is in the first panel.")
-
-    doc.figure(
-        height_per_row * nrows,
-        draw,
-        ncols=2,
-        nrows=nrows,
-        hspace=0.15,
-        wspace=0.25,
-        caption=lambda: caption + "".join(notes),
-    )
+def integration_text(data) -> str:
+    """How the simulated loop ran: sampled with a zero-order hold at the design's rate, or the
+    continuous law integrated by CVODES."""
+    if data.sample_rate:
+        return (
+            f"sampled at {number(data.sample_rate)} Hz with a zero-order hold (the law's generated C evaluated every "
+            f"{number(1.0 / data.sample_rate)} s, the plant integrated between samples)"
+        )
+    return "continuous: the law and the plant integrated together by CVODES"
 
 
-def _one_legend(axes) -> bool:
-    """Keep the legend of the first panel only where a panel's legend lists no run the first
-    one does not (the same controllers in the same colours): one key per figure, not one per
-    panel.  Returns whether any legend was removed."""
-    legends = [ax.get_legend() for ax in axes]
-    if len(legends) < 2 or legends[0] is None:
-        return False
-    first = {t.get_text() for t in legends[0].get_texts()}
-    removed = False
-    for lg in legends[1:]:
-        if lg is not None and {t.get_text() for t in lg.get_texts()} <= first:
-            lg.remove()
-            removed = True
-    return removed
+def _label(data, name: str) -> str:
+    u = data.units.get(name, "")
+    return f"${symbol_mathtext(name)}$ ({u})" if u else f"${symbol_mathtext(name)}$"
 
 
-def _runs(data) -> list:
-    """The runs to plot: usmc first, then the baselines and adaptive, as simulated."""
-    return [data.series[k] for k in data.series]
-
-
-def _error_figures(doc, data):
-    runs = _runs(data)
+def _error_panels(data, figs: Figures) -> str:
+    runs = list(data.series.values())
     td = {r.controller: r.t_diverged for r in runs}
-    panels = []
+    items = []
     if data.planar and any(r.position_error.size for r in runs):
-        panels.append(
-            lambda ax: figures.plot_compare(
-                [(r.controller, r.t, r.position_error) for r in runs if r.position_error.size],
-                "|p - p_d| (m)",
-                ax,
-                t_diverged=td,
-            )
-        )
+        series = [(r.controller, r.t, r.position_error) for r in runs if r.position_error.size]
+        items.append((figs.add(figures.plot_compare, series, "|p - p_d| (m)", t_diverged=td), "planar position error"))
     if any(r.heading_error.size for r in runs):
-        panels.append(
-            lambda ax: figures.plot_compare(
-                [(r.controller, r.t, r.heading_error) for r in runs if r.heading_error.size],
-                r"$\phi - \phi_{d}$ (rad)",
-                ax,
-                t_diverged=td,
-                zero_line=True,
-            )
-        )
+        series = [(r.controller, r.t, r.heading_error) for r in runs if r.heading_error.size]
+        path = figs.add(figures.plot_compare, series, r"$\phi - \phi_{d}$ (rad)", t_diverged=td, zero_line=True)
+        items.append((path, "heading error"))
     flat = []
     for c in data.tracked:
         i = data.coordinates.index(c)
         if all(np.nanmax(np.abs(r.q[:, i] - r.desired[:, i]), initial=0.0) < 1e-9 for r in runs):
             flat.append(c)
             continue
-        panels.append(
-            lambda ax, i=i, c=c: figures.plot_compare(
-                [(r.controller, r.t, r.q[:, i] - r.desired[:, i]) for r in runs],
-                f"error of ${_tex(data, c)}$ ({_unit(data, c)})",
-                ax,
-                t_diverged=td,
-                zero_line=True,
-            )
+        series = [(r.controller, r.t, r.q[:, i] - r.desired[:, i]) for r in runs]
+        label = f"error of ${symbol_mathtext(c)}$ ({data.units.get(c, '')})"
+        items.append(
+            (figs.add(figures.plot_compare, series, label, t_diverged=td, zero_line=True), f"error of {sym(data, c)}")
         )
     caption = (
-        "Tracking errors of every controller over time: "
+        "Tracking errors of every controller over time"
         + (
-            "planar position error |p - p_d| against the desired path, heading error phi - phi_d "
-            "(phi_d the direction of the desired path's tangent), "
+            ": the planar position error $|p - p_d|$ against the desired path, the heading error $phi - phi_d$ "
+            "($phi_d$ the direction of the desired path's tangent), and the error of each tracked coordinate"
             if data.planar
-            else ""
+            else ": the error of each tracked coordinate"
         )
-        + "and the error of each tracked coordinate. Dotted vertical lines: end of a diverged run."
-        + (
-            f" The commands of {', '.join(flat)} follow the measured motion (the navigation loop sets them), "
-            "so their errors are zero and not drawn."
-            if flat
-            else ""
-        )
+        + ". Dotted vertical lines: end of a diverged run."
     )
-    if not panels:
-        doc.paragraph(caption, SMALL, color="0.25")
-        return
-    _panels(doc, panels, caption)
+    if flat:
+        caption += (
+            f" The commands of {', '.join(sym(data, c) for c in flat)} follow the measured motion (the navigation "
+            "loop sets them), so their errors are zero and not drawn."
+        )
+    return panels(items, caption) if items else note(caption)
 
 
-def _coordinate_figures(doc, data):
-    runs = _runs(data)
+def _coordinate_panels(data, figs: Figures) -> str:
+    runs = list(data.series.values())
     s = data.simulation
     td = {r.controller: r.t_diverged for r in runs}
-    panels = []
+    items = []
     for c in list(data.tracked) + list(data.free):
         i = data.coordinates.index(c)
         show = c in data.tracked or data.free_desired_given
-        panels.append(
-            lambda ax, i=i, c=c, show=show: figures.plot_compare(
-                [(r.controller, r.t, r.q[:, i]) for r in runs],
-                f"${_tex(data, c)}$ ({_unit(data, c)})",
-                ax,
-                desired=(s.t, s.desired[:, i]) if show else None,
-                t_diverged=td,
-            )
+        series = [(r.controller, r.t, r.q[:, i]) for r in runs]
+        desired = (s.t, s.desired[:, i]) if show else None
+        items.append(
+            (figs.add(figures.plot_compare, series, _label(data, c), desired=desired, t_diverged=td), sym(data, c))
         )
     free_note = (
         ""
         if not data.free or data.free_desired_given
         else " The free coordinates have no command (the design gives none): only their motion is drawn."
     )
-    _panels(
-        doc,
-        panels,
-        "Tracked coordinates against their commands (dashed black), then the free coordinates, for every "
-        "controller." + free_note,
+    return panels(
+        items,
+        "Tracked coordinates against their commands (dashed black), then the free coordinates, for every controller."
+        + free_note,
     )
 
 
-def _input_figures(doc, data):
+def _input_panels(data, figs: Figures) -> str:
     s = data.simulation
-    names = [_tex(data, u) for u in data.inputs]
-    notes = []
-    panels = []
+    names = [symbol_mathtext(u) for u in data.inputs]
+    items = []
     if s.duty.size:
-        panels.append(
-            lambda ax: notes.append(
-                figures.plot_inputs_clipped(
-                    s.t, s.duty, [f"D_{{{n}}}" for n in data.inputs], ["duty"] * len(names), ax, (-1.0, 1.0)
-                )[1]
-            )
+        duty = figs.add(
+            _inputs, s.t, s.duty, [f"D_{{{n}}}" for n in data.inputs], ["duty"] * len(names), limits=(-1.0, 1.0)
         )
-    units = [_unit(data, u) for u in data.inputs]
-    panels.append(lambda ax: notes.append(figures.plot_inputs_clipped(s.t, s.u, names, units, ax)[1]))
+        items.append((duty, "duty cycles"))
+    items.append((figs.add(_inputs, s.t, s.u, names, [data.units.get(u, "") for u in data.inputs]), "inputs"))
     if np.any(np.isfinite(s.V)):
-        panels.append(lambda ax: figures.plot_lyapunov(s.t, s.V, ax))
+        items.append((figs.add(figures.plot_lyapunov, s.t, s.V), "$V = s^T M s / 2$"))
     if data.planar and s.qe.shape[1] >= 2:
         ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
-        panels.append(
-            lambda ax: figures.plot_paths(
-                [(r.controller, r.qe[:, ix], r.qe[:, iy]) for r in _runs(data)],
-                s.path,
-                ax,
-                desired_label=_short_path_label(s.path_label),
-            )
-        )
+        label = "reference path" if "reference" in s.path_label else s.path_label
+        paths = [(r.controller, r.qe[:, ix], r.qe[:, iy]) for r in data.series.values()]
+        items.append((figs.add(figures.plot_paths, paths, s.path, desired_label=label), "planar paths"))
     caption = (
         "Inputs of the USMC run"
-        + (" (duty cycles with their limits +-1, dashed, and the motor torques)" if s.duty.size else "")
-        + "; when the initial transient would hide the rest, the axis is clipped and its peak noted. "
-        + ("V = s^T M s / 2 of the sliding vector. " if np.any(np.isfinite(s.V)) else "")
-        + ("Planar paths of every controller against the " + s.path_label + " (dashed)." if data.planar else "")
+        + (" (duty cycles with their limits ±1, dashed, and the motor torques)" if s.duty.size else "")
+        + "; when the initial transient would hide the rest, the axis is clipped and its peak noted under it. "
+        + ("$V = s^T M s / 2$ of the sliding vector. " if np.any(np.isfinite(s.V)) else "")
+        + (f"Planar paths of every controller against the {esc(s.path_label)} (dashed)." if data.planar else "")
     )
-    _panels(doc, panels, caption)
+    return panels(items, caption)
 
 
-def _sweep_figures(doc, data):
-    sw = data.sweep
-    doc.heading("Parameter sweep", 2)
-    scalars = [
-        [k, number(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)]
-        for k, v in sw.summary.items()
-        if not isinstance(v, (dict, list))
-    ]
-    if scalars:
-        doc.table(
-            [Column("summary"), Column("value", wrap=4.5)], scalars, size=8.5, caption=f"{sw.folder}/summary.json"
-        )
-    numeric = [c for c in sw.columns if sum(isinstance(r.get(c), float) for r in sw.rows) == len(sw.rows) > 0]
-    metrics = [c for c in numeric if any(k in c for k in ("error", "max", "rms", "peak", "V"))][:4]
-    if metrics:
-        panels = [lambda ax, c=c: figures.plot_sweep([r[c] for r in sw.rows], c, ax) for c in metrics]
-        _panels(doc, panels, f"Distribution of each metric over the {len(sw.rows)} runs of the sweep (runs.csv).")
-
-
-def simulation_section(doc, data):
-    """Section 5: the runs of a Run, the comparison of controllers and a sweep (see :mod:`usmc.reports.pdf`)."""
-    s = data.simulation
-    doc.heading("5  Simulation", keep=5.4 if s is not None else 0.0)
-    if s is None:
-        doc.paragraph("The USMC law was not simulated.")
-    else:
-        init = ", ".join(f"${_tex(data, k)}$ = {number(v)}" for k, v in s.initial.items()) or "all zero"
-        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
-        others = [k for k in data.series if k != "usmc"]
-        doc.paragraph(
-            f"USMC law in closed loop with the plant (CVODES), {number(s.t[-1])} s; initial state: {init}. "
-            f"Verdict: {verdict}. Compared with: {', '.join(others) or 'none'}, same reference and initial state."
-        )
-        _error_figures(doc, data)
-        _coordinate_figures(doc, data)
-        _input_figures(doc, data)
-    _comparison(doc, data)
-    if data.sweep is not None:
-        _sweep_figures(doc, data)
-
-
-def _short_path_label(label: str) -> str:
-    return "reference path" if "reference" in label else label
+def _inputs(t, u, names, units, ax=None, limits=None):
+    """:func:`usmc.reports.figures.plot_inputs_clipped`, its figure only."""
+    return figures.plot_inputs_clipped(t, u, names, units, ax, limits)[0]
 
 
 def comparison_table(data) -> tuple[list[str], list[list[str]]]:
-    """The comparison of controllers as (header, rows): one column per controller that ran,
-    one row per figure (verdict, time of divergence, max |free coordinate|, rms errors of the
-    tracked ones, peak inputs, V at the end, mean planar position error)."""
+    """The comparison of controllers as (header, rows) of plain text: one column per controller
+    that ran, one row per figure (verdict, time of divergence, max |free coordinate|, rms errors
+    of the tracked ones, peak inputs, V at the end, mean planar position error)."""
     ran = [r for r in data.comparison if not r.skipped]
     header = ["figure"] + [r.controller for r in ran]
     rows = [["verdict"] + [r.verdict for r in ran], ["t diverged (s)"] + [number(r.t_diverged) for r in ran]]
-    rows += [[f"max |{c}| ({_unit(data, c)})"] + [number(r.max_abs.get(c)) for r in ran] for c in data.free]
-    rows += [[f"rms error {c} ({_unit(data, c)})"] + [number(r.rms_error.get(c)) for r in ran] for c in data.tracked]
-    rows += [[f"peak |{u}| ({_unit(data, u)})"] + [number(r.peak_input.get(u)) for r in ran] for u in data.inputs]
+    rows += [[f"max |{c}| ({unit(data, c)})"] + [number(r.max_abs.get(c)) for r in ran] for c in data.free]
+    rows += [[f"rms error {c} ({unit(data, c)})"] + [number(r.rms_error.get(c)) for r in ran] for c in data.tracked]
+    rows += [[f"peak |{u}| ({unit(data, u)})"] + [number(r.peak_input.get(u)) for r in ran] for u in data.inputs]
     rows.append(["V final (J)"] + [number(r.V_final) for r in ran])
     if any(r.mean_position_error is not None for r in ran):
         rows.append(["mean |p - p_d| (m)"] + [number(r.mean_position_error) for r in ran])
-    reasons = [r.reason for r in ran]
-    if any(reasons):
+    if any(r.reason for r in ran):
         rows.append(["why it ended"] + [r.reason or "-" for r in ran])
     return header, rows
 
 
-_COMPARISON_CAPTION = (
-    "Same design, reference and initial state for every controller. A run ends as 'diverged' at "
-    "an integration failure, at |theta| > pi/2, or (baselines) when a coordinate exceeds ten "
-    "times the largest value of the USMC run."
-)
-
-
-def _comparison(doc, data):
-    skipped = [r for r in data.comparison if r.skipped]
+def _comparison(data) -> str:
+    out = [heading(2, "Comparison of controllers", "sec-comparison")]
     header, rows = comparison_table(data)
-    ncol = len(header) - 1
-    wrap = max(1.0, (doc.width - 1.9) / max(ncol, 1) - 0.15)
-    cols = [Column(header[0])] + [Column(h, "r", wrap=wrap) for h in header[1:]]
-    doc.heading(
-        "Comparison of controllers", 2, keep=doc.table_height(cols, rows, caption=_COMPARISON_CAPTION) if ncol else 0.0
-    )
-    if ncol:
-
-        def color(i, j, text):
-            return FAIL if i == 0 and j > 0 and text != "ok" else (PASS if i == 0 and j > 0 else None)
-
-        doc.table(cols, rows, highlight=color, caption=_COMPARISON_CAPTION)
+    if len(header) > 1:
+        out.append(
+            table(
+                [esc(h) for h in header],
+                [[esc(c) for c in row] for row in rows],
+                highlight=lambda i, j, c: ("good" if c == "ok" else "bad") if i == 0 and j > 0 else None,
+                caption="Same design, reference and initial state for every controller. A run ends as 'diverged' at "
+                "an integration failure, at $|theta| > pi/2$, or (baselines) when a coordinate exceeds ten times the "
+                "largest value of the USMC run.",
+            )
+        )
+    skipped = [r for r in data.comparison if r.skipped]
     if skipped:
-        doc.paragraph("Not applicable to this model:", SMALL)
-        doc.bullets([f"{r.controller}: {r.skipped}" for r in skipped], SMALL)
+        out.append(paragraph("Not applicable to this model:"))
+        out.append(bullets([esc(f"{r.controller}: {r.skipped}") for r in skipped]))
+    return "".join(out)
+
+
+def simulation_section(data, figs: Figures) -> str:
+    s = data.simulation
+    out = [heading(1, "Simulation", "sec-simulation")]
+    if s is None:
+        out.append(paragraph("The USMC law was not simulated."))
+    else:
+        init = ", ".join(f"{sym(data, k)} = {esc(number(v))}" for k, v in s.initial.items()) or "all zero"
+        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
+        others = [k for k in data.series if k != "usmc"]
+        out.append(
+            paragraph(
+                f"USMC law in closed loop with the plant for {esc(number(s.t[-1]))} s, "
+                f"{esc(integration_text(data))}; initial state: {init}. *Verdict: {esc(verdict)}.* "
+                f"Compared with: {esc(', '.join(others) or 'none')}, same reference and initial state."
+            )
+        )
+        rate_scan = (data.gains.get("sampled") or {}).get("min_stable_rate")
+        if rate_scan is not None:
+            out.append(
+                paragraph(
+                    f"Slowest stable sample rate of the linearised loop (rate scan): {esc(number(rate_scan))} Hz."
+                )
+            )
+        out.append(_error_panels(data, figs))
+        out.append(_coordinate_panels(data, figs))
+        out.append(_input_panels(data, figs))
+    out.append(_comparison(data))
+    if data.sweep is not None:
+        out.append(sweep_section(data, figs))
+    return "".join(out)
+
+
+# --------------------------------------------------------------------------- sweep
+
+
+def _grid_axes(summary: dict) -> list[tuple[str, float, float, int]]:
+    out = []
+    for text in (summary.get("sweep") or {}).get("grid", []):
+        name, rng = str(text).split("=", 1)
+        lo, hi, n = rng.split(":")
+        out.append((name, float(lo), float(hi), int(n)))
+    return out
+
+
+def _survival(rows, controller: str, names: list[str]):
+    """Grid points of one controller's runs and the fraction of the runs at each that survived."""
+    mine = [r for r in rows if r.get("controller") == controller]
+    points: dict = {}
+    for r in mine:
+        key = tuple(float(r[n]) for n in names)
+        points.setdefault(key, []).append(r.get("verdict") == "ok")
+    keys = sorted(points)
+    return keys, [float(np.mean(points[k])) for k in keys]
+
+
+def _bounds(entry: dict | None) -> list[float]:
+    if not isinstance(entry, dict):
+        return []
+    return [float(entry[k]) for k in ("lower", "upper") if isinstance(entry.get(k), (int, float))]
+
+
+def sweep_section(data, figs: Figures) -> str:
+    """The sweep read with the Run: survival over the grid per controller side by side, the
+    boundaries found, and the share of runs that survived (a count over a deterministic grid,
+    not an estimate with an uncertainty)."""
+    sw = data.sweep
+    summary = sw.summary
+    grid = _grid_axes(summary)
+    spec = summary.get("sweep") or {}
+    kind = "Initial state sweep" if grid and not spec.get("vary") else ("Parameter sweep" if not grid else "Sweep")
+    out = [heading(2, kind, "sec-sweep")]
+    relative = bool(spec.get("relative"))
+    what = []
+    if grid:
+        what.append(
+            "grid of initial values "
+            + ", ".join(f"{n} from {number(lo)} to {number(hi)} in {k} steps" for n, lo, hi, k in grid)
+            + (" (offsets from the design's initial state)" if relative else "")
+        )
+    if spec.get("vary"):
+        what.append(f"{spec.get('samples')} samples of the plant parameters " + ", ".join(spec["vary"]))
+    out.append(
+        paragraph(
+            esc(
+                f"{sw.folder}: {'; '.join(what) or 'runs'}; {summary.get('runs')} runs of {spec.get('t_end')} s. "
+                "Each run is deterministic: the table gives how many of the planned runs survived."
+            )
+        )
+    )
+    controllers = list((summary.get("controllers") or {}).keys())
+    rows = []
+    for c in controllers:
+        e = summary["controllers"][c]
+        rows.append(
+            [esc(c), esc(f"{e.get('successes')} of {e.get('runs')}"), esc(number(e.get("success_fraction")))]
+            + [
+                esc(
+                    f"{number((e.get('boundaries') or {}).get(n, {}).get('lower'))} / "
+                    f"{number((e.get('boundaries') or {}).get(n, {}).get('upper'))}"
+                )
+                for n, *_ in grid
+            ]
+        )
+    header = ["controller", "runs survived", "share"] + [f"boundary of {esc(n)} (lower / upper)" for n, *_ in grid]
+    out.append(
+        table(
+            header,
+            rows,
+            caption="Survival per controller; boundaries along each grid axis through the nominal point, refined by "
+            "bisection (- where the grid's edge survives or the nominal run fails).",
+        )
+    )
+    items = []
+    names = [n for n, *_ in grid]
+    for c in controllers:
+        bounds = summary["controllers"][c].get("boundaries") or {}
+        if len(grid) >= 2:
+            keys, frac = _survival(sw.rows, c, names[:2])
+            xs = sorted({k[0] for k in keys})
+            ys = sorted({k[1] for k in keys})
+            g = np.full((len(ys), len(xs)), np.nan)
+            for k, f in zip(keys, frac):
+                g[ys.index(k[1]), xs.index(k[0])] = f
+            centre = tuple((bounds.get(n) or {}).get("centre", 0.0 if relative else np.nan) for n in names[:2])
+            ok_centre = all(isinstance(v, (int, float)) and np.isfinite(v) for v in centre)
+            path = figs.add(
+                figures.plot_survival_map, xs, ys, g, tuple(names[:2]), nominal=centre if ok_centre else None, title=c
+            )
+            items.append((path, esc(c)))
+        elif grid:
+            keys, frac = _survival(sw.rows, c, names[:1])
+            entry = bounds.get(names[0])
+            mid = entry.get("centre") if isinstance(entry, dict) else None
+            path = figs.add(
+                figures.plot_survival_line,
+                [k[0] for k in keys],
+                frac,
+                names[0],
+                nominal=float(mid) if isinstance(mid, (int, float)) else None,
+                bounds=_bounds(entry),
+                title=c,
+            )
+            items.append((path, esc(c)))
+    if items:
+        caption = "Survival over the grid, one panel per controller: " + (
+            "green survived, red diverged; the black line is the boundary between them, the star the nominal point."
+            if len(grid) >= 2
+            else "each grid value survived or diverged; dashed the nominal value, dotted the boundaries found."
+        )
+        out.append(panels(items, caption))
+    elif not grid:
+        numeric = [c for c in sw.columns if sum(isinstance(r.get(c), float) for r in sw.rows) == len(sw.rows) > 0]
+        metrics = [c for c in numeric if any(k in c for k in ("error", "max", "rms", "peak", "V"))][:4]
+        hist = [(figs.add(figures.plot_sweep, [r[c] for r in sw.rows], c), esc(c)) for c in metrics]
+        if hist:
+            out.append(
+                panels(hist, f"Distribution of each metric over the {len(sw.rows)} runs of the sweep (runs.csv).")
+            )
+    return "".join(out)

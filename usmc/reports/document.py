@@ -1,0 +1,445 @@
+"""Sections 1-4 of the report as Typst markup: model, verification, linearisation and
+controllability, synthesis (:mod:`usmc.reports.simulation` writes section 5).
+
+Symbolic matrices are set in math mode: a matrix whose entries are short as one ``mat(...)``,
+any other entry by entry in an aligned equation whose long sums break between their terms
+(thesis eq 7-9 and 37 for the law).
+"""
+
+from __future__ import annotations
+
+from usmc.reports import figures
+from usmc.reports.formatting import complex_number, number, scientific
+from usmc.reports.markup import (
+    bullets,
+    esc,
+    figure,
+    heading,
+    m,
+    matrix_rows,
+    note,
+    panels,
+    paragraph,
+    pretty_unit,
+    sym,
+    syms,
+    table,
+    unit,
+)
+from usmc.reports.render import FULL, HALF, Figures
+from usmc.reports.summary import summary_lines
+
+#: Characters of Typst math above which a matrix is set entry by entry, and a line broken.
+MATRIX_CHARS, LINE_CHARS = 150, 95
+
+
+def _width(math: str) -> int:
+    """A rough width of Typst math in characters (function names and quotes count little)."""
+    for word in ("frac(", "sqrt(", "dot(", "dot.double(", "italic(", "cos", "sin", '"'):
+        math = math.replace(word, "x" if word in ("cos", "sin") else "")
+    return len(math.replace(" ", ""))
+
+
+def _lines(expr) -> list[str]:
+    """An entry as lines of at most :data:`LINE_CHARS` (breaks between top-level terms)."""
+    if expr.complete and _width(expr.typst) <= LINE_CHARS:
+        return [expr.typst]
+    terms = list(expr.terms)
+    if expr.omitted:
+        terms.append(f'+ dots.h "({expr.omitted} more terms)"')
+    if expr.prefix:
+        terms[0] = expr.prefix + terms[0]
+        terms[-1] = terms[-1] + expr.suffix
+    lines, current = [], ""
+    for t in terms:
+        if current and _width(current + t) > LINE_CHARS:
+            lines.append(current)
+            current = ""
+        current += (" " if current else "") + t
+    lines.append(current)
+    return lines
+
+
+def matrix_math(title: str, mat, appendix: str) -> str:
+    """A symbolic matrix: ``title = mat(...)`` when short, else its nonzero entries one by one."""
+    rows = mat.entries
+    short = all(e.complete for row in rows for e in row) and sum(_width(e.typst) for row in rows for e in row) <= (
+        MATRIX_CHARS
+    )
+    if short:
+        body = "; ".join(", ".join(e.typst for e in row) for row in rows)
+        return f"$ {title} = mat({body}) $\n\n"
+    out, zeros = [], 0
+    n_rows, n_cols = mat.shape
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if mat.symmetric and j < i:
+                continue
+            e = rows[i][j]
+            if e.is_zero:
+                zeros += 1
+                continue
+            idx = f"{i + 1}" if n_cols == 1 else f"{i + 1}{j + 1}"
+            lines = _lines(e)
+            math = f"{title}_({idx}) &= " + " \\\n  &quad ".join(lines)
+            out.append(f"$ {math} $\n")
+    parts = ["symmetric: the entries on and above the diagonal" if mat.symmetric else "entry by entry"]
+    if zeros:
+        parts.append("the entries not listed are 0")
+    if any(e.omitted for row in rows for e in row):
+        parts.append(f"every term of the long ones is in {appendix}")
+    return note(esc(f"{title.split('_')[0]} ({n_rows} x {n_cols}), " + "; ".join(parts) + ":")) + "".join(out) + "\n"
+
+
+def _point_text(data) -> str:
+    point = data.linear.operating_point
+    if not point:
+        return "at rest: every coordinate, rate and input 0"
+    named = ", ".join(f"{sym(data, k)} = {esc(number(v))}" for k, v in point.items())
+    return f"at {named} (other states and inputs 0)"
+
+
+def model_section(data) -> str:
+    out = [heading(1, "Model", "sec-model")]
+    ref = f" Reference: {data.model_reference}." if data.model_reference else ""
+    out.append(paragraph(esc(f"Model '{data.model}': {data.model_description}.{ref}")))
+    q = ", ".join(data.symbols.get(c, c) for c in data.coordinates)
+    u = ", ".join(data.symbols.get(c, c) for c in data.inputs)
+    out.append(f"$ q = ({q}), quad u = ({u}) $\n\n")
+    units = ", ".join(f"{sym(data, c)} in {esc(unit(data, c))}" for c in data.coordinates)
+    iunits = ", ".join(f"{sym(data, c)} in {esc(unit(data, c))}" for c in data.inputs)
+    out.append(note(f"Coordinates: {units}; inputs: {iunits}."))
+    if data.definitions:
+        out.append(paragraph("Holonomic substitutions (expanded everywhere; written back as their symbol below):"))
+        out += [f"$ {eq.lhs} = {' '.join(_lines(eq.rhs))} $\n\n" for eq in data.definitions]
+    if data.eliminated:
+        out.append(
+            paragraph(
+                f"Eliminated by rolling constraints (reconstructed by integrating their rates): "
+                f"{syms(data, data.eliminated)}."
+            )
+        )
+        out += [f"$ {eq.lhs} = {' '.join(_lines(eq.rhs))} $\n\n" for eq in data.constraints]
+    out.append(heading(2, "Parameters"))
+    has_ctrl = any(p.controller_value is not None for p in data.parameters)
+    header = ["name", "symbol", "value", "unit"] + (["controller believes"] if has_ctrl else [])
+    rows = []
+    for p in data.parameters:
+        row = [esc(p.name), m(p.symbol), esc(number(p.value, 6)), esc(pretty_unit(p.unit) or "-")]
+        if has_ctrl:
+            row.append(esc(number(p.controller_value, 6)) if p.controller_value is not None else "same")
+        rows.append(row)
+    out.append(table(header, rows, align="lcrl" + ("r" if has_ctrl else "")))
+    out.append(heading(2, "Equations of motion"))
+    cd = " + C_d dot(q)" if "Cd" in data.matrices else ""
+    out.append(f"$ M(q) dot.double(q) + C(q, dot(q)) dot(q) + G(q){cd} = B(q) u $\n\n")
+    choice = {
+        "christoffel": "C from the Christoffel symbols of the first kind, so that Ṁ - 2C is skew-symmetric.",
+        "christoffel+skew": "C = C_Christoffel + S, S skew-symmetric and linear in the rates with S q̇ the "
+        "residual Coriolis vector of the eliminated constraints; Ṁ - 2C is skew-symmetric.",
+        "non-skew": "the residual Coriolis vector is not power-neutral: no skew-symmetric C exists; "
+        "C reproduces the equations only.",
+    }.get(data.c_choice, data.c_choice)
+    out.append(
+        note(
+            esc(
+                f"Choice of C: {choice} Parameters are kept symbolic; entries are simplified with sympy "
+                "(expand, trigsimp, factor, grouped by rates and trigonometric terms)."
+            )
+        )
+    )
+    appendix = data.appendix_name or "the dynamics.json appendix"
+    for key, title in (("M", "M"), ("C", "C"), ("G", "G"), ("B", "B"), ("Cd", "C_d")):
+        if key in data.matrices:
+            out.append(matrix_math(title, data.matrices[key], appendix))
+        if key == "C" and data.coriolis is not None:
+            out.append(
+                note(
+                    "The Coriolis and centrifugal vector $C dot(q)$, grouped by products of rates (the same for "
+                    "every admissible choice of C):"
+                )
+            )
+            out.append(matrix_math("(C dot(q))", data.coriolis, appendix))
+    out.append(
+        note(esc(f"Every entry above, in plain sympy syntax, LaTeX and Typst, is in {appendix} next to this PDF."))
+    )
+    return "".join(out)
+
+
+def verification_section(data, figs: Figures) -> str:
+    out = [heading(1, "Verification", "sec-verification")]
+    out.append(
+        paragraph(
+            esc(
+                "Numerical checks of the derived dynamics at seeded random states (usmc.models.verify); each value "
+                f"is compared with its tolerance. The command {data.verify_command} prints the same figures."
+            )
+        )
+    )
+    rows = [
+        [
+            esc(c.name),
+            esc(scientific(c.value)),
+            esc(scientific(c.tolerance)),
+            "pass" if c.passed else "FAIL",
+            esc(c.detail),
+        ]
+        for c in data.checks
+    ]
+    out.append(
+        table(
+            ["check", "value", "tolerance", "result", "what is measured"],
+            rows,
+            align="lrrcl",
+            widths=["auto", "auto", "auto", "auto", "1fr"],
+            highlight=lambda i, j, c: ("good" if c == "pass" else "bad") if j == 3 else None,
+        )
+    )
+    path = figs.add(figures.plot_checks, list(data.checks), size=(FULL, 0.35 * len(data.checks) + 1.0))
+    out.append(
+        figure(
+            path,
+            "Value of each check (bar) against its tolerance (tick); mass_matrix_pd must exceed its tolerance, "
+            "the others must not.",
+        )
+    )
+    line = summary_lines(data)[3]
+    out.append(paragraph(f"#{'good' if data.all_checks_passed else 'bad'}[{line}]"))
+    return "".join(out)
+
+
+def linearisation_section(data) -> str:
+    lin = data.linear
+    out = [heading(1, "Linearisation and controllability", "sec-linearisation")]
+    kind = (
+        "an equilibrium"
+        if lin.acceleration_residual < 1e-9
+        else f"not an equilibrium (max {m('abs(dot.double(q))')} = {esc(scientific(lin.acceleration_residual))})"
+    )
+    out.append(paragraph(f"$dot(x) = A (x - x^*) + B (u - u^*)$ {_point_text(data)}; the point is {kind}."))
+    labels = [sym(data, s) for s in lin.state]
+    out.append(
+        table(
+            ["A"] + labels,
+            matrix_rows(lin.A, labels),
+            caption="$A = partial f / partial x$ (rows: state rates, columns: states)",
+        )
+    )
+    out.append(
+        table(
+            ["B"] + [sym(data, u) for u in lin.inputs],
+            matrix_rows(lin.B, labels),
+            caption="$B = partial f / partial u$",
+        )
+    )
+    eig = ", ".join(
+        complex_number(z.real, z.imag) for z in sorted(lin.open_loop_eigenvalues, key=lambda z: (z.real, z.imag))
+    )
+    out.append(paragraph(f"Open-loop eigenvalues of A: {esc(eig)} (1/s)."))
+    out.append(heading(2, "Controllability"))
+    N = len(lin.audit_state) or len(lin.state)
+    modes = "none"
+    if lin.uncontrollable_modes:
+        modes = "; ".join(
+            f"eigenvalue {md.get('eigenvalue')} (multiplicity {md.get('multiplicity', 1)}), left eigenvector "
+            + ", ".join(
+                f"{k}: {number(v) if not isinstance(v, list) else v}" for k, v in md.get("left_eigenvector", {}).items()
+            )
+            for md in lin.uncontrollable_modes
+        )
+    out.append(
+        bullets(
+            [
+                esc(
+                    f"Linear: controllable subspace of dimension {lin.controllability_rank} of {len(lin.state)} "
+                    "(orthogonal staircase reduction)."
+                ),
+                esc(f"Uncontrollable modes (PBH): {modes}."),
+                esc(
+                    f"Nonlinear: accessibility rank {lin.accessibility_rank} of {N} at the point with Lie brackets of "
+                    f"depth up to {lin.depth}; generic rank nearby {lin.generic_rank}."
+                ),
+                esc("Spanning brackets (Philip Hall words; f the drift, g_i the input fields): ")
+                + ", ".join(f"`{b}`" for b in lin.brackets)
+                + ".",
+            ]
+        )
+    )
+    out.append(paragraph(f"*Verdict:* {esc(lin.verdict)}."))
+    return "".join(out)
+
+
+def _law() -> str:
+    return (
+        "$ dot(q)_r = dot(q)_d - Lambda (q - q_d), quad s = dot(q) - dot(q)_r, quad "
+        "tau = M dot.double(q)_r + C dot(q)_r + G - K_d s, quad u = (B^T B)^(-1) B^T tau $\n\n"
+    )
+
+
+def _with_unit(text: str, u: str) -> str:
+    return f"{text} ({esc(pretty_unit(u))})" if u else text
+
+
+def synthesis_section(data, figs: Figures) -> str:
+    g = data.gains
+    out = [heading(1, "Synthesis", "sec-synthesis")]
+    out.append(paragraph("The USMC law (thesis eq 7-9, 37):"))
+    out.append(_law())
+    out.append(heading(2, "Underactuation solve"))
+    und = g.get("underactuation", {})
+    out.append(
+        paragraph(
+            "$tau$ must lie in the range of $B$: with $N^T B = 0$ the rows $N^T tau = 0$ are solved for the free "
+            "coordinates' desired motion."
+        )
+    )
+    out.append(bullets([f"solved row: {esc(r)}" for r in und.get("rows", [])] or ["none (fully actuated)"]))
+    levels = und.get("levels", {})
+    if levels:
+        rows = [
+            [
+                sym(data, c),
+                esc(
+                    f"{lvl} level"
+                    + (" (desired position integrated as a controller state)" if lvl == "velocity" else "")
+                ),
+                esc(data.free_reference),
+            ]
+            for c, lvl in levels.items()
+        ]
+        out.append(table(["free coordinate", "solved at", "reference"], rows, align="cll"))
+    if "denominator_min_relative" in und:
+        out.append(
+            paragraph(
+                esc(
+                    "Denominator of the solve over 400 sampled states: min |den| / median |den| = "
+                    f"{number(und['denominator_min_relative'])}."
+                )
+            )
+        )
+    singular = und.get("singular_states", [])
+    if singular:
+        names = list(singular[0])
+        out.append(
+            table(
+                ["singular state"] + [sym(data, k) for k in names],
+                [[str(k + 1)] + [esc(number(s[c])) for c in names] for k, s in enumerate(singular)],
+                caption="States where the solve's denominator vanishes (found by bisection between samples of "
+                "opposite sign)",
+            )
+        )
+    out.append(heading(2, "Gains"))
+    coords = [sym(data, c) for c in data.coordinates]
+    out.append(
+        table(
+            [""] + coords,
+            [["$Lambda$ (diagonal, 1/s)"] + [esc(number(v)) for v in g["Lambda"]]],
+            caption="$Lambda$: sliding surface $s = dot(q) - dot(q)_r$",
+        )
+    )
+    kd_units = data.gain_units.get("Kd")
+    kd_rows = matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)])
+    if kd_units and len(kd_units) == len(kd_rows):
+        kd_rows = [r + [esc(" | ".join(dict.fromkeys(u)))] for r, u in zip(kd_rows, kd_units)]
+    out.append(
+        table(
+            ["$K_d$"] + [m(f"s_{k + 1}") for k in range(len(coords))] + (["unit"] if kd_units else []),
+            kd_rows,
+            align="l" + "r" * len(coords) + ("l" if kd_units else ""),
+            caption="$K_d$: $tau = ... - K_d s$ ($K_d$ need not be symmetric); the unit of row i is the generalised "
+            "force of $q_i$ per rate of $q_j$",
+        )
+    )
+    eig = g.get("sym_Kd_eigenvalues", [])
+    pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
+    out.append(
+        paragraph(
+            f'Eigenvalues of $op("sym")(K_d) = (K_d + K_d^T) / 2$: {esc(", ".join(number(v) for v in eig))} ({pd}).'
+        )
+    )
+    states = [sym(data, s) for s in g.get("state", [])]
+    inputs = [sym(data, u) for u in data.inputs]
+    k_units = data.gain_units.get("K")
+
+    def k_table(K, title: str, caption: str) -> str:
+        rows = matrix_rows(K, inputs)
+        header = [title] + states
+        if k_units and len(k_units) == len(rows) and len(k_units[0]) == len(states):
+            header = [title] + [
+                f"{s} #linebreak() #text(7pt)[{esc(pretty_unit(' | '.join(dict.fromkeys(col))))}]"
+                for s, col in zip(states, zip(*k_units))
+            ]
+        return table(header, rows, caption=caption)
+
+    if g.get("K_lqr") is not None:
+        out.append(k_table(g["K_lqr"], "K target", f"Target gains: the {esc(data.match_target)}; $u = -K (x - x_d)$"))
+    out.append(
+        k_table(
+            g["K_linearized"],
+            "K linearised",
+            "Linearisation of the USMC law at the operating point, $u = -K (x - x_d)$",
+        )
+    )
+    if data.gains_origin == "matched":
+        matched = ", ".join(sym(data, c) for c in g.get("columns", []))
+        out.append(
+            paragraph(
+                f"Matched columns: {matched}. Residual {esc(scientific(g.get('residual')))}; exact: "
+                f"{'yes' if g.get('exact') else 'no'}. The target is the {esc(data.match_target)}."
+            )
+        )
+    else:
+        out.append(paragraph("Gains are explicit (no matching); K linearised is what they amount to near the point."))
+    out.append(_eigenvalues(data, figs))
+    warnings = g.get("warnings", [])
+    if warnings:
+        out.append(heading(2, "Warnings"))
+        out.append(bullets([esc(w) for w in warnings]))
+    return "".join(out)
+
+
+def _eigenvalues(data, figs: Figures) -> str:
+    g = data.gains
+    sets = {"open loop": [[z.real, z.imag] for z in data.linear.open_loop_eigenvalues]}
+    for k, v in g.get("closed_loop_eigenvalues", {}).items():
+        sets[k.replace("_", " ")] = v
+    rows = []
+    for k, v in sets.items():
+        z = sorted(figures.as_complex(v), key=lambda c: (c.real, c.imag))
+        rows.append([esc(k), esc(", ".join(complex_number(c.real, c.imag) for c in z) or "-")])
+    out = [heading(2, "Closed-loop eigenvalues", "sec-eigenvalues")]
+    loop = g.get("closed_loop") or {}
+    if loop:
+        out.append(paragraph(f"Continuous loop (linearised): *{esc(loop.get('verdict', '-'))}*."))
+    out.append(table(["system", "eigenvalues (1/s)"], rows, align="ll", widths=["auto", "1fr"]))
+    cont = figs.add(figures.plot_eigenvalues, sets, size=(HALF, 2.6))
+    sampled = g.get("sampled") or {}
+    caption = "Eigenvalues of A (open loop) and of A - B K for the linearised USMC law" + (
+        " and the LQR target" if g.get("K_lqr") is not None else ""
+    )
+    if sampled and sampled.get("eigenvalues"):
+        rate = float(sampled["rate"])
+        zs = sorted(figures.as_complex(sampled["eigenvalues"]), key=lambda c: (c.real, c.imag))
+        out.append(
+            paragraph(
+                f"Sampled loop at {esc(number(rate))} Hz (zero-order hold, the plant and the law discretised "
+                f"together): *{esc(sampled.get('verdict', '-'))}*, spectral radius "
+                f"{esc(number(sampled.get('spectral_radius')))}; eigenvalues "
+                f"{esc(', '.join(complex_number(c.real, c.imag) for c in zs))}."
+                + (
+                    f" Slowest stable rate (rate scan): {esc(number(sampled['min_stable_rate']))} Hz."
+                    if sampled.get("min_stable_rate") is not None
+                    else ""
+                )
+            )
+        )
+        disc = figs.add(figures.plot_sampled_eigenvalues, rate, sampled["eigenvalues"], size=(HALF, 2.6))
+        out.append(
+            panels(
+                [(cont, "continuous loop, s-plane"), (disc, f"sampled loop at {esc(number(rate))} Hz, z-plane")],
+                caption + "; right: the sampled loop's eigenvalues against the unit circle (stable inside).",
+            )
+        )
+    else:
+        out.append(figure(cont, caption + ".", width="60%"))
+    return "".join(out)

@@ -1,0 +1,289 @@
+"""Model names and sympy expressions as Typst math.
+
+Model names become the symbols of the thesis: ``theta`` -> ``theta`` (θ), ``psi_r`` ->
+``psi_r``, ``psi_dot`` -> ``dot(psi)``, ``I1`` -> ``I_1``, ``m_p`` -> ``m_p``, ``I_theta`` ->
+``I_theta``; a name of several Latin letters is set as one italic word (``italic("Iw")``),
+a subscript of several letters upright (``l_"cm"``).
+
+:func:`to_typst` prints a sympy expression by walking its tree through sympy's public
+interface (``args``, ``as_ordered_terms``, ``as_coeff_mul``): sums, products with their
+negative powers as fractions, powers (``sqrt`` for 1/2), and the functions of M, C, G, B and
+the laws (sin, cos, tan, exp, ln, tanh, atan2, sign, |x|).  :func:`expression_typst` keeps,
+besides the whole expression, its top-level terms, so that a long entry can be broken across
+lines of an aligned equation.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # sympy is imported where an expression is printed: a cached report needs none
+    import sympy as sp
+
+GREEK = (
+    "alpha beta gamma delta epsilon zeta eta theta iota kappa lambda mu nu xi pi rho sigma tau upsilon phi chi "
+    "psi omega Gamma Delta Theta Lambda Xi Pi Sigma Upsilon Phi Psi Omega"
+).split()
+
+#: Terms kept of a sum before the rest is summarised as "+ ... (k more terms)".
+MAX_TERMS = 24
+#: Tree size above which the plain text of an expression is not written (a placeholder is).
+MAX_TEXT_SIZE = 40000
+#: Characters of Typst above which a single (non-sum) term is replaced by a placeholder.
+MAX_ATOM_CHARS = 900
+
+_FUNCTIONS = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "ln", "tanh": "tanh"}
+_FUNCTIONS.update({"sinh": "sinh", "cosh": "cosh", "atan": "arctan", "asin": "arcsin", "acos": "arccos"})
+
+
+def _word(text: str, upright: bool) -> str:
+    if text in GREEK:
+        return text
+    if len(text) == 1:
+        return text
+    return f'"{text}"' if upright else f'italic("{text}")'
+
+
+def symbol_typst(name: str) -> str:
+    """Typst math for a model name (coordinate, rate, parameter, input): see the module docstring.
+
+    ``<q>_dot`` -> ``dot(<q>)``, ``<q>_ddot`` -> ``dot.double(<q>)``; the first underscore
+    starts the subscript, or trailing digits do (``I1`` -> ``I_1``).
+    """
+    accent = ""
+    for suffix, acc in (("_ddot", "dot.double"), ("_dot", "dot")):
+        if name.endswith(suffix) and len(name) > len(suffix):
+            name, accent = name[: -len(suffix)], acc
+            break
+    if "_" in name.strip("_"):
+        head, sub = name.split("_", 1)
+    else:
+        m = re.fullmatch(r"([A-Za-z]+?)(\d+)", name)
+        head, sub = (m.group(1), m.group(2)) if m else (name, "")
+    out = _word(head, upright=False) if re.fullmatch(r"[A-Za-z]+", head) else f'"{head}"'
+    if accent:
+        out = f"{accent}({out})"
+    if sub:
+        parts = [_word(s, upright=True) if s.isalpha() else s for s in sub.split("_") if s]
+        joined = ",".join(parts)
+        out += f"_{joined}" if len(parts) == 1 and re.fullmatch(r"[A-Za-z0-9]+", joined) else f"_({joined})"
+    return out
+
+
+def _number(value) -> str:
+    import sympy as sp
+
+    if isinstance(value, sp.Integer):
+        return str(int(value))
+    text = f"{float(value):.6g}"
+    if "e" in text:
+        mant, exp = text.split("e")
+        return f"{mant} dot 10^({int(exp)})"
+    return text
+
+
+class _Printer:
+    """One expression tree to Typst math (sympy's public tree interface only)."""
+
+    def __init__(self, names: dict):
+        self.names = names
+
+    def __call__(self, e) -> str:
+        import sympy as sp
+
+        if isinstance(e, sp.Add):
+            return self.add(e)
+        if isinstance(e, sp.Mul):
+            return self.mul(e)
+        if isinstance(e, sp.Pow):
+            return self.pow(e)
+        if isinstance(e, sp.Symbol):
+            return self.names.get(e) or symbol_typst(e.name)
+        if isinstance(e, sp.Rational) and not isinstance(e, sp.Integer):
+            sign = "-" if e < 0 else ""
+            return f"{sign}{abs(e.p)}/{e.q}"
+        if isinstance(e, sp.Number):
+            return _number(e)
+        if isinstance(e, sp.Abs):
+            return f"abs({self(e.args[0])})"
+        if isinstance(e, sp.Function):
+            return self.function(e)
+        if e is sp.pi:
+            return "pi"
+        return f'"{sp.sstr(e)}"'
+
+    def add(self, e) -> str:
+        out = []
+        for k, term in enumerate(e.as_ordered_terms()):
+            neg = term.could_extract_minus_sign()
+            body = self(-term if neg else term)
+            out.append(("- " if neg else "+ ") + body if k else ("-" if neg else "") + body)
+        return " ".join(out)
+
+    def factor(self, e) -> str:
+        import sympy as sp
+
+        text = self(e)
+        if isinstance(e, sp.Add) or (isinstance(e, sp.Number) and e < 0) or text.startswith("-"):
+            return f"({text})"
+        return text
+
+    def mul(self, e) -> str:
+        import sympy as sp
+
+        coeff, factors = e.as_coeff_mul()
+        sign = ""
+        if coeff < 0:
+            sign, coeff = "-", -coeff
+        num, den = [], []
+        if isinstance(coeff, sp.Rational):
+            if coeff.p != 1:
+                num.append(str(coeff.p))
+            if coeff.q != 1:
+                den.append(str(coeff.q))
+        elif coeff != 1:
+            num.append(_number(coeff))
+        for f in factors:
+            if isinstance(f, sp.Pow) and f.exp.is_number and f.exp < 0:
+                den.append(self.factor(f.base) if f.exp == -1 else self.pow(sp.Pow(f.base, -f.exp)))
+            else:
+                num.append(self.factor(f))
+        top = " ".join(num) or "1"
+        if den:
+            return f"{sign}frac({top}, {' '.join(den)})"
+        return sign + top
+
+    def pow(self, e) -> str:
+        import sympy as sp
+
+        base, exp = e.base, e.exp
+        if exp == sp.Rational(1, 2):
+            return f"sqrt({self(base)})"
+        if exp.is_number and exp < 0:
+            return f"frac(1, {self(sp.Pow(base, -exp)) if exp != -1 else self(base)})"
+        power = self(exp)
+        power = power if re.fullmatch(r"[0-9]+|[A-Za-z]", power) else f"({power})"
+        if isinstance(base, sp.Function) and base.func.__name__ in _FUNCTIONS:
+            return f"{_FUNCTIONS[base.func.__name__]}^{power} ({self(base.args[0])})"
+        b = self(base)
+        if isinstance(base, (sp.Add, sp.Mul, sp.Pow, sp.Rational)) or (isinstance(base, sp.Number) and base < 0):
+            b = f"({b})"
+        return f"{b}^{power}"
+
+    def function(self, e) -> str:
+        name = e.func.__name__
+        args = ", ".join(self(a) for a in e.args)
+        if name in _FUNCTIONS:
+            return f"{_FUNCTIONS[name]}({args})"
+        return f'op("{name}")({args})'
+
+
+def to_typst(expr: sp.Basic, names: dict | None = None) -> str:
+    """Typst math of a sympy expression with model symbol names (see :func:`symbol_typst`).
+
+    Parameters
+    ----------
+    expr : sympy.Basic
+    names : dict sympy.Symbol -> str, optional
+        Typst per symbol; symbols not given use :func:`symbol_typst` of their name.
+    """
+    return _Printer(dict(names or {}))(expr)
+
+
+@dataclass(frozen=True)
+class Expression:
+    """A readable expression: plain strings only (report data).
+
+    Attributes
+    ----------
+    typst : str
+        The whole expression as Typst math ('' when it is too long to typeset whole).
+    terms : tuple of str
+        Top-level terms, each but the first with its sign (``"+ a"``, ``"- b"``): the places
+        where a long entry may break a line.
+    prefix, suffix : str
+        Common factor around the sum of ``terms``: ``prefix (t1 + t2 ...) suffix`` ('' when
+        the expression is itself a sum or a single term).
+    omitted : int
+        Terms left out of ``terms`` (shown as "+ ..."): 0 when complete.
+    text : str
+        Plain sympy form (``sstr``), complete up to :data:`MAX_TEXT_SIZE` operations.
+    latex : str
+        sympy's LaTeX of the expression ('' when too long), for the dynamics.json appendix.
+    status : str
+        How it was simplified: ``simplified``, ``unchanged``, ``too large``.
+    size : int
+        Tree size of the expression shown (sympy nodes).
+    """
+
+    typst: str
+    terms: tuple = ()
+    prefix: str = ""
+    suffix: str = ""
+    omitted: int = 0
+    text: str = ""
+    latex: str = ""
+    status: str = "unchanged"
+    size: int = 1
+
+    @property
+    def is_zero(self) -> bool:
+        return self.text == "0"
+
+    @property
+    def complete(self) -> bool:
+        return self.omitted == 0 and bool(self.typst)
+
+
+def _placeholder(term) -> str:
+    from usmc.reports.expressions import tree_size
+
+    return f'angle.l "term of {tree_size(term)} nodes" angle.r'
+
+
+def expression_typst(
+    expr: sp.Expr, names: dict | None = None, status: str = "unchanged", size: int | None = None
+) -> Expression:
+    """Typeset a sympy expression as an :class:`Expression` (whole, and split into terms).
+
+    A sum is split into its terms; a product with one sum factor, ``c (a + b)``, into the
+    prefix ``c (``, the terms of the sum and the suffix ``)``.  At most :data:`MAX_TERMS` terms
+    are kept; a term longer than :data:`MAX_ATOM_CHARS` characters is replaced by a
+    placeholder naming its size.
+    """
+    import sympy as sp
+
+    from usmc.reports.expressions import tree_size
+
+    printer = _Printer(dict(names or {}))
+    size = tree_size(expr) if size is None else size
+    text = sp.sstr(expr) if size <= MAX_TEXT_SIZE else f"<expression of {size} nodes>"
+    body, rest = expr, None
+    if isinstance(expr, sp.Mul):
+        sums = [f for f in expr.args if isinstance(f, sp.Add)]
+        if len(sums) == 1:
+            body = sums[0]
+            rest = sp.Mul(*[f for f in expr.args if f is not body])
+    terms = list(body.as_ordered_terms()) if isinstance(body, sp.Add) else [expr]
+    if not isinstance(body, sp.Add):
+        rest = None
+    omitted = max(0, len(terms) - MAX_TERMS)
+    whole = latex = ""
+    if omitted == 0 and size < 4000:
+        whole = printer(expr)
+        whole = whole if len(whole) <= 4 * MAX_ATOM_CHARS else ""
+        latex = sp.latex(expr) if whole else ""
+    prefix = suffix = ""
+    if rest is not None:
+        prefix = "-(" if rest == -1 else printer.factor(rest) + " ("
+        suffix = ")"
+    pieces = []
+    for k, term in enumerate(terms[:MAX_TERMS]):
+        neg = term.could_extract_minus_sign()
+        piece = printer(-term if neg else term)
+        if len(piece) > MAX_ATOM_CHARS:
+            piece = _placeholder(term)
+        pieces.append(("- " if neg else "+ ") + piece if k else ("-" if neg else "") + piece)
+    return Expression(whole, tuple(pieces), prefix, suffix, omitted, text, latex, status, size)
