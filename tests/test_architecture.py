@@ -129,3 +129,71 @@ def test_no_import_cycles():
         if (ROOT.parent / name.replace(".", "/") / "__init__.py").exists():
             graph[name] = {d for d in graph[name] if not d.startswith(name + ".")}
     assert _cycles(graph) == []
+
+
+# --------------------------------------------------------------------------- other packages' privates
+
+
+def _private_uses(tree: ast.AST) -> list[str]:
+    """Imports of, and attribute accesses to, names with a leading underscore of other packages.
+
+    ``from pkg._x import y``, ``import pkg._x``, ``from pkg import _x``, and ``name._x`` (or
+    ``name.a._x``) where ``name`` is bound by an import of another package (``ca._x``,
+    ``typer.core._x``, ``Parser._x``); dunder names (``__name__``) are public."""
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+    foreign: set[str] = set()
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and not node.module.startswith("usmc") and node.level == 0:
+            if any(private(part) for part in node.module.split(".")):
+                out.append(f"from {node.module} import ...")
+            out += [f"from {node.module} import {a.name}" for a in node.names if private(a.name)]
+            foreign.update(a.asname or a.name for a in node.names)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("usmc"):
+                    continue
+                foreign.add((a.asname or a.name).split(".")[0])
+                if any(private(part) for part in a.name.split(".")):
+                    out.append(f"import {a.name}")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and private(node.attr):
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in foreign:
+                out.append(f"line {node.lineno}: {base.id}...{node.attr}")
+    return out
+
+
+def test_usmc_uses_no_private_name_of_another_package():
+    found = {}
+    for name, path in _modules().items():
+        uses = _private_uses(ast.parse(path.read_text()))
+        if uses:
+            found[name] = uses
+    assert not found, found
+
+
+def test_the_check_finds_private_names():
+    code = (
+        "import typer._click\nfrom matplotlib import _mathtext\n"
+        "from typer._coercion import X\nimport casadi as ca\nca._x\n"
+    )
+    assert len(_private_uses(ast.parse(code))) == 4
+    assert _private_uses(ast.parse("import numpy as np\nself._cache\nnp.__version__\n")) == []
+    assert (
+        len(_private_uses(ast.parse("from matplotlib.mathtext import MathTextParser\nMathTextParser._parser\n"))) == 1
+    )
+
+
+def test_no_upper_pin_on_matplotlib_and_typst_is_a_dependency():
+    import tomllib
+
+    deps = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["dependencies"]
+    mpl = [d for d in deps if d.startswith("matplotlib")]
+    assert mpl and "<" not in mpl[0]
+    assert any(d.startswith("typst") for d in deps)

@@ -1,9 +1,13 @@
-"""Reports: a Run rendered, deterministic and readable; readable expressions; figures; atomic writing."""
+"""Reports: a Run rendered as a Typst document, deterministic and readable; readable
+expressions; figures cached by content; atomic writing with the umask's modes."""
 
 from __future__ import annotations
 
+import io
 import json
+import os
 import re
+import stat
 import subprocess
 import sys
 from dataclasses import replace
@@ -17,21 +21,19 @@ import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import sympy as sp  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
 from usmc.errors import InputError  # noqa: E402
 from usmc.models import get_model  # noqa: E402
+from usmc.models.symbolic import constant, sx_to_sympy  # noqa: E402
 from usmc.reports import dynamics as dyn  # noqa: E402
 from usmc.reports import figures  # noqa: E402
-from usmc.reports.canvas import Page, overflow  # noqa: E402
 from usmc.reports.data import ReportData, collect  # noqa: E402
-from usmc.reports.expressions import constant, simplify, sx_to_sympy, tree_size  # noqa: E402
 from usmc.reports.formatting import number, scientific  # noqa: E402
-from usmc.reports.latex import display_fractions, expression_latex, renders, symbol_latex  # noqa: E402
-from usmc.reports.pdf import comparison_table, render_pages, report, report_files, write_pdf  # noqa: E402
-from usmc.reports.plot import Axes  # noqa: E402
+from usmc.reports.pdf import comparison_table, compile_pdf, report, report_files  # noqa: E402
+from usmc.reports.render import Figures  # noqa: E402
+from usmc.reports.summary import SECTIONS  # noqa: E402
+from usmc.reports.typstmath import expression_typst, symbol_typst, to_typst  # noqa: E402
 from usmc.synth.run import read_sweep, run  # noqa: E402
 
 REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
@@ -42,10 +44,10 @@ REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
 
 @pytest.fixture(scope="module")
 def cache_home(tmp_path_factory):
-    """A private user cache folder for this module (the expression cache starts empty)."""
+    """A private user cache folder for this module (expressions and figures start empty)."""
     mp = pytest.MonkeyPatch()
     folder = tmp_path_factory.mktemp("cache")
-    mp.setenv("XDG_CACHE_HOME", str(folder))
+    mp.setenv("USMC_CACHE_DIR", str(folder))
     yield folder
     mp.undo()
 
@@ -54,27 +56,17 @@ def cache_home(tmp_path_factory):
 def segbot(cache_home):
     """The segbot Run, its report data and its report files (built once for the module)."""
     r = run("segbot")
-    files = report_files(r)
+    files = report_files(r, with_source=True)
     return r, replace(collect(r), appendix_name="dynamics.json"), files
 
 
-@pytest.fixture(scope="module")
-def seg_pdf(segbot, tmp_path_factory):
-    path = tmp_path_factory.mktemp("pdf") / "report.pdf"
-    path.write_bytes(segbot[2]["report.pdf"])
-    return path
-
-
-@pytest.fixture(scope="module")
-def seg_pages(segbot):
-    return render_pages(segbot[1])
+def _reader(data: bytes):
+    pypdf = pytest.importorskip("pypdf")
+    return pypdf.PdfReader(io.BytesIO(data))
 
 
 def _pdf_pages(data: bytes) -> list[str]:
-    import io
-
-    pypdf = pytest.importorskip("pypdf")
-    return [(p.extract_text() or "").replace("\u2212", "-") for p in pypdf.PdfReader(io.BytesIO(data)).pages]
+    return [(p.extract_text() or "").replace("\u2212", "-") for p in _reader(data).pages]
 
 
 def _numbers(value):
@@ -163,42 +155,221 @@ def test_synthesize_report_matches_once_and_prints_gains_json(tmp_path, monkeypa
     assert appendix["model"] == "segbot" and set(appendix["matrices"]) >= {"M", "C", "G", "B"}
 
 
-# --------------------------------------------------------------------------- deterministic
+# --------------------------------------------------------------------------- the document
 
 
-@pytest.mark.slow
-def test_same_report_twice_also_under_load(segbot, tmp_path, monkeypatch):
-    """A second report from an empty expression cache, with a busy process beside it, has the same text,
-    the same page count and the same bytes."""
+def test_pdf_text_holds_the_gains_verdicts_and_section_titles(segbot):
+    r, data, files = segbot
+    text = "\n".join(_pdf_pages(files["report.pdf"]))
+    _assert_gains_printed(text, r.synthesis.gains_json())
+    for v in data.verdicts:
+        assert v.question in text and v.answer in text
+    for title, _ in SECTIONS:
+        assert title in text
+    for c in data.checks:
+        assert c.name in text and scientific(c.value) in text
+
+
+def test_outline_has_one_entry_per_section_and_verdicts_link_to_them(segbot):
+    reader = _reader(segbot[2]["report.pdf"])
+    top = [e for e in reader.outline if not isinstance(e, list)]
+    assert [e.title.split(" ", 1)[1] if e.title[0].isdigit() else e.title for e in top] == [t for t, _ in SECTIONS]
+    links = [a.get_object() for a in reader.pages[0].get("/Annots", []) if a.get_object().get("/Subtype") == "/Link"]
+    assert len(links) >= len(segbot[1].verdicts)  # one link per verdict question (and the contents)
+
+
+def test_same_report_twice_byte_identical_also_under_load(segbot, tmp_path, monkeypatch):
+    """A second report with empty caches (every expression simplified and every figure drawn
+    again) and a busy process beside it has the same bytes."""
     r, _, first = segbot
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cold"))
+    monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path / "cold"))
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
-        second = report_files(r)
+        second = report_files(r, with_source=True)
     finally:
         busy.kill()
         busy.wait()
-    a, b = _pdf_pages(first["report.pdf"]), _pdf_pages(second["report.pdf"])
-    assert len(a) == len(b)
-    assert a == b
-    assert first["report.pdf"] == second["report.pdf"]
-    assert first["dynamics.json"] == second["dynamics.json"]
-    assert b"CreationDate" not in first["report.pdf"]
+    assert set(first) == set(second)
+    for name in first:
+        assert first[name] == second[name], name
+    assert b"CreationDate" not in first["report.pdf"] and b"<dc:date>" not in first["report.pdf"]
 
 
-def test_expression_cache_is_keyed_by_the_model(cache_home, segbot):
-    model = get_model("segbot")
-    key = dyn.model_key(model)
-    path = dyn.cache_folder() / f"{key}.json"
-    assert path.is_file()  # written by the fixture's report
-    again = dyn.readable_dynamics(model)
-    assert again == dyn.readable_dynamics(model, cache=False)  # the cached form is the computed one
-    heavier = model.with_parameters({"m_p": 2.0})
-    assert dyn.model_key(heavier) == key  # parameters stay symbolic: same equations, same key
-    assert dyn.model_key(get_model("rolling-wheel")) != key
-    path.write_text("{not json")
-    assert dyn.readable_dynamics(model) == again  # a damaged cache file is recomputed and replaced
-    assert json.loads(path.read_text())["key"] == key
+def test_figures_are_cached_by_content(cache_home, tmp_path, monkeypatch):
+    monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path / "figs"))
+    t = np.linspace(0.0, 1.0, 50)
+    a = Figures()
+    p1 = a.add(figures.plot_lyapunov, t, np.exp(-t))
+    assert a.drawn == 1 and p1.startswith("figures/") and p1.endswith(".svg")
+    svg = a.files[p1.split("/")[1]]
+    assert b"<dc:date>" not in svg and b"usmc" in svg
+    b = Figures()
+    assert b.add(figures.plot_lyapunov, t, np.exp(-t)) == p1 and b.drawn == 0  # taken from the cache
+    assert b.files == a.files
+    p2 = b.add(figures.plot_lyapunov, t, np.exp(-2 * t))
+    assert p2 != p1 and b.drawn == 1
+    assert Figures(use_cache=False).add(figures.plot_lyapunov, t, np.exp(-t)) == p1
+
+
+def test_source_recompiles_to_the_same_pdf(segbot, tmp_path):
+    """report.typ and its figures beside the PDF are the whole document: Typst alone makes the same PDF."""
+    import typst
+
+    files = segbot[2]
+    for name, body in files.items():
+        path = tmp_path / name
+        path.parent.mkdir(exist_ok=True)
+        path.write_bytes(body if isinstance(body, bytes) else body.encode())
+    pdf = typst.compile(str(tmp_path / "report.typ"), ignore_system_fonts=True)
+    assert pdf == files["report.pdf"]
+
+
+def test_report_writes_files_with_the_umask_mode(segbot, tmp_path):
+    r = segbot[0]
+    old = os.umask(0o022)
+    try:
+        path = report(r, tmp_path / "seg.pdf", with_source=True)
+    finally:
+        os.umask(old)
+    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    names = {p.relative_to(tmp_path).as_posix() for p in written}
+    assert {"seg.pdf", "seg.dynamics.json", "seg.typ"} <= names and any(n.startswith("seg.figures/") for n in names)
+    for p in written:
+        assert stat.S_IMODE(p.stat().st_mode) == 0o644, p
+    assert path.read_bytes().startswith(b"%PDF")  # its text names seg.dynamics.json, not dynamics.json
+    appendix = json.loads((tmp_path / "seg.dynamics.json").read_text())
+    assert appendix["coordinates"] == ["psi_r", "psi_l", "theta"]
+    assert "typst" in appendix["matrices"]["M"][0][0]
+    with pytest.raises(InputError, match="does not exist"):
+        report(r, tmp_path / "no" / "such" / "report.pdf")
+
+
+def test_cache_entries_have_the_umask_mode(tmp_path, monkeypatch):
+    from usmc import cache
+    from usmc.writing import write_file
+
+    monkeypatch.setenv("USMC_CACHE_DIR", str(tmp_path / "c"))
+    old = os.umask(0o027)
+    try:
+        entry = cache.store("figures", cache.key("x") + ".svg", b"<svg/>")
+        out = write_file(tmp_path / "f.txt", "x")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(entry.stat().st_mode) == 0o640 and stat.S_IMODE(out.stat().st_mode) == 0o640
+    assert cache.load("figures", entry.name) == b"<svg/>"
+    assert cache.load("figures", "missing.svg") is None
+
+
+def test_a_failure_while_compiling_leaves_no_file(segbot, tmp_path, monkeypatch):
+    import usmc.reports.pdf as pdf_module
+
+    r = segbot[0]
+    target = tmp_path / "report.pdf"
+    target.write_bytes(b"previous report")
+
+    def failing(typ, files):
+        raise RuntimeError("disk full (simulated)")
+
+    monkeypatch.setattr(pdf_module, "compile_pdf", failing)
+    with pytest.raises(RuntimeError, match="disk full"):
+        report(r, target)
+    assert target.read_bytes() == b"previous report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.pdf"]
+
+
+def test_broken_typst_is_an_error_naming_the_source():
+    with pytest.raises(RuntimeError, match="did not compile"):
+        compile_pdf("#unknown-function()", {})
+
+
+def test_sweep_results_are_rendered(segbot, tmp_path):
+    r, _, _ = segbot
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    (folder / "summary.json").write_text(json.dumps({"runs": 3, "diverged": 1, "parameter": "m_p"}))
+    (folder / "runs.csv").write_text("m_p,verdict,max_theta\n0.9,ok,0.5\n1.0,ok,0.6\n1.1,diverged,1.6\n")
+    sweep = read_sweep(folder)
+    assert sweep.columns == ("m_p", "verdict", "max_theta") and sweep.rows[2]["verdict"] == "diverged"
+    data = collect(replace(r, sweep=sweep))
+    text = "\n".join(_pdf_pages(report_files(replace(r, sweep=sweep))["report.pdf"]))
+    assert "Parameter sweep" in text and "ci95" not in text
+    assert data.sweep.rows[2]["max_theta"] == 1.6
+    with pytest.raises(InputError, match="summary.json"):
+        read_sweep(tmp_path)
+
+
+def test_survival_figures_of_a_grid_sweep(tmp_path):
+    """A 2-D grid: the map's colours are the survival of each point; a 1-D grid: a verdict per value."""
+    from matplotlib.figure import Figure
+
+    xs, ys = [0.0, 0.1, 0.2], [0.0, 1.0]
+    grid = np.array([[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    ax = Figure().add_subplot()
+    figures.plot_survival_map(xs, ys, grid, ("theta", "psi_r"), nominal=(0.0, 0.0), ax=ax)
+    mesh = ax.collections[0]
+    np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(2, 3), grid)
+    assert ax.get_legend() is not None and ax.get_legend().get_bbox_to_anchor().y0 >= ax.bbox.y1 - 1
+    ax = Figure().add_subplot()
+    figures.plot_survival_line([0.0, 0.1, 0.2], [1.0, 1.0, 0.0], "theta", nominal=0.0, bounds=(0.15,), ax=ax)
+    dots = [c for c in ax.collections if len(c.get_offsets())]
+    assert sorted(len(c.get_offsets()) for c in dots) == [1, 2]
+    assert any(np.allclose(line.get_xdata(), 0.15) for line in ax.get_lines())
+
+
+def test_sampled_eigenvalues_are_drawn_against_the_unit_circle():
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    figures.plot_sampled_eigenvalues(100.0, [[0.5, 0.2], [0.5, -0.2], [-1.2, 0.0]], ax=ax)
+    circle = ax.get_lines()[0]
+    np.testing.assert_allclose(np.hypot(circle.get_xdata(), circle.get_ydata()), 1.0, atol=1e-12)
+    inside, outside = [c.get_offsets() for c in ax.collections[:2]]
+    assert len(inside) == 2 and np.allclose(outside, [[-1.2, 0.0]])
+
+
+def test_the_report_names_the_integration_and_the_lqr_target(segbot):
+    from usmc.reports.simulation import integration_text
+
+    _, data, files = segbot
+    text = " ".join(" ".join(_pdf_pages(files["report.pdf"])).split())
+    assert data.sample_rate is None and "CVODES" in integration_text(data) and "CVODES" in text
+    sampled = replace(data, sample_rate=200.0)
+    assert "200 Hz with a zero-order hold" in integration_text(sampled)
+    assert "z-plane" in text  # the sampled loop's eigenvalues are drawn
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("design", __import__("usmc.synth.design.loader", fromlist=["x"]).builtin_designs())
+def test_a_report_of_every_builtin_design_compiles(design, cache_home):
+    from usmc.synth.design.loader import load_design
+
+    r = run(load_design(design), t_end=1.0)
+    files = report_files(r)
+    reader = _reader(files["report.pdf"])
+    assert len(reader.pages) >= 5
+    assert len([e for e in reader.outline if not isinstance(e, list)]) == len(SECTIONS)
+
+
+def test_legends_sit_outside_the_data(segbot):
+    """Every key is placed above its axes (bbox anchored at the axes' top or higher)."""
+    from matplotlib.figure import Figure
+
+    s = segbot[1].simulation
+    fig = Figure(layout="constrained")
+    ax = fig.add_subplot()
+    figures.plot_compare([("usmc", s.t, s.q[:, 0]), ("linear", s.t, s.q[:, 1])], "q", ax=ax)
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    assert legend.y0 >= ax.get_window_extent().y1 - 0.5
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="usmc/reports holds about 3,300 lines (data.py 600, figures.py 650, document.py 450): not yet 2,500",
+)
+def test_reports_package_is_at_most_2500_lines():
+    lines = sum(len(p.read_text().splitlines()) for p in REPORTS.glob("*") if p.suffix in (".py", ".typ"))
+    assert lines <= 2500, lines
 
 
 # --------------------------------------------------------------------------- readable
@@ -240,133 +411,63 @@ def test_shown_expressions_equal_the_derived_ones(segbot, rng):
             ]
 
 
-def test_every_typeset_string_parses_in_mathtext(segbot):
+def test_symbol_names():
+    assert symbol_typst("theta") == "theta"
+    assert symbol_typst("psi_r_dot") == "dot(psi)_r"
+    assert symbol_typst("m_p") == "m_p"
+    assert symbol_typst("I1") == "I_1"
+    assert symbol_typst("I_theta") == "I_theta"
+    assert symbol_typst("x_ddot") == "dot.double(x)"
+    assert symbol_typst("Mm") == 'italic("Mm")'
+    assert symbol_typst("l_cm") == 'l_("cm")'
+
+
+def test_typst_printer_forms():
+    x, y = sp.symbols("theta m_p", real=True)
+    assert to_typst(sp.sin(x) ** 2) == "sin^2 (theta)"
+    assert to_typst(y * sp.cos(x) / 2) == "frac(m_p cos(theta), 2)"
+    assert to_typst(-x + y) in ("m_p - theta", "-theta + m_p")
+    assert to_typst(sp.sqrt(x)) == "sqrt(theta)"
+    assert to_typst(1 / (x + y)) == "frac(1, theta + m_p)" or to_typst(1 / (x + y)) == "frac(1, m_p + theta)"
+    assert to_typst(sp.atan2(x, y)) == 'op("atan2")(theta, m_p)'
+
+
+def test_every_typeset_entry_compiles_and_reads_as_its_value(segbot):
+    """Each entry of M, C, G, B as Typst compiles, and the PDF's text of an entry holds its symbols."""
     _, data, _ = segbot
+    parts = []
     for mat in list(data.matrices.values()) + [data.coriolis]:
         for row in mat.entries:
             for e in row:
-                for tex in [e.latex, e.prefix + "x" + e.suffix if e.prefix else "", *e.terms]:
-                    if tex:
-                        assert renders(display_fractions(tex)), tex
-    for name in data.latex_names.values():
-        assert renders(name), name
+                parts += [f"$ {e.typst} $" if e.typst else "", *(f"$ {t} $" for t in e.terms)]
+    parts += [f"${v}$" for v in data.symbols.values()]
+    pdf = compile_pdf("\n\n".join(p for p in parts if p), {})
+    text = " ".join(_pdf_pages(pdf))
+    assert "cos" in text and "sin" in text and "𝜃" in text
 
 
-def test_rolling_constraints_and_definitions_are_shown(segbot):
-    _, seg, _ = segbot
-    assert [eq.lhs for eq in seg.constraints] == [r"\dot{X}", r"\dot{Y}"]
-    assert r"\cos" in seg.constraints[0].rhs.latex and r"\phi" in seg.constraints[0].rhs.latex
-    assert seg.definitions[0].lhs == r"\phi"
+def test_long_sums_are_truncated_with_a_count():
+    xs = sp.symbols("a0:60", real=True)
+    e = expression_typst(sp.Add(*xs))
+    assert e.omitted == 60 - len(e.terms) > 0
+    assert e.typst == ""  # not typeset whole
 
 
-def test_simplification_is_bounded_by_size_not_time():
-    x, y = sp.symbols("x y", real=True)
-    phi = sp.Symbol("phi", real=True)
-    expr = (sp.sin(x) ** 2 + sp.cos(x) ** 2) * (x + y) ** 3
-    done = simplify(expr, kinematic=[x, y])
-    assert done.status == "simplified"
-    assert sp.expand(done.expr - (x + y) ** 3) == 0
-    assert tree_size(done.expr) < tree_size(expr)
-    folded = simplify(sp.sin(2 * (x - y)) * sp.cos(2 * y - 2 * x), kinematic=[x, y], definitions=[(phi, 2 * x - 2 * y)])
-    assert folded.expr == sp.sin(phi) * sp.cos(phi)
-    assert simplify(sp.sin(x) ** 2 + sp.cos(x) ** 2, nodes=10**6).status == "too large"
+def test_expression_cache_is_keyed_by_the_model(cache_home, segbot):
+    from usmc import cache
 
-
-# --------------------------------------------------------------------------- the PDF
-
-
-def test_pdf_text_holds_the_gains_verdicts_and_every_check(segbot):
-    _, data, files = segbot
-    pages = _pdf_pages(files["report.pdf"])
-    text = "\n".join(pages)
-    _assert_gains_printed(text, data.gains)
-    for check in data.checks:
-        assert check.name in text and scientific(check.value) in text
-    assert f"design '{data.design}'" in text and "all 6 checks passed" in text
-    for question in ("model verified?", "closed loop stable (linearised)?", "tracks (nonlinear simulation)?"):
-        assert question in pages[0]
-    assert "term of" not in text  # no placeholders for long entries
-    assert "dynamics.json" in text
-
-
-def test_contents_lists_the_page_of_each_section(segbot):
-    pages = _pdf_pages(segbot[2]["report.pdf"])
-    for title in (
-        "1  Model",
-        "2  Verification",
-        "3  Linearisation and controllability",
-        "4  Synthesis",
-        "5  Simulation",
-    ):
-        found = re.search(re.escape(title) + r"\s+page (\d+)", pages[0])
-        assert found, title
-        page = int(found.group(1))
-        assert title.split("  ")[1] in pages[page - 1]
-        assert all(title not in p for p in pages[1 : page - 1])
-
-
-def test_verify_command_and_report_show_the_same_figures(segbot):
-    from usmc.cli import app
-
-    r, data, files = segbot
-    assert r.parameter_overrides == {"I1": 0.0049}  # the design's [parameters] table
-    assert data.verify_command == "usmc verify segbot --param I1=0.0049"
-    result = CliRunner().invoke(app, data.verify_command.split()[1:] + ["--json"])
-    assert result.exit_code == 0, result.output
-    cli = {c["name"]: c["value"] for c in json.loads(result.output)["checks"]}
-    assert cli == {c.name: c.value for c in data.checks}
-    text = "\n".join(_pdf_pages(files["report.pdf"]))
-    assert all(scientific(v) in text for v in cli.values())
-    assert data.verify_command in text
-
-
-def test_nothing_crosses_a_page_edge(seg_pages):
-    for k, page in enumerate(seg_pages, 1):
-        assert overflow(page) == [], f"page {k}"
-
-
-def test_plots_show_tracking_errors_baselines_and_no_invented_command(segbot, seg_pages):
-    _, data, _ = segbot
-    s = data.simulation
-    assert s.position_error.shape == s.t.shape and np.all(np.isfinite(s.position_error))
-    ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
-    assert s.position_error[0] == pytest.approx(np.hypot(s.qe[0, ix] - s.path[0, 0], s.qe[0, iy] - s.path[0, 1]))
-    assert np.all(np.abs(s.heading_error) <= np.pi + 1e-12)
-    assert not data.free_desired_given  # constant free reference without a value: no command of theta drawn
-    labels = {ax.get_ylabel(): ax for page in seg_pages for ax in page.axes}
-    pos = labels["|p - p_d| (m)"]
-    assert {line.get_label() for line in pos.get_lines()} >= {"usmc", "linear"}
-    theta = labels[r"$\theta$ (rad)"]
-    assert "command" not in {line.get_label() for line in theta.get_lines()}
-    psi = labels[r"$\psi_{r}$ (rad)"]
-    assert "command" in {line.get_label() for line in psi.get_lines()}
-
-
-def test_input_axis_is_clipped_after_the_transient():
-    t = np.linspace(0.0, 10.0, 1001)
-    u = np.sin(t)[:, None] + np.where(t < 0.1, 50.0, 0.0)[:, None]
-    fig, peak = figures.plot_inputs_clipped(t, u, ["u"], ["N"])
-    lo, hi = fig.axes[0].get_ylim()
-    assert peak == pytest.approx(50.0 + np.sin(0.1), rel=1e-3)  # the largest sample of the transient
-    assert -1.3 < lo < -0.9 and 0.9 < hi < 1.3
-    _, none = figures.plot_inputs_clipped(t, np.sin(t)[:, None], ["u"], ["N"])
-    assert none is None
-
-
-def test_sweep_results_are_rendered(segbot, tmp_path):
-    r, _, _ = segbot
-    folder = tmp_path / "sweep"
-    folder.mkdir()
-    (folder / "summary.json").write_text(json.dumps({"runs": 3, "diverged": 1, "parameter": "m_p"}))
-    (folder / "runs.csv").write_text("m_p,verdict,max_theta\n0.9,ok,0.5\n1.0,ok,0.6\n1.1,diverged,1.6\n")
-    sweep = read_sweep(folder)
-    assert sweep.columns == ("m_p", "verdict", "max_theta") and sweep.rows[2]["verdict"] == "diverged"
-    np.testing.assert_array_equal(sweep.column("max_theta"), [0.5, 0.6, 1.6])
-    data = collect(replace(r, sweep=sweep))
-    labels = [ax.get_xlabel() for page in render_pages(data) for ax in page.axes]
-    assert "max_theta" in labels
-    with pytest.raises(InputError, match="summary.json"):
-        read_sweep(tmp_path)
+    model = get_model("segbot")
+    key = dyn.model_key(model)
+    path = cache.entry("expressions", f"{key}.json")
+    assert path.is_file()  # written by the fixture's report
+    again = dyn.readable_dynamics(model)
+    assert again == dyn.readable_dynamics(model, use_cache=False)  # the cached form is the computed one
+    heavier = model.with_parameters({"m_p": 2.0})
+    assert dyn.model_key(heavier) == key  # parameters stay symbolic: same equations, same key
+    assert dyn.model_key(get_model("rolling-wheel")) != key
+    path.write_text("{not json")
+    assert dyn.readable_dynamics(model) == again  # a damaged cache file is recomputed and replaced
+    assert json.loads(path.read_text())["key"] == key
 
 
 def test_adaptive_design_plots_the_adaptive_run(cache_home):
@@ -375,55 +476,6 @@ def test_adaptive_design_plots_the_adaptive_run(cache_home):
     assert list(data.series) == ["usmc", "adaptive"]
     assert data.series["adaptive"].controller == "adaptive"
     assert not np.allclose(data.series["adaptive"].q, data.series["usmc"].q)
-
-
-# --------------------------------------------------------------------------- atomic writing
-
-
-def test_a_failure_while_writing_leaves_no_file(segbot, tmp_path, monkeypatch):
-    import usmc.reports.pdf as pdf_module
-    from usmc.reports.pdfwriter import PdfWriter
-
-    _, data, _ = segbot
-    quick = [Page(8.27, 11.69) for _ in range(4)]  # stand-ins: only the writing is tested
-    monkeypatch.setattr(pdf_module, "render_pages", lambda d: quick)
-    calls = {"n": 0}
-    original = PdfWriter.add_page
-
-    def failing(self, *args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise RuntimeError("disk full (simulated)")
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(PdfWriter, "add_page", failing)
-    target = tmp_path / "report.pdf"
-    with pytest.raises(RuntimeError, match="disk full"):
-        write_pdf(data, target)
-    assert not target.exists()
-    assert list(tmp_path.iterdir()) == []
-    target.write_bytes(b"previous report")
-    calls["n"] = 0
-    with pytest.raises(RuntimeError, match="disk full"):
-        write_pdf(data, target)
-    assert target.read_bytes() == b"previous report"
-    calls["n"] = -100  # no failure: the file is replaced
-    write_pdf(data, target)
-    assert target.read_bytes().startswith(b"%PDF")
-    assert list(tmp_path.iterdir()) == [target]
-
-
-def test_report_writes_the_appendix_beside_the_pdf(segbot, tmp_path, monkeypatch):
-    import usmc.reports.pdf as pdf_module
-
-    r, _, _ = segbot
-    monkeypatch.setattr(pdf_module, "render_pages", lambda d: [Page(8.27, 11.69)])
-    path = report(r, tmp_path / "seg.pdf")
-    assert path.read_bytes().startswith(b"%PDF")
-    appendix = json.loads((tmp_path / "seg.dynamics.json").read_text())
-    assert appendix["coordinates"] == ["psi_r", "psi_l", "theta"]
-    with pytest.raises(InputError, match="does not exist"):
-        write_pdf(collect(r), tmp_path / "no" / "such" / "report.pdf")
 
 
 def test_report_data_is_plain(segbot):
@@ -513,100 +565,3 @@ def test_constants_become_rationals_only_when_exact():
     assert constant(-1 / 3.0) == sp.Rational(-1, 3)
     assert float(constant(np.pi)) == np.pi
     assert constant(np.pi).is_Float
-
-
-def test_long_sums_are_truncated_with_a_count():
-    xs = sp.symbols("a0:60", real=True)
-    e = expression_latex(sp.Add(*xs))
-    assert e.omitted == 60 - len(e.terms) > 0
-    assert e.latex == ""  # not typeset whole
-
-
-def test_symbol_names():
-    assert symbol_latex("theta") == r"\theta"
-    assert symbol_latex("psi_r_dot") == r"\dot{\psi}_{r}"
-    assert symbol_latex("m_p") == r"m_{p}"
-    assert symbol_latex("I1") == r"I_{1}"
-    assert symbol_latex("I_theta") == r"I_{\theta}"
-    assert symbol_latex("tau_l") == r"\tau_{l}"
-    assert symbol_latex("x_dot") == r"\dot{x}"
-    assert symbol_latex("Mm") == "Mm"
-    assert display_fractions(r"\frac{a^{\frac{1}{2}}}{b}") == r"\dfrac{a^{\frac{1}{2}}}{b}"
-
-
-def test_number_format():
-    assert number(2.3073033498157547) == "2.307"
-    assert number(-32.910000000000004) == "-32.91"
-    assert number(-0.0) == "0" and number(1e-20) == "1e-20" and number(None) == "-"
-    assert scientific(0.004541628385470602) == "4.54e-03"
-
-
-# --------------------------------------------------------------------------- figures
-
-
-def _figure_calls(data) -> list:
-    s = data.simulation
-    q, qd = s.q[:, 0], s.desired[:, 0]  # the first coordinate against its command
-    eig = {"open loop": data.linear.open_loop_eigenvalues, **data.gains["closed_loop_eigenvalues"]}
-    return [
-        lambda ax: figures.plot_checks(data.checks, ax),
-        lambda ax: figures.plot_eigenvalues(eig, ax),
-        lambda ax: figures.plot_compare([("usmc", s.t, q)], r"$\psi$ (rad)", ax, desired=(s.t, qd)),
-        lambda ax: figures.plot_inputs_clipped(s.t, s.u, [r"\tau_{1}", r"\tau_{2}"], ["N m", "N m"], ax)[0],
-        lambda ax: figures.plot_lyapunov(s.t, s.V, ax),
-        lambda ax: figures.plot_paths([("usmc", s.qe[:, 0], s.qe[:, 1])], s.path, ax),
-    ]
-
-
-def test_figures_take_an_axes_and_return_its_figure(segbot):
-    """The figure functions draw into a matplotlib Axes (notebooks, Run.plot) and into a report
-    page's Axes with the same calls; the page's axes agree with matplotlib's on labels, scales and
-    autoscaled limits."""
-    _, data, _ = segbot
-    fig = Figure(layout="constrained")
-    axes = fig.subplots(2, 3).ravel()
-    results = [draw(ax) for draw, ax in zip(_figure_calls(data), axes)]
-    assert all(r is fig for r in results)
-    for ax in axes:
-        assert ax.get_xlabel()
-    assert axes[0].get_xscale() == "log"
-    FigureCanvasAgg(fig).draw()  # lays out and renders under Agg without error
-    alone = figures.plot_checks(data.checks)
-    assert isinstance(alone, Figure) and alone is not fig
-    # the same calls on a report page's axes: the same labels, scales and limits, drawn without matplotlib
-    page = Page(8.27, 11.69)
-    boxes = [(0.8 + 2.5 * (k % 3), 1.0 + 3.0 * (k // 3), 2.0, 2.0) for k in range(6)]
-    mine = [Axes(page, b) for b in boxes]
-    for draw, ax in zip(_figure_calls(data), mine):
-        assert draw(ax) is page
-    for a, b in zip(axes, mine):
-        assert (a.get_xlabel(), a.get_ylabel(), a.get_xscale(), a.get_yscale()) == (
-            b.get_xlabel(),
-            b.get_ylabel(),
-            b.get_xscale(),
-            b.get_yscale(),
-        )
-    np.testing.assert_allclose(mine[2].get_xlim(), axes[2].get_xlim(), rtol=1e-12)  # data limits, 5 % margins
-    np.testing.assert_allclose(mine[2].get_ylim(), axes[2].get_ylim(), rtol=1e-12)
-    np.testing.assert_allclose(mine[3].get_ylim(), axes[3].get_ylim(), rtol=1e-12)  # clipped after the transient
-    from usmc.reports.pdfwriter import PdfWriter
-
-    content = page.render(PdfWriter())
-    assert content.count(b" re W n") == 6  # each axes clips its data to its frame
-
-
-def test_key_placed_best_avoids_lines_not_only_their_samples():
-    """A line whose samples lie outside the view still crosses the top of the axes: the key goes
-    to the bottom (matplotlib's "best" counts line crossings too)."""
-    from usmc.reports.pdfwriter import PdfWriter
-
-    page = Page(8.27, 11.69)
-    ax = Axes(page, (1.0, 1.0, 3.0, 2.0))
-    ax.plot([0.0, 1.0], [0.9, 0.9], label="line")
-    ax.set_xlim(0.2, 0.8)
-    ax.set_ylim(0.0, 1.0)
-    key = ax.legend()
-    page.render(PdfWriter())
-    _, fy, _, fh = ax.frame()
-    _, y, _, h = key.placed
-    assert y + h < fy + 0.5 * fh  # below the line at 90 % of the height

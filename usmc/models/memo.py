@@ -23,7 +23,6 @@ import importlib.util
 import json
 import math
 import os
-import tempfile
 from functools import lru_cache
 from typing import Any, Callable
 
@@ -110,22 +109,13 @@ def remember(kind: str, name: str, value: dict) -> None:
     """Store ``value`` (strict JSON: not stored when it holds NaN or infinity) atomically."""
     if not enabled() or not _finite(value):
         return
-    from usmc.cache import cache_folder
+    from usmc import cache
 
-    folder = cache_folder(KIND)
     try:
         text = json.dumps({"key": name, "value": value}, allow_nan=False)
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{kind}-", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            os.replace(tmp, folder / f"{kind}-{name}.json")
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-    except (OSError, ValueError, TypeError):
-        return  # a read-only or full cache folder: the result was computed all the same
+    except (ValueError, TypeError):
+        return
+    cache.store(KIND, f"{kind}-{name}.json", text)
 
 
 def _finite(value) -> bool:

@@ -6,7 +6,7 @@
 
 Modules: :mod:`~usmc.reports.data` (the Run as plain report data),
 :mod:`~usmc.reports.dynamics` (readable M, C, G, B, cached per model; the dynamics.json
-appendix), :mod:`~usmc.reports.expressions` (SX -> sympy, bounded simplification),
+appendix), :mod:`~usmc.models.symbolic` (SX -> sympy, bounded simplification),
 :mod:`~usmc.reports.typstmath` (names and expressions as Typst math),
 :mod:`~usmc.reports.formatting` (numbers), :mod:`~usmc.reports.markup` (Typst markup),
 :mod:`~usmc.reports.figures` (plots that take an ``ax``), :mod:`~usmc.reports.render`

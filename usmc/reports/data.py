@@ -17,6 +17,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from usmc.models.units import units_of
 from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
 from usmc.reports.typstmath import symbol_typst
 
@@ -301,47 +302,6 @@ class ReportData:
         return {"X", "Y"} <= set(self.eliminated)
 
 
-# --------------------------------------------------------------------------- units
-
-_LENGTH_COORDINATES = {"x", "y", "z", "X", "Y", "Z"}
-
-
-def coordinate_unit(model, name: str) -> str:
-    """Unit of a coordinate: the model's ``units`` entry if any, else m for x/y/z, rad otherwise."""
-    if name in model.units:
-        return _text(model.units[name])
-    return "m" if name in _LENGTH_COORDINATES else "rad"
-
-
-def input_unit(model, name: str) -> str:
-    """Unit of an input: the model's ``units`` entry if any, else N for an input acting on a
-    length coordinate alone (the cart's force), N m otherwise."""
-    if name in model.units:
-        return _text(model.units[name])
-    try:
-        B = np.array(
-            ca.Function("B", [model.symbols.q, model.symbols.p], [model.dynamics.B])(
-                np.zeros(model.n), model.p_vector()
-            )
-        )
-        j = model.inputs.index(name)
-        rows = {model.coordinates[i] for i in range(model.n) if abs(B[i, j]) > 1e-14}
-    except (RuntimeError, ValueError):
-        rows = set()
-    return "N" if rows and rows <= _LENGTH_COORDINATES else "N m"
-
-
-def _units(model) -> dict:
-    out = {}
-    for c in list(model.coordinates) + list(model.eliminated):
-        u = coordinate_unit(model, c)
-        out[c] = u
-        out[c + "_dot"] = f"{u}/s"
-    for name in model.inputs:
-        out[name] = input_unit(model, name)
-    return out
-
-
 # --------------------------------------------------------------------------- conversion
 
 
@@ -587,7 +547,7 @@ def collect(run, version: str = "") -> ReportData:
         tracked=tuple(design.tracked),
         free=tuple(design.free),
         free_reference=str(getattr(design.free_reference, "value", design.free_reference)),
-        units=_units(model),
+        units={k: _text(v) for k, v in units_of(model).items()},
         symbols={k: symbol_typst(k) for k in names},
         parameters=_parameters(model, design.controller_model()),
         definitions=readable.definitions,

@@ -1,7 +1,7 @@
 """Readable M, C, G, B of a model, cached per model, and the machine-readable appendix.
 
 :func:`readable_dynamics` converts the model's SX matrices to sympy, simplifies every entry
-(:func:`usmc.reports.expressions.simplify`: deterministic, bounded by size) and typesets it
+(:func:`usmc.models.symbolic.simplify`: deterministic, bounded by size) and typesets it
 (:func:`usmc.reports.typstmath.expression_typst`).  Besides the matrices it gives the Coriolis
 vector C(q, q_dot) q_dot grouped by products of rates (the form an engineer reads when the
 entries of C are long), the holonomic definitions and the rolling constraints.
@@ -94,7 +94,7 @@ class _Readable:
     def __init__(self, model):
         import sympy as sp
 
-        from usmc.reports.expressions import sx_to_sympy
+        from usmc.models.symbolic import sx_to_sympy
 
         s = model.symbols
         names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
@@ -111,7 +111,7 @@ class _Readable:
         self._cache: dict = {}
 
     def entry(self, sx, fold: bool = True) -> Expression:
-        from usmc.reports.expressions import simplify, sx_to_sympy
+        from usmc.models.symbolic import simplify, sx_to_sympy
 
         raw = sx_to_sympy(sx, self.symbols)[0, 0]
         key = (raw, fold)
@@ -124,7 +124,7 @@ class _Readable:
         """An entry linear or quadratic in the rates, as sum over rate products of q-coefficients."""
         import sympy as sp
 
-        from usmc.reports.expressions import simplify, sx_to_sympy, tree_size
+        from usmc.models.symbolic import simplify, sx_to_sympy, tree_size
 
         raw = sx_to_sympy(sx, self.symbols)[0, 0]
         result = simplify(raw, self.kinematic, self.definitions, ca.n_nodes(sx))

@@ -238,7 +238,7 @@ class Expression:
 
 
 def _placeholder(term) -> str:
-    from usmc.reports.expressions import tree_size
+    from usmc.models.symbolic import tree_size
 
     return f'angle.l "term of {tree_size(term)} nodes" angle.r'
 
@@ -255,7 +255,7 @@ def expression_typst(
     """
     import sympy as sp
 
-    from usmc.reports.expressions import tree_size
+    from usmc.models.symbolic import tree_size
 
     printer = _Printer(dict(names or {}))
     size = tree_size(expr) if size is None else size

@@ -103,7 +103,10 @@ def compiled_by_key(
             proc = subprocess.run([cc, *flags, "-o", str(out), str(src), "-lm"], capture_output=True, text=True)
             if proc.returncode != 0:
                 raise CompileError(f"{name}.c: compilation failed ({proc.stderr.strip().splitlines()[-1:]})")
-            os.replace(out, lib)
+            from usmc import cache
+
+            if cache.store("compiled", lib.name, out.read_bytes()) is None:
+                raise CompileError(f"{lib}: cannot write the compiled library in the cache folder")
     return {fname: _load(fname, lib) for fname in names}
 
 

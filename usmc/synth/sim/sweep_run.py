@@ -71,7 +71,9 @@ def execute(
     else:
         cols = columns(spec, nominal_metric_names(spec))
         folder.mkdir(parents=True, exist_ok=True)
-        path.write_text(csv_lines(cols, [dict(zip(cols, cols))]))
+        from usmc.writing import write_file
+
+        write_file(path, csv_lines(cols, [dict(zip(cols, cols))]))
     todo = [r for r in runs if r["run"] not in done]
     n_workers = 1 if workers == 0 else (workers or os.cpu_count() or 1)
     size = chunk_runs or max(1, min(CHUNK_RUNS, math.ceil(len(todo) / (2 * n_workers))))
