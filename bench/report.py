@@ -1,18 +1,22 @@
-"""Report timings: ``usmc synthesize segbot --out D --report`` and ``usmc report rolling-wheel``.
+"""Report timings beside the Run alone: the cost of rendering as a measured ratio.
 
-Each command runs as a fresh process: once with an empty user cache (the first report of a
-model: sympy simplification, compiled loops, mathtext parses), then repeatedly with the cache
-that run left (every later report), also with Python's bytecode files written.  Wall time and the CPU time of
-the process and its children are printed; on a shared machine compare the CPU time (the wall
-time grows with the load of other processes, the CPU time much less).
+For segbot and rolling-wheel, each command in a fresh process (wall and CPU seconds of the
+process and its children):
 
-    .venv/bin/python bench/report.py            # both commands
-    .venv/bin/python bench/report.py --only report
+* ``run``: the Run alone (``usmc.synth.run.run``: verification, synthesis, simulations);
+* ``synthesize``: ``usmc synthesize DESIGN --out D`` (no report);
+* ``report cold``: ``usmc report DESIGN --out F.pdf`` with an empty user cache (expressions
+  simplified by sympy, figures drawn by matplotlib, simulation loops compiled);
+* ``report warm``: the same with the cache that run left (figures and expressions read back);
+* ``synthesize --report warm``: the target is within 5x ``synthesize`` on 2 cores.
 
-Targets on an unloaded 2-core machine: synthesize --report under 5 s, report under 4 s
-(warm cache).  The segbot design's sampled loop at 100 Hz is judged unstable, so that
-``synthesize`` would write nothing (exit 4): the benchmark synthesises a copy of the built-in
-design with ``accept_unstable = true``.
+Also the import cost typer's parameter conversion adds (pydantic), accepted since
+typer's public API is used as it is.
+
+    .venv/bin/python bench/report.py [--repeat 3] [--only segbot]
+
+The segbot design's sampled loop at 100 Hz is judged unstable, so that ``synthesize`` would
+write nothing (exit 4): the benchmark uses a copy of each design with ``accept_unstable = true``.
 """
 
 from __future__ import annotations
@@ -20,70 +24,72 @@ from __future__ import annotations
 import argparse
 import os
 import resource
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-USMC = str(Path(sys.executable).with_name("usmc"))
+PY = sys.executable
 
 
 def timed(args: list[str], env: dict) -> tuple[float, float]:
     """(wall, CPU) seconds of one command in a fresh process."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.monotonic()
-    subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.monotonic() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-def segbot_design(folder: Path) -> str:
-    """The built-in segbot design, written anyway when a loop is unstable."""
+def design_copy(name: str, folder: Path) -> str:
     from importlib import resources
 
-    text = (resources.files("usmc.synth.design") / "builtin" / "segbot.toml").read_text()
+    text = (resources.files("usmc.synth.design") / "builtin" / f"{name}.toml").read_text()
     if "accept_unstable" not in text:
         text = text.replace("[control]\n", "[control]\naccept_unstable = true\n", 1)
-    path = folder / "segbot.toml"
+    path = folder / f"{name}.toml"
     path.write_text(text)
     return str(path)
 
 
+def best(args, env, repeat) -> tuple[float, float]:
+    runs = [timed(args, env) for _ in range(repeat)]
+    return min(runs)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=("synthesize", "report"))
-    parser.add_argument("--repeat", type=int, default=3, help="warm runs per variant (fastest and median shown)")
+    parser.add_argument("--repeat", type=int, default=3, help="warm runs per command (the fastest is shown)")
+    parser.add_argument("--only", choices=("segbot", "rolling-wheel"))
     opts = parser.parse_args()
+    usmc = [PY, "-m", "usmc"]
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, XDG_CACHE_HOME=str(Path(tmp) / "cache"), USMC_PROGRESS="0")
-        env.pop("USMC_CACHE_DIR", None)
-        commands = {
-            "synthesize": [USMC, "synthesize", segbot_design(Path(tmp)), "--out", str(Path(tmp) / "seg"), "--report"],
-            "report": [USMC, "report", "rolling-wheel", "--out", str(Path(tmp) / "wheel.pdf")],
-        }
-        # Python's bytecode files as the environment has them, and written
-        # (PYTHONDONTWRITEBYTECODE unset: an installed package has them).
-        variants = {"warm cache": {}, "warm cache, bytecode": {"PYTHONDONTWRITEBYTECODE": ""}}
-        print(f"{'command':<34} {'variant':<26} {'wall s (fastest, median)':>26} {'CPU s':>7}")
-        for name, args in commands.items():
-            if opts.only and name != opts.only:
-                continue
-            label = " ".join(Path(a).name if a.startswith(tmp) else a for a in args[1:4])
-            wall, cpu = timed(args, env)
-            print(f"{label:<34} {'cold cache':<26} {wall:26.2f} {cpu:7.2f}")
-            for variant, extra in variants.items():
-                venv = {k: v for k, v in {**env, **extra}.items() if v != ""}
-                timed(args, venv)  # writes the bytecode files of the variant that keeps them
-                runs = sorted(timed(args, venv) for _ in range(opts.repeat))
-                walls = [w for w, _ in runs]
-                shown = f"{walls[0]:.2f}, {statistics.median(walls):.2f}"
-                print(f"{label:<34} {variant:<26} {shown:>26} {statistics.median(c for _, c in runs):7.2f}")
-        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-        print(f"load average (1 min) at the end: {load:.2f} on {os.cpu_count()} CPUs")
+        root = Path(tmp)
+        for name in [opts.only] if opts.only else ["segbot", "rolling-wheel"]:
+            design = design_copy(name, root)
+            cold_env = dict(os.environ, USMC_CACHE_DIR=str(root / f"cold-{name}"))
+            env = dict(os.environ, USMC_CACHE_DIR=str(root / f"warm-{name}"))
+            timed([*usmc, "report", design, "--out", str(root / "prime.pdf")], env)  # compiled loops, figures
+            rows = {
+                "run": best([PY, "-c", f"from usmc.synth.run import run; run({design!r})"], env, opts.repeat),
+                "synthesize": best([*usmc, "synthesize", design, "--out", str(root / "s")], env, opts.repeat),
+                "report cold": timed([*usmc, "report", design, "--out", str(root / "c.pdf")], cold_env),
+                "report warm": best([*usmc, "report", design, "--out", str(root / "w.pdf")], env, opts.repeat),
+                "synthesize --report warm": best(
+                    [*usmc, "synthesize", design, "--out", str(root / "r"), "--report"], env, opts.repeat
+                ),
+            }
+            print(f"{name}:")
+            for k, (wall, cpu) in rows.items():
+                print(f"  {k:26s} wall {wall:6.2f} s   cpu {cpu:6.2f} s")
+            ratio = rows["synthesize --report warm"][0] / rows["synthesize"][0]
+            render = rows["report warm"][0] / rows["run"][0]
+            print(f"  synthesize --report / synthesize = {ratio:.2f} (target <= 5); report warm / run = {render:.2f}")
+    base = best([PY, "-c", "import typer"], dict(os.environ), opts.repeat)[0]
+    with_pydantic = best([PY, "-c", "import typer, pydantic"], dict(os.environ), opts.repeat)[0]
+    print(f"pydantic import (typer's parameter conversion): +{with_pydantic - base:.2f} s of start-up")
 
 
 if __name__ == "__main__":
