@@ -447,21 +447,19 @@ def test_hostile_text_exports_to_c_that_compiles_and_python_that_imports(hostile
     assert "$\\frob$" in doc
 
 
-def test_pdf_text_helper_draws_design_text_literally(tmp_path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def test_report_markup_sets_design_text_literally():
+    """Design text with Typst's markup characters is escaped: the PDF's text is the text as written."""
     from pypdf import PdfReader
 
-    from usmc.reports.formatting import literal
+    from usmc.reports.markup import esc
+    from usmc.reports.pdf import compile_pdf
 
-    text = literal("gain $\\frob$ and $x^$ cost 5$")
-    fig = plt.figure()
-    fig.text(0.1, 0.5, text)
-    fig.savefig(tmp_path / "t.pdf")
-    plt.close(fig)
-    assert "gain $\\frob$ and $x^$ cost 5$" in PdfReader(tmp_path / "t.pdf").pages[0].extract_text()
+    text = "gain $\\frob$ and $x^$ cost 5$ #set *bold* _i_ [a] <b> @c // d = -1 + 'q' \"r\" ~"
+    pdf = compile_pdf(esc(text), {})
+    import io
+
+    got = PdfReader(io.BytesIO(pdf)).pages[0].extract_text()
+    assert " ".join(got.split()) == " ".join(text.split())
 
 
 @pytest.mark.slow

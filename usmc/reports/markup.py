@@ -12,12 +12,12 @@ from typing import Callable, Sequence
 
 from usmc.reports.formatting import number
 
-_SPECIAL = re.compile(r"([\\#$*_`<>@\[\]~/=+\-'\"{}])")
+_MARKUP_CHARS = re.compile(r"([\\#$*_`<>@\[\]~/=+\-'\"{}])")
 
 
 def esc(text) -> str:
     """Plain text as Typst markup: every character Typst gives a meaning is escaped."""
-    return _SPECIAL.sub(r"\\\1", str(text)).replace("\n", " ")
+    return _MARKUP_CHARS.sub(r"\\\1", str(text)).replace("\n", " ")
 
 
 def string(text) -> str:
