@@ -113,6 +113,9 @@ def test_run_holds_every_stage(segbot):
     header, rows = comparison_table(data)
     assert header == ["figure", "usmc", "linear"]
     assert rows[0][1] == "ok"
+    from usmc.reports.simulation import _comparison_labels
+
+    assert len(_comparison_labels(data)) == len(rows)
 
 
 @pytest.mark.slow
@@ -365,7 +368,7 @@ def test_legends_sit_outside_the_data(segbot):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="usmc/reports holds about 3,300 lines (data.py 600, figures.py 650, document.py 450): not yet 2,500",
+    reason="usmc/reports holds about 3,200 lines (data.py 600, figures.py 520, document.py 450): not yet 2,500",
 )
 def test_reports_package_is_at_most_2500_lines():
     lines = sum(len(p.read_text().splitlines()) for p in REPORTS.glob("*") if p.suffix in (".py", ".typ"))

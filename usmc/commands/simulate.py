@@ -100,9 +100,9 @@ def simulate_cmd(
     if csv is not None:
         write_file(csv, res.to_csv(), label="--csv")
     if plot is not None:
-        from usmc.reports.figures import simulation_png
+        from usmc.synth.api import figure_png, simulation_plot
 
-        write_file(plot, simulation_png(res, units=units_of(d.model)), label="--plot")
+        write_file(plot, figure_png(simulation_plot(res, units_of(d.model))), label="--plot")
     data = res.to_dict()
     if estimation is not None:
         data["estimation"] = estimation  # lean error, encoder speed errors, dead-reckoning drift

@@ -340,7 +340,7 @@ def synthesis_section(data, figs: Figures) -> str:
     kd_units = data.gain_units.get("Kd")
     kd_rows = matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)])
     if kd_units and len(kd_units) == len(kd_rows):
-        kd_rows = [r + [esc(" | ".join(dict.fromkeys(u)))] for r, u in zip(kd_rows, kd_units)]
+        kd_rows = [r + [esc(pretty_unit(" | ".join(dict.fromkeys(u))))] for r, u in zip(kd_rows, kd_units)]
     out.append(
         table(
             ["$K_d$"] + [m(f"s_{k + 1}") for k in range(len(coords))] + (["unit"] if kd_units else []),

@@ -84,10 +84,6 @@ def note_below(ax, text: str) -> None:
     ax.set_xlabel(f"{ax.get_xlabel()}\n{text}" if ax.get_xlabel() else text)
 
 
-def _label(name_latex: str, unit: str) -> str:
-    return f"${name_latex}$ ({unit})" if unit else f"${name_latex}$"
-
-
 def plot_checks(checks, ax=None):
     """Bar chart of each verification check's |value| against its tolerance (log scale).
 
@@ -251,58 +247,6 @@ def as_complex(values) -> np.ndarray:
     if arr.ndim == 2 and arr.shape[1] == 2 and not np.iscomplexobj(arr):
         return arr[:, 0] + 1j * arr[:, 1]
     return arr.astype(complex).ravel()
-
-
-def plot_tracking(t, actual, desired, name_latex: str, unit: str, ax=None, label="actual", t_diverged=None):
-    """One coordinate against its desired path.
-
-    Parameters
-    ----------
-    t : (N,) array [s]
-    actual, desired : (N,) arrays
-    name_latex : str
-        Mathtext symbol of the coordinate (``\\psi_{r}``).
-    unit : str
-    ax : matplotlib Axes, optional
-    t_diverged : float, optional
-        Marked with a vertical line.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    ax = _axes(ax)
-    ax.plot(t, actual, color=SERIES_COLORS[0], linewidth=1.8, alpha=0.85, label=label)
-    ax.plot(t, desired, color="black", linestyle="--", linewidth=0.9, label="desired")  # on top: stays visible
-    if t_diverged is not None:
-        ax.axvline(t_diverged, color=FAIL_COLOR, linewidth=0.8, linestyle=":", label="diverged")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(_label(name_latex, unit))
-    key_above(ax)
-    ax.grid(alpha=0.3)
-    return ax.figure
-
-
-def plot_inputs(t, u, names_latex, units, ax=None):
-    """Inputs over time.
-
-    Parameters
-    ----------
-    t : (N,) array [s]
-    u : (N, m) array
-    names_latex, units : sequences of str, one per input
-    ax : matplotlib Axes, optional
-    """
-    ax = _axes(ax)
-    u = np.asarray(u).reshape(len(t), -1)
-    for j in range(u.shape[1]):
-        ax.plot(t, u[:, j], color=SERIES_COLORS[j % 6], linewidth=1.1, label=f"${names_latex[j]}$")
-    ax.set_xlabel("t (s)")
-    same = len(set(units)) == 1
-    ax.set_ylabel(f"input ({units[0]})" if same and units else "input")
-    key_above(ax)
-    ax.grid(alpha=0.3)
-    return ax.figure
 
 
 #: Line style per controller: the USMC run bold, baselines thinner and dashed-dotted.
@@ -573,79 +517,3 @@ def plot_lyapunov(t, V, ax=None):
     ax.set_ylabel(r"$V = s^{T} M s\,/\,2$ (J)")
     ax.grid(alpha=0.3)
     return ax.figure
-
-
-def plot_path(X, Y, desired=None, ax=None, desired_label="desired path", label="actual"):
-    """The planar path (X, Y) of a non-holonomic design, with the desired one.
-
-    Parameters
-    ----------
-    X, Y : (N,) arrays [m]
-    desired : (N, 2) array, optional
-    """
-    ax = _axes(ax)
-    ax.plot(X, Y, color=SERIES_COLORS[0], linewidth=1.8, alpha=0.85, label=label)
-    if desired is not None and np.size(desired):
-        d = np.asarray(desired)
-        ax.plot(d[:, 0], d[:, 1], color="black", linestyle="--", linewidth=0.9, label=desired_label)
-    ax.plot(X[:1], Y[:1], marker="o", color=SERIES_COLORS[0], linestyle="none", markersize=4, label="start")
-    ax.set_xlabel("X (m)")
-    ax.set_ylabel("Y (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    key_above(ax)
-    ax.grid(alpha=0.3)
-    return ax.figure
-
-
-def simulation_figure(res, coordinate_units=None):
-    """One figure of a run: each coordinate against its desired path, inputs, V(t), XY path.
-
-    Parameters
-    ----------
-    res : usmc.synth.sim.runner.SimulationResult
-    coordinate_units : mapping name -> unit, optional (coordinates in rad and inputs in N m unless given)
-    """
-    from matplotlib.figure import Figure
-
-    symbol_latex = symbol_mathtext
-    n = res.desired.shape[1]
-    panels = n + 2 + (1 if res.path.size else 0)
-    cols = 2
-    rows = (panels + 1) // 2
-    fig = Figure(figsize=(10.0, 2.6 * rows), layout="constrained")
-    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(panels)]
-    units = dict(coordinate_units or {})
-    for i in range(n):
-        name = res.state[i]
-        plot_tracking(
-            res.t,
-            res.x[:, i],
-            res.desired[:, i],
-            symbol_latex(name),
-            units.get(name, "rad"),
-            ax=axes[i],
-            t_diverged=res.t_diverged,
-        )
-    input_units = [units.get(u, "N m") for u in res.inputs]
-    plot_inputs(res.t, res.u, [symbol_latex(u) for u in res.inputs], input_units, ax=axes[n])
-    plot_lyapunov(res.t, res.V, ax=axes[n + 1])
-    if res.path.size:
-        plot_path(res.qe[:, 0], res.qe[:, 1], res.path, ax=axes[n + 2])
-    fig.suptitle(
-        f"{res.design}: {res.controller} controller, {res.verdict}"
-        + (f" at t = {res.t_diverged:.2f} s" if res.t_diverged is not None else "")
-    )
-    return fig
-
-
-def simulation_png(res, units=None, dpi: int = 110) -> bytes:
-    """:func:`simulation_figure` rendered to PNG bytes (Agg, no pyplot state); ``units`` by name."""
-    import io
-
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    fig = simulation_figure(res, units)
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()

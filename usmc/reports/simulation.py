@@ -143,14 +143,34 @@ def comparison_table(data) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
+def _comparison_labels(data) -> list[str]:
+    """The row labels of :func:`comparison_table` with their symbols typeset (the same rows)."""
+    ran = [r for r in data.comparison if not r.skipped]
+
+    def u(name: str) -> str:
+        return f" ({esc(unit(data, name))})" if unit(data, name) else ""
+
+    labels = ["verdict", "t diverged (s)"]
+    labels += [f"max $abs({data.symbols.get(c, c)})${u(c)}" for c in data.free]
+    labels += [f"rms error of {sym(data, c)}{u(c)}" for c in data.tracked]
+    labels += [f"peak $abs({data.symbols.get(c, c)})${u(c)}" for c in data.inputs]
+    labels.append("$V$ final (J)")
+    if any(r.mean_position_error is not None for r in ran):
+        labels.append("mean $abs(p - p_d)$ (m)")
+    if any(r.reason for r in ran):
+        labels.append("why it ended")
+    return labels
+
+
 def _comparison(data) -> str:
     out = [heading(2, "Comparison of controllers", "sec-comparison")]
     header, rows = comparison_table(data)
+    labels = _comparison_labels(data)
     if len(header) > 1:
         out.append(
             table(
                 [esc(h) for h in header],
-                [[esc(c) for c in row] for row in rows],
+                [[label] + [esc(c) for c in row[1:]] for label, row in zip(labels, rows)],
                 highlight=lambda i, j, c: ("good" if c == "ok" else "bad") if i == 0 and j > 0 else None,
                 caption="Same design, reference and initial state for every controller. A run ends as 'diverged' at "
                 "an integration failure, at $|theta| > pi/2$, or (baselines) when a coordinate exceeds ten times the "
