@@ -84,9 +84,11 @@ def main() -> None:
             print(f"{name}:")
             for k, (wall, cpu) in rows.items():
                 print(f"  {k:26s} wall {wall:6.2f} s   cpu {cpu:6.2f} s")
-            ratio = rows["synthesize --report warm"][0] / rows["synthesize"][0]
-            render = rows["report warm"][0] / rows["run"][0]
-            print(f"  synthesize --report / synthesize = {ratio:.2f} (target <= 5); report warm / run = {render:.2f}")
+            for k, what in ((0, "wall"), (1, "cpu")):
+                ratio = rows["synthesize --report warm"][k] / rows["synthesize"][k]
+                render = rows["report warm"][k] / rows["run"][k]
+                print(f"  {what}: synthesize --report / synthesize = {ratio:.2f} (target <= 5);", end=" ")
+                print(f"report warm / run = {render:.2f}")
     base = best([PY, "-c", "import typer"], dict(os.environ), opts.repeat)[0]
     with_pydantic = best([PY, "-c", "import typer, pydantic"], dict(os.environ), opts.repeat)[0]
     print(f"pydantic import (typer's parameter conversion): +{with_pydantic - base:.2f} s of start-up")
