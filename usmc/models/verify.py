@@ -15,7 +15,8 @@ Each check evaluates at seeded samples (``q ~ U(-1.5, 1.5)``, ``q_dot ~ U(-2, 2)
     solved for the accelerations (a KKT system) and compared with the reduced model.
 ``energy_drift``
     relative change of T + V over free, unforced, undamped motion integrated by CVODES with the
-    model's own M, C, G.
+    model's own M, C, G (Adams, functional iteration, tolerances 1e-12:
+    :data:`usmc.models.integrator.FREE_MOTION`).
 ``constraint`` (non-holonomic)
     max distance between the eliminated coordinates reconstructed by integrating their rates
     along the reduced motion and those of the full constrained motion.
@@ -33,7 +34,7 @@ import numpy as np
 from usmc import interrupt, progress
 from usmc.models import memo
 from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
-from usmc.models.integrator import REFERENCE, cvodes
+from usmc.models.integrator import FREE_MOTION, cvodes
 
 SEED = 20261212
 SAMPLES = 200
@@ -205,12 +206,12 @@ def _free_rhs(model):
     return X, P, ca.vertcat(X[n:], ca.solve(fM(X[:n], P), r, "qr"), qe)
 
 
-def _free_integrator(x, p, ode, t_end) -> ca.Function:
+def _free_integrator(x, p, ode, t_end, profile=FREE_MOTION) -> ca.Function:
     """CVODES at tight tolerances for z_dot = ode(z[:len(x)], p) over [0, t_end]; call with x0, p -> xf."""
     sym = ca.MX if isinstance(x, ca.MX) else ca.SX
     z = sym.sym("z", ode.shape[0])
     body = ca.Function("f", [x, p], [ode])(z[: x.shape[0]], p)
-    return cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], REFERENCE)
+    return cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], profile)
 
 
 def _integrate(F: ca.Function, x0, pv, extra=0):
@@ -218,12 +219,17 @@ def _integrate(F: ca.Function, x0, pv, extra=0):
     return np.array(F(x0=np.r_[x0, np.zeros(extra)], p=pv)["xf"]).ravel()
 
 
-def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
+def check_energy_drift(model, p, rng, t_end=1.0, runs=3, profile=FREE_MOTION) -> Check:
+    """Worst relative energy change over ``runs`` free motions from seeded states.
+
+    ``profile`` is the integrator's (:mod:`usmc.models.integrator`); tests compare the figure
+    with :data:`~usmc.models.integrator.REFERENCE`'s.
+    """
     x, P, ode = _free_rhs(model)
     ne = len(model.eliminated)
     fE = model.dynamics.functions["energy"]
     worst = 0.0
-    F = _free_integrator(x, P, ode, t_end)
+    F = _free_integrator(x, P, ode, t_end, profile)
     for _ in range(runs):
         q0 = rng.uniform(-0.5, 0.5, model.n)
         qd0 = rng.uniform(-1.0, 1.0, model.n)
@@ -249,7 +255,7 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     w = ca.SX.sym("w", 2 * (n + ne))
     Pw = ca.SX.sym("p", len(model.parameters))
     ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
-    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], REFERENCE)
+    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], FREE_MOTION)
     reduced = _free_integrator(x, P, ode, t_end)
     worst = 0.0
     for _ in range(2):
