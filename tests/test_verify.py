@@ -3,11 +3,14 @@
 from dataclasses import replace
 
 import casadi as ca
+import numpy as np
 import pytest
 
 from usmc.models import builtin_names, get_model
-from usmc.models.dynamics import Dynamics, _power_neutral
-from usmc.models.verify import verify
+from usmc.models.chain import cart_pendulum_chain
+from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, Dynamics, _power_neutral
+from usmc.models.integrator import FREE_MOTION, REFERENCE, cvodes
+from usmc.models.verify import _free_integrator, _free_rhs, check_constraint, check_energy_drift, verify
 
 
 def tampered(model, C):
@@ -90,3 +93,72 @@ def test_power_neutrality_detects_a_working_residual():
     assert ok and value < 1e-12  # q_dot^T g = qd0^2 qd1 - qd1 qd0^2 = 0
     ok, value = _power_neutral(ca.vertcat(qd[0] ** 2, 0), q, qd, p, S)
     assert not ok and value > 0.1
+
+
+# The fast path (FREE_MOTION: Adams, functional iteration, no Jacobian) against the reference
+# path (REFERENCE: BDF, Newton iteration on the Jacobian), both at abstol = reltol = 1e-12.
+# Each path's integration error is ~1e-10 or less, so their figures may differ by that much:
+# 1e-9 is a thousandth of the checks' tolerance of 1e-6.
+PATHS_AGREE = 1e-9
+
+
+def _drift(model, profile, seed=7):
+    return check_energy_drift(model, model.p_vector(), np.random.default_rng(seed), profile=profile).value
+
+
+@pytest.mark.parametrize("n", [3, SYMBOLIC_SOLVE_MAX_N + 2])  # symbolic solve, numeric solve of M
+def test_fast_energy_drift_equals_the_reference_path(n):
+    model = cart_pendulum_chain(n)
+    fast, ref = _drift(model, FREE_MOTION), _drift(model, REFERENCE)
+    assert fast < PATHS_AGREE and ref < PATHS_AGREE
+    assert abs(fast - ref) <= PATHS_AGREE
+
+
+def test_fast_path_measures_the_same_drift_of_wrong_dynamics():
+    """C scaled by 1.01 does work q_dot^T (0.01 C) q_dot = 0.005 q_dot^T M_dot q_dot: T + V drifts by
+    percent, and both paths give that figure to 1e-7 of itself."""
+    m = cart_pendulum_chain(3)
+    wrong = tampered(m, 1.01 * m.dynamics.C)
+    fast, ref = _drift(wrong, FREE_MOTION), _drift(wrong, REFERENCE)
+    assert fast > 1e-3
+    assert abs(fast - ref) <= 1e-7 * ref
+
+
+def test_fast_path_reaches_the_reference_final_state():
+    """The same free motion of a 10-link chain over 1 s: final states agree to 1e-8, and no Jacobian is formed."""
+    m = cart_pendulum_chain(SYMBOLIC_SOLVE_MAX_N + 2)
+    x, P, ode = _free_rhs(m)
+    rng = np.random.default_rng(11)
+    x0 = np.r_[rng.uniform(-0.5, 0.5, m.n), rng.uniform(-1.0, 1.0, m.n)]
+    p = m.p_vector()
+    fast, ref = _free_integrator(x, P, ode, 1.0, FREE_MOTION), _free_integrator(x, P, ode, 1.0, REFERENCE)
+    xf_fast = np.array(fast(x0=x0, p=p)["xf"]).ravel()
+    xf_ref = np.array(ref(x0=x0, p=p)["xf"]).ravel()
+    assert np.max(np.abs(xf_fast - xf_ref)) <= 1e-8 * max(1.0, np.max(np.abs(xf_ref)))
+    assert fast.stats()["nlinsetups"] == 0 and ref.stats()["nlinsetups"] > 0
+
+
+def test_underived_right_hand_side_changes_no_value():
+    """Functional iteration on the ODE with and without its derivatives built: bit-identical states."""
+    m = cart_pendulum_chain(SYMBOLIC_SOLVE_MAX_N + 2)
+    x, P, ode = _free_rhs(m)
+    t = ca.MX.sym("t")
+    none = ca.MX(0, 1)
+    derived = ca.Function(
+        "dae", [t, x, ca.MX.sym("z", 0), P, ca.MX.sym("u", 0)], [ode, none, none, none], ca.dyn_in(), ca.dyn_out()
+    )
+    x0 = np.r_[np.linspace(-0.4, 0.4, m.n), np.linspace(1.0, -1.0, m.n)]
+    p = m.p_vector()
+    a = np.array(cvodes("a", {"x": x, "p": P, "ode": ode}, [1.0], FREE_MOTION)(x0=x0, p=p)["xf"])
+    b = np.array(cvodes("b", derived, [1.0], FREE_MOTION)(x0=x0, p=p)["xf"])
+    assert np.array_equal(a, b)
+
+
+def test_fast_constraint_figure_equals_the_reference_path():
+    """The constraint figure is a distance between two integrations (each some 1e-9 off after 1 s):
+    the paths agree to 1e-8, a hundredth of the check's tolerance of 1e-6."""
+    m = get_model("rolling-wheel")
+    fast = check_constraint(m, m.p_vector(), np.random.default_rng(5), profile=FREE_MOTION).value
+    ref = check_constraint(m, m.p_vector(), np.random.default_rng(5), profile=REFERENCE).value
+    assert fast < 1e-8 and ref < 1e-8
+    assert abs(fast - ref) <= 1e-8

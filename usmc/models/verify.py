@@ -246,8 +246,11 @@ def check_energy_drift(model, p, rng, t_end=1.0, runs=3, profile=FREE_MOTION) ->
     return Check("energy_drift", worst <= tol, worst, tol, f"relative change of T + V over {t_end} s of free motion")
 
 
-def check_constraint(model, p, rng, t_end=1.0) -> Check:
-    """Reduced motion + reconstruction vs the full constrained motion from the same state."""
+def check_constraint(model, p, rng, t_end=1.0, profile=FREE_MOTION) -> Check:
+    """Reduced motion + reconstruction vs the full constrained motion from the same state.
+
+    ``profile`` is both integrators' (:mod:`usmc.models.integrator`).
+    """
     n, ne = model.n, len(model.eliminated)
     x, P, ode = _free_rhs(model)
     full = _full_constrained(model)
@@ -255,8 +258,8 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     w = ca.SX.sym("w", 2 * (n + ne))
     Pw = ca.SX.sym("p", len(model.parameters))
     ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
-    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], FREE_MOTION)
-    reduced = _free_integrator(x, P, ode, t_end)
+    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], profile)
+    reduced = _free_integrator(x, P, ode, t_end, profile)
     worst = 0.0
     for _ in range(2):
         q0 = rng.uniform(-0.5, 0.5, n)
