@@ -33,6 +33,7 @@ test-fast: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(BIN)/python bench/derive.py
+	$(BIN)/python bench/verify.py
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/export.py
 

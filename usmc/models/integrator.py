@@ -1,4 +1,4 @@
-"""One factory for CVODES integrators, with usmc's two accuracy profiles.
+"""One factory for CVODES integrators, with usmc's accuracy profiles.
 
 Every ODE usmc integrates (free motion in verification, the closed loop in simulation) is set
 up here, so the tolerances and the solver options live in one place.
@@ -9,9 +9,12 @@ up here, so the tolerances and the solver options live in one place.
   verification (energy drift 1e-6, constraint 1e-6 m).  Free, unforced, undamped motion is not
   stiff, and at 1e-12 the step is limited by accuracy, not stability: Adams (orders up to 12)
   takes a third of BDF's steps (orders up to 5), and functional iteration never forms the
-  Jacobian of the right-hand side, which for a 40-link chain (82 states, a numeric linear solve
-  of M) cost 29 of verify's 30 s and 600 MiB.  The results agree with :data:`REFERENCE`'s to
-  the integration error (tests/test_verify.py).
+  Jacobian of the right-hand side.  For a 40-link chain (82 states, a numeric linear solve of
+  M) building that Jacobian took 8 CPU s and 650 MiB and evaluating it 14 s of each 16 s free
+  motion (3,000 steps, 174 Jacobians); on this profile a free motion takes 0.85 s (1,000 steps,
+  1,544 right-hand sides, no Jacobian) and verify's peak memory is 100 MiB instead of 750 MiB.
+  The figures agree with :data:`REFERENCE`'s to the integration error (tests/test_verify.py,
+  bench/verify.py).
 * :data:`SIMULATION`: abstol 1e-9, reltol 1e-8, functional iteration, solver warnings silenced
   (a divergence is reported as a verdict).  For integrations restarted at every control sample
   (the sampled loop, 10 ms apart): there the Newton iteration's Jacobian at each restart costs
