@@ -197,13 +197,13 @@ def _free_rhs(model):
     if model.n <= SYMBOLIC_SOLVE_MAX_N:
         qdd = ca.solve(d.M, rhs)
         return x, d.p, ca.vertcat(d.q_dot, qdd, d.qe_rates)
+    # M and the right-hand side in one SX Function: the nodes they share are evaluated once.
     X = ca.MX.sym("x", 2 * model.n)
     P = ca.MX.sym("p", d.p.shape[0])
-    fM = ca.Function("M", [d.q, d.p], [d.M])
-    fr = ca.Function("r", [d.q, d.q_dot, d.p], [rhs, d.qe_rates])
+    fr = ca.Function("free", [d.q, d.q_dot, d.p], [d.M, rhs, d.qe_rates])
     n = model.n
-    r, qe = fr(X[:n], X[n:], P)
-    return X, P, ca.vertcat(X[n:], ca.solve(fM(X[:n], P), r, "qr"), qe)
+    M, r, qe = fr(X[:n], X[n:], P)
+    return X, P, ca.vertcat(X[n:], ca.solve(M, r, "qr"), qe)
 
 
 def _free_integrator(x, p, ode, t_end, profile=FREE_MOTION) -> ca.Function:
