@@ -162,3 +162,11 @@ def test_fast_constraint_figure_equals_the_reference_path():
     ref = check_constraint(m, m.p_vector(), np.random.default_rng(5), profile=REFERENCE).value
     assert fast < 1e-8 and ref < 1e-8
     assert abs(fast - ref) <= 1e-8
+
+
+@pytest.mark.slow
+def test_forty_link_chain_passes_every_check():
+    """The benchmark's largest chain (82 states, numeric solve of M): every check passes, drift far below 1e-6."""
+    report = verify(cart_pendulum_chain(40), cache=False)
+    assert report.passed, report.to_dict()
+    assert report.check("energy_drift").value < PATHS_AGREE

@@ -11,7 +11,7 @@ up here, so the tolerances and the solver options live in one place.
   takes a third of BDF's steps (orders up to 5), and functional iteration never forms the
   Jacobian of the right-hand side.  For a 40-link chain (82 states, a numeric linear solve of
   M) building that Jacobian took 8 CPU s and 650 MiB and evaluating it 14 s of each 16 s free
-  motion (3,000 steps, 174 Jacobians); on this profile a free motion takes 0.85 s (1,000 steps,
+  motion (3,000 steps, 174 Jacobians); on this profile a free motion takes 0.8 s (1,000 steps,
   1,544 right-hand sides, no Jacobian) and verify's peak memory is 100 MiB instead of 750 MiB.
   The figures agree with :data:`REFERENCE`'s to the integration error (tests/test_verify.py,
   bench/verify.py).
