@@ -18,7 +18,7 @@ from usmc.models.model import Model, Symbols
 #: Parameters of the chain that must be positive.
 POSITIVE = ("M_c", "m", "l", "g")
 #: Links of the built-in models ``chain-1`` .. ``chain-20``.
-BUILTIN_LINKS = range(1, 21)
+BUILTIN_LINKS = range(1, 41)
 
 
 def chain_links(name: str) -> int | None:

@@ -15,7 +15,8 @@ Each check evaluates at seeded samples (``q ~ U(-1.5, 1.5)``, ``q_dot ~ U(-2, 2)
     solved for the accelerations (a KKT system) and compared with the reduced model.
 ``energy_drift``
     relative change of T + V over free, unforced, undamped motion integrated by CVODES with the
-    model's own M, C, G.
+    model's own M, C, G (Adams, functional iteration, tolerances 1e-12:
+    :data:`usmc.models.integrator.FREE_MOTION`).
 ``constraint`` (non-holonomic)
     max distance between the eliminated coordinates reconstructed by integrating their rates
     along the reduced motion and those of the full constrained motion.
@@ -33,7 +34,7 @@ import numpy as np
 from usmc import interrupt, progress
 from usmc.models import memo
 from usmc.models.dynamics import SYMBOLIC_SOLVE_MAX_N, time_derivative
-from usmc.models.integrator import REFERENCE, cvodes
+from usmc.models.integrator import FREE_MOTION, cvodes
 
 SEED = 20261212
 SAMPLES = 200
@@ -196,21 +197,21 @@ def _free_rhs(model):
     if model.n <= SYMBOLIC_SOLVE_MAX_N:
         qdd = ca.solve(d.M, rhs)
         return x, d.p, ca.vertcat(d.q_dot, qdd, d.qe_rates)
+    # M and the right-hand side in one SX Function: the nodes they share are evaluated once.
     X = ca.MX.sym("x", 2 * model.n)
     P = ca.MX.sym("p", d.p.shape[0])
-    fM = ca.Function("M", [d.q, d.p], [d.M])
-    fr = ca.Function("r", [d.q, d.q_dot, d.p], [rhs, d.qe_rates])
+    fr = ca.Function("free", [d.q, d.q_dot, d.p], [d.M, rhs, d.qe_rates])
     n = model.n
-    r, qe = fr(X[:n], X[n:], P)
-    return X, P, ca.vertcat(X[n:], ca.solve(fM(X[:n], P), r, "qr"), qe)
+    M, r, qe = fr(X[:n], X[n:], P)
+    return X, P, ca.vertcat(X[n:], ca.solve(M, r, "qr"), qe)
 
 
-def _free_integrator(x, p, ode, t_end) -> ca.Function:
+def _free_integrator(x, p, ode, t_end, profile=FREE_MOTION) -> ca.Function:
     """CVODES at tight tolerances for z_dot = ode(z[:len(x)], p) over [0, t_end]; call with x0, p -> xf."""
     sym = ca.MX if isinstance(x, ca.MX) else ca.SX
     z = sym.sym("z", ode.shape[0])
     body = ca.Function("f", [x, p], [ode])(z[: x.shape[0]], p)
-    return cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], REFERENCE)
+    return cvodes("free", {"x": z, "p": p, "ode": body}, [t_end], profile)
 
 
 def _integrate(F: ca.Function, x0, pv, extra=0):
@@ -218,12 +219,17 @@ def _integrate(F: ca.Function, x0, pv, extra=0):
     return np.array(F(x0=np.r_[x0, np.zeros(extra)], p=pv)["xf"]).ravel()
 
 
-def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
+def check_energy_drift(model, p, rng, t_end=1.0, runs=3, profile=FREE_MOTION) -> Check:
+    """Worst relative energy change over ``runs`` free motions from seeded states.
+
+    ``profile`` is the integrator's (:mod:`usmc.models.integrator`); tests compare the figure
+    with :data:`~usmc.models.integrator.REFERENCE`'s.
+    """
     x, P, ode = _free_rhs(model)
     ne = len(model.eliminated)
     fE = model.dynamics.functions["energy"]
     worst = 0.0
-    F = _free_integrator(x, P, ode, t_end)
+    F = _free_integrator(x, P, ode, t_end, profile)
     for _ in range(runs):
         q0 = rng.uniform(-0.5, 0.5, model.n)
         qd0 = rng.uniform(-1.0, 1.0, model.n)
@@ -240,8 +246,11 @@ def check_energy_drift(model, p, rng, t_end=1.0, runs=3) -> Check:
     return Check("energy_drift", worst <= tol, worst, tol, f"relative change of T + V over {t_end} s of free motion")
 
 
-def check_constraint(model, p, rng, t_end=1.0) -> Check:
-    """Reduced motion + reconstruction vs the full constrained motion from the same state."""
+def check_constraint(model, p, rng, t_end=1.0, profile=FREE_MOTION) -> Check:
+    """Reduced motion + reconstruction vs the full constrained motion from the same state.
+
+    ``profile`` is both integrators' (:mod:`usmc.models.integrator`).
+    """
     n, ne = model.n, len(model.eliminated)
     x, P, ode = _free_rhs(model)
     full = _full_constrained(model)
@@ -249,8 +258,8 @@ def check_constraint(model, p, rng, t_end=1.0) -> Check:
     w = ca.SX.sym("w", 2 * (n + ne))
     Pw = ca.SX.sym("p", len(model.parameters))
     ode_full = ca.vertcat(w[n + ne :], full(w[:n], w[n + ne :], ca.SX.zeros(model.m), Pw))
-    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], REFERENCE)
-    reduced = _free_integrator(x, P, ode, t_end)
+    F = cvodes("full", {"x": w, "p": Pw, "ode": ode_full}, [t_end], profile)
+    reduced = _free_integrator(x, P, ode, t_end, profile)
     worst = 0.0
     for _ in range(2):
         q0 = rng.uniform(-0.5, 0.5, n)
