@@ -2,15 +2,18 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
+# CI installs the pinned versions of .ci/constraints.txt (make test CONSTRAINTS=.ci/constraints.txt);
+# without it pip takes the newest releases (make test-newest checks them in a second environment).
+CONSTRAINTS ?=
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-fast test-newest lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q -e '.[test]'
+$(VENV)/.installed: pyproject.toml $(CONSTRAINTS) | $(BIN)/python
+	$(BIN)/python -m pip install -q -e '.[test]' $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
 	touch $@
 
 demo: $(VENV)/.installed
@@ -31,6 +34,9 @@ test: lint
 test-fast: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -m "not slow" -x
 
+test-newest:
+	$(MAKE) test VENV=.venv-newest CONSTRAINTS=
+
 bench: $(VENV)/.installed
 	$(BIN)/python bench/derive.py
 	$(BIN)/python bench/urdf.py
@@ -39,4 +45,4 @@ bench: $(VENV)/.installed
 	$(BIN)/python bench/export.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) .venv-newest build *.egg-info
