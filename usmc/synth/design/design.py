@@ -13,6 +13,7 @@ from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
     AdaptiveSpec,
+    ExportSpec,
     ControlSpec,
     FreeAcceleration,
     FreeReference,
@@ -63,6 +64,8 @@ class Design:
         The ``[parameters]`` overrides of the plant.
     estimation : EstimationSpec or None
         ``[estimation]``: the estimators of the exported sensor-to-duty loop.
+    export : ExportSpec
+        ``[export]``: the precision of the exported C.
 
     Assigning plain tables through :func:`dataclasses.replace` (``navigation={...}``) parses them.
     """
@@ -91,6 +94,7 @@ class Design:
     model_ref: str = ""
     plant_parameters: dict = field(default_factory=dict)
     estimation: EstimationSpec | None = None
+    export: ExportSpec = field(default_factory=ExportSpec)
     motor_speed: ca.Function | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -104,6 +108,8 @@ class Design:
             put("actuator", ActuatorSpec.parse(Table(dict(self.actuator), "actuator", self.source), self.model))
         if self.estimation is not None and not isinstance(self.estimation, EstimationSpec):
             put("estimation", EstimationSpec.parse(Table(dict(self.estimation), "estimation", self.source), self.model))
+        if not isinstance(self.export, ExportSpec):
+            put("export", ExportSpec.parse(Table(dict(self.export), "export", self.source)))
         if not isinstance(self.simulation, SimulationSpec):
             put("simulation", SimulationSpec.parse(Table(dict(self.simulation), "simulation", self.source), self.model))
         if not self.model_ref:
@@ -177,6 +183,8 @@ class Design:
         if self.reference:
             d["reference"] = dict(self.reference)
         d["simulation"] = self.simulation.to_dict()
+        if self.export != ExportSpec():
+            d["export"] = self.export.to_dict()
         if self.linear_K is not None:
             d["baselines"] = {"K": _plain(self.linear_K)}
         return d

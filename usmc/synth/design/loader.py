@@ -27,6 +27,7 @@ from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
     AdaptiveSpec,
+    ExportSpec,
     ControlSpec,
     FreeReference,
     GainsSpec,
@@ -52,6 +53,7 @@ TOP_KEYS = (
     "actuator",
     "baselines",
     "estimation",
+    "export",
 )
 
 
@@ -131,6 +133,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         )
     actuator = ActuatorSpec.parse(top.table("actuator"), sig) if "actuator" in top else None
     estimation = EstimationSpec.parse(top.table("estimation"), sig) if "estimation" in top else None
+    export = ExportSpec.parse(top.table("export")) if "export" in top else ExportSpec()
     linear_K = None
     if "baselines" in top:
         b = top.table("baselines").only(("K",))
@@ -166,6 +169,7 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         model_ref=model_ref,
         plant_parameters=plant_params,
         estimation=estimation,
+        export=export,
     )
 
 

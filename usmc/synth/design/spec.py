@@ -65,7 +65,18 @@ class DutyLaw(_Choice):
 
 
 class ActuatorType(_Choice):
+    """What the hardware takes: a torque (saturated), a DC motor's duty cycle, PWM counts."""
+
+    TORQUE = "torque"
     DC_MOTOR = "dc-motor"
+    PWM = "pwm"
+
+
+class Precision(_Choice):
+    """Floating-point type of the exported C and of the controller in the loop."""
+
+    DOUBLE = "double"
+    SINGLE = "single"
 
 
 class AdaptiveSign(_Choice):
@@ -473,11 +484,15 @@ class SimulationSpec(_Spec):
 
 @dataclass(frozen=True, eq=False)
 class ActuatorSpec(_Spec):
-    """``[actuator]``: DC motors driven by a duty cycle (thesis eq 110-113).
+    """``[actuator]``: what the hardware takes from the law's torque (docs/export.md).
 
-    ``speed``: per input, the motor's speed as an expression of the state (relative to the
+    ``type = "torque"``: the torque itself, saturated at ``limit`` (per input, > 0).
+    ``type = "dc-motor"``: DC motors driven by a duty cycle D in [-1, 1] (thesis eq 110-113):
+    ``speed``, per input, the motor's speed as an expression of the state (relative to the
     body it is fixed to); ``K_t``, ``K_b``, ``R_a``, ``V_s`` (> 0) default to the model's
     parameters of those names; ``duty`` is the :class:`DutyLaw`.
+    ``type = "pwm"``: the DC motor's duty as a signed count n = round(counts D) of a PWM timer
+    (``counts`` > 0, the count of D = 1), zero where |n| < ``dead_band`` (counts, >= 0).
     """
 
     speed: dict
@@ -487,18 +502,39 @@ class ActuatorSpec(_Spec):
     R_a: float | None = None
     V_s: float | None = None
     duty: DutyLaw = DutyLaw.MOTOR_INVERSE
+    limit: dict | None = None
+    counts: int | None = None
+    dead_band: int = 0
 
     CONSTANTS = ("K_t", "K_b", "R_a", "V_s")
 
     @classmethod
     def parse(cls, t: Table, sig) -> "ActuatorSpec":
-        t.only(("type", "speed", "duty", *cls.CONSTANTS))
         kind = t.choice("type", ActuatorType, "dc-motor")
+        if kind is ActuatorType.TORQUE:
+            t.only(("type", "limit"))
+            raw = t.raw("limit")
+            if isinstance(raw, dict):
+                lim_t = t.table("limit")
+                limit = lim_t.numbers(sig.inputs, "input", positive=True)
+                for inp in sig.inputs:
+                    if inp not in limit:
+                        lim_t.fail(inp, f"missing (expected one torque limit per input: {', '.join(sig.inputs)})")
+            else:
+                value = t.number("limit", positive=True)
+                limit = {inp: value for inp in sig.inputs}
+            return cls({}, kind, limit={inp: limit[inp] for inp in sig.inputs})
+        pwm = kind is ActuatorType.PWM
+        t.only(("type", "speed", "duty", *cls.CONSTANTS, *(("counts", "dead_band") if pwm else ())))
         duty = t.choice("duty", DutyLaw, "motor-inverse")
         consts = {k: t.optional_number(k, positive=True) for k in cls.CONSTANTS}
         missing = [k for k, v in consts.items() if v is None and k not in sig.parameters]
         if missing:
             t.fail_here(f"needs {', '.join(missing)} (expected as model parameters or keys of [actuator])")
+        counts, dead_band = None, 0
+        if pwm:
+            counts = t.integer("counts", minimum=1, maximum=2**24)
+            dead_band = t.integer("dead_band", 0, minimum=0, maximum=counts - 1)
         s = t.table("speed")
         s.keys_in(sig.inputs, "input")
         names = _names(sig)
@@ -507,9 +543,33 @@ class ActuatorSpec(_Spec):
             if inp not in s:
                 s.fail(inp, f"missing (expected one motor speed expression per input: {', '.join(sig.inputs)})")
             speed[inp] = s.expression(inp, names)
-        return cls(speed, kind, duty=duty, **consts)
+        return cls(speed, kind, duty=duty, counts=counts, dead_band=dead_band, **consts)
+
+    @property
+    def motors(self) -> bool:
+        """True for DC motors (``dc-motor`` and ``pwm``): a back-emf the linearisation sees."""
+        return self.type is not ActuatorType.TORQUE
 
     def to_dict(self) -> dict:
+        if self.type is ActuatorType.TORQUE:
+            return _plain({"type": self.type, "limit": dict(self.limit or {})})
         d = {"type": self.type, "speed": dict(self.speed), "duty": self.duty}
         d.update({k: getattr(self, k) for k in self.CONSTANTS})
+        if self.type is ActuatorType.PWM:
+            d.update(counts=self.counts, dead_band=self.dead_band)
         return _plain(d)
+
+
+@dataclass(frozen=True, eq=False)
+class ExportSpec(_Spec):
+    """``[export]``: ``precision = "double" | "single"`` of the exported C (docs/export.md)."""
+
+    precision: Precision = Precision.DOUBLE
+
+    @classmethod
+    def parse(cls, t: Table) -> "ExportSpec":
+        t.only(("precision",))
+        return cls(t.choice("precision", Precision, "double"))
+
+    def to_dict(self) -> dict:
+        return _plain({"precision": self.precision})

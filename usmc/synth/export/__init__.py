@@ -10,6 +10,7 @@ from usmc import progress
 from usmc.errors import ExportError
 from usmc.synth.export.c import CExporter
 from usmc.synth.export.common import EXPORTERS, Exporter, ExportInfo, export_info, register
+from usmc.synth.export.hardware import hardware_step
 from usmc.synth.export.python import PYTHON_OPERATIONS, PythonExporter
 from usmc.synth.law.controller import build_controller, step_function
 
@@ -22,22 +23,26 @@ __all__ = [
     "Exporter",
     "PythonExporter",
     "export_info",
+    "hardware_step",
     "register",
     "render_all",
 ]
 
 
-def render_all(syn, dt: float | None = None) -> dict[str, str]:
+def render_all(syn, dt: float | None = None, precision: str | None = None) -> dict[str, str]:
     """Every registered exporter's files for a synthesis result's step Function.
 
     The step runs at the rate the synthesis judged its sampled loop at (``syn.rate``): no export
-    runs at a rate it was not judged at.
+    runs at a rate it was not judged at.  Its ``u`` is what the hardware takes, through the
+    design's ``[actuator]`` (:func:`usmc.synth.export.hardware.hardware_step`).
 
     Parameters
     ----------
     syn : Synthesis
     dt : float, optional
         Sample time in s; must be 1 / ``syn.rate`` (the default).
+    precision : str, optional
+        ``"double"`` or ``"single"``; default the design's ``[export] precision``.
 
     Returns
     -------
@@ -46,10 +51,11 @@ def render_all(syn, dt: float | None = None) -> dict[str, str]:
         ``update.h``, ``update.c``, ``update.py`` for a design with ``[estimation]``.
     """
     dt = judged_dt(syn, dt)
-    progress.stage("generating the C and Python code of the controller step")
+    precision = str(precision if precision is not None else syn.design.export.precision)
+    progress.stage(f"generating the C and Python code of the controller step ({precision} precision)")
     controller = build_controller(syn)
-    function = step_function(syn, dt, controller=controller)
-    info = export_info(syn, dt, controller=controller)
+    function = hardware_step(syn.design, step_function(syn, dt, controller=controller))
+    info = export_info(syn, dt, controller=controller, precision=precision)
     files: dict[str, str] = {}
     for name, cls in EXPORTERS.items():
         rendered = cls(function, info).render()

@@ -1,4 +1,8 @@
-"""C99 export of the step Function: controller.h, controller.c and a 100 Hz harness."""
+"""C99 export of the step Function: controller.h, controller.c and a fixed-rate harness.
+
+Double precision by default; ``info["precision"] == "single"`` writes ``float`` throughout
+(:mod:`usmc.synth.export.precision`).
+"""
 
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ from usmc.synth.export.common import (
     ExportInfo,
     register,
 )
+from usmc.synth.export.precision import c_float, single_precision_code
 
 
 @register("c")
@@ -35,8 +40,9 @@ class CExporter(Exporter):
 
     def render(self) -> dict[str, str]:
         """``controller.h``, ``controller.c``, ``controller_main.c`` -> content."""
+        single = _single(self.info)
         options = {
-            "casadi_real": "double",
+            "casadi_real": _real(self.info),
             "casadi_int": "int",
             "with_header": False,
             "with_export": False,
@@ -46,6 +52,8 @@ class CExporter(Exporter):
         generator = ca.CodeGenerator("controller", options)  # type: ignore[arg-type]
         generator.add(self.function)
         code = generator.dump()
+        if single:
+            code = single_precision_code(code)
         return {
             "controller.h": _c_header(self.info, self.function),
             "controller.c": _c_source(self.info, self.function, code, _work_sizes(code, GENERATED_NAME)),
@@ -85,6 +93,20 @@ def _c_double(value: float) -> str:
     return repr(float(value))
 
 
+def _single(info: ExportInfo) -> bool:
+    return info.get("precision", "double") == "single"
+
+
+def _real(info: ExportInfo) -> str:
+    """The C type of the export: ``double`` or ``float``."""
+    return "float" if _single(info) else "double"
+
+
+def _c_real(info: ExportInfo, value: float) -> str:
+    """A literal of the export's type: exact double, or the nearest float with the f suffix."""
+    return c_float(value) if _single(info) else _c_double(value)
+
+
 def _c_idents(names: list[str], what: str) -> list[str]:
     """Macro suffixes for names (non-identifier characters become '_'), unique or an error."""
     idents = [re.sub(r"\W", "_", name, flags=re.ASCII) for name in names]
@@ -97,23 +119,24 @@ def _c_idents(names: list[str], what: str) -> list[str]:
     return idents
 
 
-def _c_array_param(const: bool, name: str, size_macro: str, size: int) -> str:
+def _c_array_param(const: bool, name: str, size_macro: str, size: int, real: str = "double") -> str:
     """``const double x[USMC_NX]``, or a pointer when the size is 0."""
     qualifier = "const " if const else ""
-    return f"{qualifier}double {name}[{size_macro}]" if size else f"{qualifier}double *{name}"
+    return f"{qualifier}{real} {name}[{size_macro}]" if size else f"{qualifier}{real} *{name}"
 
 
 def _c_prototype(info: ExportInfo) -> str:
     nx, nqe, nz = len(info["state"]), len(info["eliminated"]), len(info["controller_state"])
     nparam, nu = len(info["parameters"]), len(info["inputs"])
+    real = _real(info)
     params = [
-        "double t",
-        _c_array_param(True, "x", "USMC_NX", nx),
-        _c_array_param(True, "qe", "USMC_NQE", nqe),
-        _c_array_param(True, "z_in", "USMC_NZ", nz),
-        _c_array_param(True, "p", "USMC_NP", nparam),
-        _c_array_param(False, "u", "USMC_NU", nu),
-        _c_array_param(False, "z_out", "USMC_NZ", nz),
+        f"{real} t",
+        _c_array_param(True, "x", "USMC_NX", nx, real),
+        _c_array_param(True, "qe", "USMC_NQE", nqe, real),
+        _c_array_param(True, "z_in", "USMC_NZ", nz, real),
+        _c_array_param(True, "p", "USMC_NP", nparam, real),
+        _c_array_param(False, "u", "USMC_NU", nu, real),
+        _c_array_param(False, "z_out", "USMC_NZ", nz, real),
     ]
     return "int usmc_step(" + ", ".join(params[:4]) + ",\n              " + ", ".join(params[4:]) + ")"
 
@@ -127,13 +150,17 @@ def _c_index_block(prefix: str, title: str, names: list[str], notes: list[str]) 
     return "\n".join(lines)
 
 
-def _c_initialiser(values: list[float]) -> str:
+def _c_initialiser(values: list[float], info: ExportInfo | None = None) -> str:
     """``{ v0, v1, ... }``; ``{ 0.0 }`` for none (arrays are declared USMC_DIM(n) >= 1 long)."""
-    return "{ " + (", ".join(_c_double(v) for v in values) or "0.0") + " }"
+    single = info is not None and _single(info)
+    lit = c_float if single else _c_double
+    return "{ " + (", ".join(lit(v) for v in values) or ("0.0f" if single else "0.0")) + " }"
 
 
 def _c_header(info: ExportInfo, fn: ca.Function) -> str:
     units = info["units"]
+    real, precision = _real(info), info.get("precision", "double")
+    libm = ", sinf/cosf/sqrtf" if _single(info) else ""
     nx, nqe, nz = len(info["state"]), len(info["eliminated"]), len(info["controller_state"])
     nparam, nu = len(info["parameters"]), len(info["inputs"])
     p_notes = [
@@ -154,14 +181,15 @@ def _c_header(info: ExportInfo, fn: ca.Function) -> str:
  * Call usmc_step() once per sample period USMC_DT (s).  C99, no heap allocation, reentrant
  * (work arrays live on the caller's stack).  Compile controller.c with this header; link -lm.
  *
- *     const double p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT;
- *     double z[USMC_DIM(USMC_NZ)] = ...;          (the controller state, see USMC_Z_*)
- *     double u[USMC_NU];
+ *     const {real} p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT;
+ *     {real} z[USMC_DIM(USMC_NZ)] = ...;          (the controller state, see USMC_Z_*)
+ *     {real} u[USMC_NU];
  *     every USMC_DT seconds:
  *         read x (USMC_X_*) and qe (USMC_QE_*), then
  *         status = usmc_step(t, x, qe, z, p, u, z);    (z_out may alias z_in)
- *         apply u if status == USMC_STATUS_OK (u is 0 otherwise)
+ *         write u to the actuator (USMC_U_UNIT; 0 unless status == USMC_STATUS_OK)
  *
+ * Precision: {precision} ({real} state, parameters, constants and arithmetic{libm}).
  * All quantities are in SI units (m, rad, s, kg, N, N m) unless a parameter says otherwise.
  */
 #ifndef USMC_CONTROLLER_H
@@ -173,7 +201,11 @@ extern "C" {{
 
 #define USMC_MODEL {_c_string(info["model"])}
 #define USMC_DESIGN {_c_string(info["design"])}
-#define USMC_DT {_c_double(info["dt"])}  /* sample time in s */
+#define USMC_DT {_c_real(info, info["dt"])}  /* sample time in s */
+#define USMC_RATE_HZ {_c_double(1.0 / info["dt"])}  /* sample rate the loop was judged at */
+#define USMC_SINGLE_PRECISION {int(_single(info))}  /* 1: float arithmetic throughout */
+#define USMC_ACTUATOR {_c_string(info.get("actuator", "torque"))}  /* what u drives: torque, dc-motor or pwm */
+#define USMC_U_UNIT {_c_string(info.get("command_unit", "N m"))}  /* unit of u: N m, 1 (duty in [-1, 1]) or counts */
 
 #define USMC_NX {nx}   /* x = (q, q_dot): measured coordinates and rates */
 #define USMC_NQE {nqe}  /* qe: eliminated coordinates, reconstructed from the rolling constraints */
@@ -203,8 +235,8 @@ extern "C" {{
     }
 
 {_c_index_block("USMC_P_", "Parameters p: index, name = default value and unit", info["parameters"], p_notes)}
-/* Initialiser of p with the defaults above: const double p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT; */
-#define USMC_P_DEFAULT {_c_initialiser(info["p_default"])}
+/* Initialiser of p with the defaults above: const {real} p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT; */
+#define USMC_P_DEFAULT {_c_initialiser(info["p_default"], info)}
 
 {_c_index_block("USMC_U_", "Inputs u: index, name", info["inputs"], info["inputs"])}
 
@@ -233,9 +265,11 @@ extern "C" {{
 
 def _c_source(info: ExportInfo, fn: ca.Function, code: str, work: dict[str, int]) -> str:
     nz = len(info["controller_state"])
+    real = _real(info)
+    zero, limit = ("0.0f", f"{_STATUS_LIMIT}.0f") if _single(info) else ("0.0", f"{_STATUS_LIMIT}.0")
     if nz:
         copy = (
-            "    double z_copy[USMC_NZ];  /* z_out may alias z_in: the generated code may write\n"
+            f"    {real} z_copy[USMC_NZ];  /* z_out may alias z_in: the generated code may write\n"
             "                                z_next before it has read all of z */\n"
             "    int i;\n"
         )
@@ -282,7 +316,7 @@ def _c_source(info: ExportInfo, fn: ca.Function, code: str, work: dict[str, int]
     casadi_real *res[USMC_SZ_RES];
     casadi_int iw[USMC_DIM(USMC_SZ_IW)];
     casadi_real w[USMC_DIM(USMC_SZ_W)];
-{copy}    double status = USMC_STATUS_NOT_FINITE;
+{copy}    {real} status = ({real}) USMC_STATUS_NOT_FINITE;
 
 {fill}    arg[0] = &t;
     arg[1] = x;
@@ -295,13 +329,14 @@ def _c_source(info: ExportInfo, fn: ca.Function, code: str, work: dict[str, int]
     /* An SX Function's generated code always returns 0. */
     (void) {GENERATED_NAME}(arg, res, iw, w, 0);
     /* status is a small non-negative integer; the range check keeps the conversion defined for nan. */
-    return (status >= 0.0 && status < {_STATUS_LIMIT}.0) ? (int) status : USMC_STATUS_NOT_FINITE;
+    return (status >= {zero} && status < {limit}) ? (int) status : USMC_STATUS_NOT_FINITE;
 }}
 """
 
 
 def _c_main(info: ExportInfo) -> str:
     nqe = len(info["eliminated"])
+    real = _real(info)
     return f"""\
 /*
  * controller_main.c - a fixed-step loop at 1/USMC_DT Hz around usmc_step(): an example and a smoke test.
@@ -321,23 +356,23 @@ def _c_main(info: ExportInfo) -> str:
 
 int main(void)
 {{
-    static const double x[USMC_NX] = {_c_initialiser(info["x0"])};
-    const double qe[USMC_DIM(USMC_NQE)] = {_c_initialiser([0.0] * nqe)};
-    double z[USMC_DIM(USMC_NZ)] = {_c_initialiser(info["z0"])};
-    const double p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT;
-    double u[USMC_NU];
+    static const {real} x[USMC_NX] = {_c_initialiser(info["x0"], info)};
+    const {real} qe[USMC_DIM(USMC_NQE)] = {_c_initialiser([0.0] * nqe, info)};
+    {real} z[USMC_DIM(USMC_NZ)] = {_c_initialiser(info["z0"], info)};
+    const {real} p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT;
+    {real} u[USMC_NU];
     long count[3] = {{0, 0, 0}};
     int k, i;
 
-    printf("usmc controller %s (model %s): %d steps of %g s\\n", USMC_DESIGN, USMC_MODEL, STEPS, USMC_DT);
+    printf("usmc controller %s (model %s): %d steps of %g s\\n", USMC_DESIGN, USMC_MODEL, STEPS, (double) USMC_DT);
     for (k = 0; k < STEPS; ++k) {{
-        double t = k * USMC_DT;
+        {real} t = ({real}) k * USMC_DT;
         int status = usmc_step(t, x, qe, z, p, u, z);
         count[status >= 0 && status <= 2 ? status : USMC_STATUS_NOT_FINITE] += 1;
         if (k % PRINT_EVERY == 0 || k == STEPS - 1) {{
-            printf("step %d t %.17g status %d u", k, t, status);
+            printf("step %d t %.17g status %d u", k, (double) t, status);
             for (i = 0; i < USMC_NU; ++i) {{
-                printf(" %.17g", u[i]);
+                printf(" %.17g", (double) u[i]);
             }}
             printf("\\n");
         }}

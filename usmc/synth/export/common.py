@@ -75,6 +75,12 @@ class ExportInfo(TypedDict):
         The operating point (the state the C harness holds).
     z0 : list of float
         Controller state at x0 and t = 0.
+    precision : str
+        ``"double"`` or ``"single"``: the C type of the export.
+    actuator : str
+        What u drives: ``"torque"`` (no ``[actuator]`` or a torque one), ``"dc-motor"``, ``"pwm"``.
+    command_unit : str
+        Unit of u: ``"N m"``, ``"1"`` (a duty cycle in [-1, 1]) or ``"counts"``.
     """
 
     model: str
@@ -89,9 +95,16 @@ class ExportInfo(TypedDict):
     inputs: list[str]
     x0: list[float]
     z0: list[float]
+    precision: str
+    actuator: str
+    command_unit: str
 
 
-def export_info(syn, dt: float = 0.01, controller=None) -> ExportInfo:
+#: Keys of :class:`ExportInfo` that metadata may leave out, and their defaults.
+OPTIONAL_INFO = {"precision": "double", "actuator": "torque", "command_unit": "N m"}
+
+
+def export_info(syn, dt: float = 0.01, controller=None, precision: str = "double") -> ExportInfo:
     """The metadata of a synthesis result's step Function (:func:`step_function` defaults).
 
     Parameters
@@ -101,6 +114,8 @@ def export_info(syn, dt: float = 0.01, controller=None) -> ExportInfo:
         Sample time in s.
     controller : Controller, optional
         ``build_controller(syn)`` when already built (the step Function's).
+    precision : str
+        ``"double"`` or ``"single"``.
 
     Returns
     -------
@@ -110,6 +125,9 @@ def export_info(syn, dt: float = 0.01, controller=None) -> ExportInfo:
     ctrl = controller if controller is not None else build_controller(syn)
     model = ctrl.law.model
     z0 = ctrl.initial_state(syn.x0, syn.p, design.free_value)
+    act = getattr(design, "actuator", None)
+    kind = str(act.type) if act is not None else "torque"
+    unit = {"torque": "N m", "dc-motor": "1", "pwm": "counts"}[kind]
     return ExportInfo(
         model=model.name,
         design=design.name,
@@ -123,6 +141,9 @@ def export_info(syn, dt: float = 0.01, controller=None) -> ExportInfo:
         inputs=list(model.inputs),
         x0=[float(v) for v in syn.x0],
         z0=[float(v) for v in z0],
+        precision=str(precision),
+        actuator=kind,
+        command_unit=unit,
     )
 
 
@@ -173,6 +194,7 @@ def register(name: str) -> Callable[[type[Exporter]], type[Exporter]]:
 
 
 def _checked_info(info: Mapping) -> ExportInfo:
+    info = {**OPTIONAL_INFO, **info}
     missing = sorted(set(ExportInfo.__annotations__) - set(info))
     if missing:
         raise ExportError(f"export metadata lacks {', '.join(missing)}")
@@ -186,6 +208,8 @@ def _checked_info(info: Mapping) -> ExportInfo:
     for key in ("p_default", "x0", "z0"):
         if not all(math.isfinite(v) for v in info[key]):
             raise ExportError(f"export metadata: {key} must be finite")
+    if info["precision"] not in ("double", "single"):
+        raise ExportError(f"export metadata: precision is {info['precision']!r} (expected 'double' or 'single')")
     if not (math.isfinite(info["dt"]) and info["dt"] > 0):
         raise ExportError(f"export metadata: dt must be a positive number of seconds, got {info['dt']!r}")
     return ExportInfo(**{k: info[k] for k in ExportInfo.__annotations__})  # type: ignore[typeddict-item]

@@ -108,9 +108,14 @@ class MotorLoop:
 
 
 def motor_loop(design, x0) -> MotorLoop | None:
-    """The design's ``[actuator]`` (DC motors) linearised at x0, or None without one."""
+    """The design's ``[actuator]`` linearised at x0: DC motors (``dc-motor``, ``pwm``), else None.
+
+    A torque actuator's saturation is the identity inside its limits, and a PWM count's
+    rounding and dead band are a bounded error of at most max(1/2, dead_band) / counts in duty
+    about the DC motor's map: the linear loop is the DC motor's (docs/export.md).
+    """
     table = getattr(design, "actuator", None)
-    if not table:
+    if not table or not table.motors:
         return None
     import casadi as ca
 
