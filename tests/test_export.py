@@ -33,6 +33,7 @@ from usmc.synth.export import (
     ExportError,
     PythonExporter,
     export_info,
+    hardware_step,
     render_all,
 )
 from usmc.synth.law.controller import step_function
@@ -318,7 +319,7 @@ def exported(tmp_path_factory) -> dict[str, Exported]:
         for fname, content in files.items():
             (folder / fname).write_text(content)
         module = import_file(folder / "controller.py", f"usmc_exported_{name.replace('-', '_')}")
-        out[name] = Exported(name, syn, step_function(syn, DT), export_info(syn, DT), files, folder, module)
+        out[name] = Exported(name, syn, hardware_step(syn.design, step_function(syn, DT)), export_info(syn, DT), files, folder, module)
     return out
 
 
