@@ -10,6 +10,7 @@ from __future__ import annotations
 import usmc.commands.models  # noqa: F401  (first: imports sort before from-imports)
 from usmc.commands import (
     design,  # noqa: E402, F401, I001
+    export,  # noqa: E402, F401, I001
     identify,  # noqa: E402, F401, I001
     plant,  # noqa: E402, F401, I001
     report,  # noqa: E402, F401, I001

@@ -69,6 +69,9 @@ def synthesize_cmd(
         False, "--rate-scan", help="Also find the slowest stable sample rate [Hz] (sampled.min_stable_rate)."
     ),
     param: Optional[str] = typer.Option(None, "--param", help=PARAM_HELP_DESIGN),
+    precision: Optional[str] = typer.Option(
+        None, "--precision", help="C type of the export: double or single (default: [export] precision, else double)."
+    ),
 ):
     """Build the USMC law, take or match its gains (LQR + IPOPT), judge its stability, export it.
 
@@ -86,7 +89,15 @@ def synthesize_cmd(
     from usmc.synth.pipeline import controller_rate, synthesize
 
     dt = _number(dt, "--dt", low=1e-6, high=10.0)
+    if precision is not None and precision not in ("double", "single"):
+        from usmc.errors import InputError
+
+        raise InputError(f"--precision: is {precision!r} (expected double or single)")
     d = with_parameters(load_design(design), param)
+    if precision is not None:
+        from dataclasses import replace
+
+        d = replace(d, export={"precision": precision})
     if match_rate is not None:
         match_rate = float(_number(match_rate, "--rate", low=0.0, low_open=True) or match_rate)
         if d.match is None:
@@ -106,6 +117,10 @@ def synthesize_cmd(
     with _progress(f"synthesising {d.name}" + (" (matching gains)" if d.match else "")):
         result = synthesize(d, rate=rate)
     data = result.gains_json()
+    data["export"] = {
+        "precision": str(d.export.precision),
+        "actuator": str(d.actuator.type) if d.actuator is not None else "torque",
+    }
     if rate_scan:
         from usmc.synth.ratescan import rate_scan as scan_rates
 
