@@ -237,6 +237,8 @@ extern "C" {{
 {_c_index_block("USMC_P_", "Parameters p: index, name = default value and unit", info["parameters"], p_notes)}
 /* Initialiser of p with the defaults above: const {real} p[USMC_DIM(USMC_NP)] = USMC_P_DEFAULT; */
 #define USMC_P_DEFAULT {_c_initialiser(info["p_default"], info)}
+/* Initialiser of z at the operating point: {real} z[USMC_DIM(USMC_NZ)] = USMC_Z0; */
+#define USMC_Z0 {_c_initialiser(info["z0"], info)}
 
 {_c_index_block("USMC_U_", "Inputs u: index, name", info["inputs"], info["inputs"])}
 
