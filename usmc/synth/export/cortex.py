@@ -168,7 +168,8 @@ def build_cortex_m4f(folder: str | Path, out: str | Path | None = None) -> Targe
         _run([*gcc, "-c", "use.c", "-o", "use.o"], work, what)
         _run([*gcc, "-c", "mps2_start.c", "-o", "mps2_start.o"], work, what)
         _run(
-            [*gcc, "-nostartfiles", "-T", "mps2.ld", "-Wl,--gc-sections", "-o", "controller.elf"]
+            # nosys: stubs of the system calls, so that a heap call links and is reported
+            [*gcc, "-nostartfiles", "--specs=nosys.specs", "-T", "mps2.ld", "-Wl,--gc-sections", "-o", "controller.elf"]
             + ["use.o", "controller.o", "mps2_start.o", "-lm", "-lc", "-lgcc"],
             work,
             what,
@@ -272,8 +273,13 @@ def _parse(text: str, width: int) -> np.ndarray:
     return np.array([[int(v, 16) for v in r] for r in rows], dtype=np.uint64)
 
 
-def run_parity(folder: str | Path, t, X, QE, Z, p, timeout: float = 600.0) -> ParityRun:
-    """Run ``usmc_step`` of the single-precision export in ``folder`` on the host and in QEMU."""
+def run_parity(
+    folder: str | Path, t, X, QE, Z, p, timeout: float = 600.0, extra_sources: dict[str, str] | None = None
+) -> ParityRun:
+    """Run ``usmc_step`` of the single-precision export in ``folder`` on the host and in QEMU.
+
+    ``extra_sources`` (file name -> C source) are compiled into both builds.
+    """
     folder = Path(folder)
     _require_single(folder)
     _require(qemu=True)
@@ -289,11 +295,14 @@ def run_parity(folder: str | Path, t, X, QE, Z, p, timeout: float = 600.0) -> Pa
         for name in ("parity_main.c", "mps2_start.c", "mps2.ld"):
             (work / name).write_text(_firmware(name))
         (work / "parity_states.h").write_text(parity_header(t, X, QE, Z, p))
+        extra = sorted(extra_sources or {})
+        for name in extra:
+            (work / name).write_text((extra_sources or {})[name])
         what = f"{folder}: the parity build"
-        _run(["cc", "-O2", *COMMON_FLAGS, "controller.c", "parity_main.c", "-lm", "-o", "host"], work, what)
+        _run(["cc", "-O2", *COMMON_FLAGS, "controller.c", "parity_main.c", *extra, "-lm", "-o", "host"], work, what)
         host = _run([str(work / "host")], work, what)
         gcc = ["arm-none-eabi-gcc", *TARGET_FLAGS, *COMMON_FLAGS, "-DUSMC_TARGET", "-nostartfiles", "-T", "mps2.ld"]
-        _run([*gcc, "controller.c", "parity_main.c", "mps2_start.c", "-lm", "-lc", "-lgcc", "-o", "m4f.elf"], work, what)
+        _run([*gcc, "controller.c", "parity_main.c", "mps2_start.c", *extra, "-lm", "-lc", "-lgcc", "-o", "m4f.elf"], work, what)
         qemu = [QEMU, "-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none"]
         qemu += ["-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel", "m4f.elf"]
         target = _run(qemu, work, f"{folder}: the QEMU run", timeout, stderr=True)

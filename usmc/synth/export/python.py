@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import struct
 from typing import Callable
 
 import casadi as ca
@@ -122,6 +123,18 @@ def _remainder(x, y):
         return math.nan
 
 
+#: IEEE single precision, for :func:`_f32` (defined in controller.py too).
+_F32 = struct.Struct("<f")
+
+
+def _f32(v):
+    """v rounded to the nearest IEEE single (C's float), +-inf where it rounds beyond the range."""
+    try:
+        return _F32.unpack(_F32.pack(v))[0]
+    except OverflowError:
+        return math.copysign(math.inf, v)
+
+
 def _fmin(x, y):
     """C fmin: a nan argument is ignored."""
     if x != x:
@@ -216,7 +229,7 @@ class PythonExporter(Exporter):
 
     def render(self) -> dict[str, str]:
         """``controller.py`` -> content."""
-        body, helpers = _python_body(self.function)
+        body, helpers = _python_body(self.function, self.info.get("precision") == "single")
         return {"controller.py": _python_module(self.info, self.function, body, helpers)}
 
 
@@ -228,22 +241,30 @@ def _py_float(value: float) -> str:
     return repr(float(value))
 
 
-def _python_body(fn: ca.Function) -> tuple[list[str], list[Callable]]:
-    """One statement per instruction, and the helpers they call (in first-use order)."""
+def _python_body(fn: ca.Function, single: bool = False) -> tuple[list[str], list[Callable]]:
+    """One statement per instruction, and the helpers they call (in first-use order).
+
+    ``single``: every input, constant and result is rounded to the nearest IEEE single
+    (:func:`_f32`), the float C's arithmetic: an operation +, -, *, / or sqrt on floats computed
+    in double and rounded once equals the float operation (double has more than 2 * 24 + 2 bits).
+    """
     lines: list[str] = []
-    helpers: list[Callable] = []
+    helpers: list[Callable] = [_f32] if single else []
+    wrap = (lambda e: f"_f32({e})") if single else (lambda e: e)
     for k in range(fn.n_instructions()):
         op = fn.instruction_id(k)
         ins, outs = fn.instruction_input(k), fn.instruction_output(k)
         if op == ca.OP_CONST:
-            lines.append(f"w{outs[0]} = {_py_float(fn.instruction_constant(k))}")
+            value = fn.instruction_constant(k)
+            lines.append(f"w{outs[0]} = {_py_float(_f32(value) if single else value)}")
         elif op == ca.OP_INPUT:
-            lines.append(f"w{outs[0]} = arg{ins[0]}[{ins[1]}]")
+            lines.append(f"w{outs[0]} = {wrap(f'arg{ins[0]}[{ins[1]}]')}")
         elif op == ca.OP_OUTPUT:
             lines.append(f"res{outs[0]}[{outs[1]}] = w{ins[0]}")
         elif op in _PY_OPS:
             template, needs = _PY_OPS[op]
-            lines.append(f"w{outs[0]} = " + template.format(*(f"w{i}" for i in ins)))
+            expr = template.format(*(f"w{i}" for i in ins))
+            lines.append(f"w{outs[0]} = " + (wrap(f"({expr})") if single else expr))
             helpers += [h for h in needs if h not in helpers]
         else:
             raise ExportError(
@@ -252,6 +273,12 @@ def _python_body(fn: ca.Function) -> tuple[list[str], list[Callable]]:
                 f"(it handles {', '.join(sorted(_OP_NAMES[o] for o in PYTHON_OPERATIONS))})"
             )
     return lines, helpers
+
+
+_SINGLE_NOTE = (
+    ": every input, constant and result is rounded to the nearest IEEE single, as the float C "
+    "computes (a parity check of controller.c, not a fast path)"
+)
 
 
 def _py_doc(text: str) -> str:
@@ -295,7 +322,9 @@ by zero, log(0), overflow.
 once per sample period DT = {info["dt"]!r} s, then z = z_next.  status: STATUS_OK (0);
 STATUS_SINGULAR (1), the underactuation solve is singular, u = 0, z_next = z;
 STATUS_NOT_FINITE (2), an input or output is not finite, u = 0, z_next = z (0 if not
-finite).  u and z_next are finite in every case.  SI units throughout.
+finite).  u and z_next are finite in every case.  SI units throughout; u is what the
+actuator takes ({info.get("actuator", "torque")}, unit {info.get("command_unit", "N m")}).
+Precision {info.get("precision", "double")}{_SINGLE_NOTE if info.get("precision") == "single" else ""}.
 
 {tables}
 """)
@@ -308,8 +337,12 @@ finite).  u and z_next are finite in every case.  SI units throughout.
 """{doc}"""
 
 import math
+import struct
 
 import numpy as np
+
+_F32 = struct.Struct("<f")
+PRECISION = {info.get("precision", "double")!r}
 
 MODEL = {info["model"]!r}
 DESIGN = {info["design"]!r}
