@@ -34,7 +34,8 @@ pytestmark = [
     pytest.mark.compiler,
     pytest.mark.skipif(
         bool(MISSING),
-        reason=f"SKIPPED: needs {', '.join(MISSING)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)",
+        reason=f"SKIPPED: needs {', '.join(MISSING)} "
+        "(apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)",
     ),
 ]
 
@@ -45,8 +46,16 @@ from test_export_single import DESIGNS, N_STATES, Case  # noqa: E402
 REF_TRIG = r"""
 float usmc_ref_sinf(float x);
 float usmc_ref_cosf(float x);
-static float ref_sin_poly(float r) { float r2 = r * r; return r * (1.0f + r2 * (-1.0f / 6.0f + r2 * (1.0f / 120.0f + r2 * (-1.0f / 5040.0f + r2 * (1.0f / 362880.0f))))); }
-static float ref_cos_poly(float r) { float r2 = r * r; return 1.0f + r2 * (-0.5f + r2 * (1.0f / 24.0f + r2 * (-1.0f / 720.0f + r2 * (1.0f / 40320.0f)))); }
+static float ref_sin_poly(float r)
+{
+    float r2 = r * r;
+    return r * (1.0f + r2 * (-1.0f / 6.0f + r2 * (1.0f / 120.0f + r2 * (-1.0f / 5040.0f + r2 / 362880.0f))));
+}
+static float ref_cos_poly(float r)
+{
+    float r2 = r * r;
+    return 1.0f + r2 * (-0.5f + r2 * (1.0f / 24.0f + r2 * (-1.0f / 720.0f + r2 / 40320.0f)));
+}
 static float ref_trig(float x, int shift)
 {
     float kf = x * 0.636619772f;
@@ -92,7 +101,10 @@ def test_the_build_check_finds_a_double_operation_and_a_heap_call(cases, tmp_pat
     src = cases[DESIGNS[0]].folder
     for name in ("controller.c", "controller.h"):
         shutil.copyfile(src / name, tmp_path / name)
-    extra = "\n#include <stdlib.h>\ndouble usmc_x3(double a) { return a * 3.0; }\nvoid *usmc_new(void) { return malloc(8); }\n"
+    extra = (
+        "\n#include <stdlib.h>\ndouble usmc_x3(double a) { return a * 3.0; }\n"
+        "void *usmc_new(void) { return malloc(8); }\n"
+    )
     (tmp_path / "controller.c").write_text((tmp_path / "controller.c").read_text() + extra)
     build = build_cortex_m4f(tmp_path)
     assert "__aeabi_dmul" in build.double_helpers and "malloc" in build.heap_calls
@@ -108,7 +120,11 @@ def _parity(case: Case, tmp: Path, same_trig: bool):
             shutil.copyfile(case.folder / name, tmp / name)
         code = (tmp / "controller.c").read_text()
         code = re.sub(r"\b(sin|cos)f\(", r"usmc_ref_\1f(", code)
-        code = code.replace('#include "controller.h"', '#include "controller.h"\nfloat usmc_ref_sinf(float x);\nfloat usmc_ref_cosf(float x);', 1)
+        code = code.replace(
+            '#include "controller.h"',
+            '#include "controller.h"\nfloat usmc_ref_sinf(float x);\nfloat usmc_ref_cosf(float x);',
+            1,
+        )
         (tmp / "controller.c").write_text(code)
         extra = {"ref_trig.c": REF_TRIG}
     return run_parity(folder, t, X, QE, Z, case.syn.p, extra_sources=extra), (t, X, QE, Z)

@@ -147,7 +147,7 @@ def test_single_controller_in_the_loop_keeps_the_verdict_and_the_tracking(cases,
     case = cases[name]
     cmp = precision_comparison(case.design, synthesis=case.syn)
     assert cmp.double.verdict == "ok" and cmp.single.verdict == "ok"
-    key = "lap_2" if "lap_2" in cmp.metric_changes else "theta_rms"
+    key = "lap_2" if "lap_2" in cmp.metric_changes else "rms_error_theta"
     assert abs(cmp.metric_changes[key]) < 0.01, cmp.to_dict()
     # the largest command difference is within the single-precision tolerance of the step
     assert 0.0 <= cmp.max_input_difference <= (1.0 if cmp.command_unit == "counts" else 1e-3), cmp.to_dict()
@@ -193,7 +193,19 @@ def test_actuator_table_errors_name_the_key(tmp_path):
         ({"type": "torque"}, "actuator.limit"),
         ({"type": "torque", "limit": {"F": -1.0}}, "actuator.limit.F"),
         ({"type": "pwm", "speed": {"F": "x_dot"}, "K_t": 1, "K_b": 1, "R_a": 1, "V_s": 1}, "actuator.counts"),
-        ({"type": "pwm", "speed": {"F": "x_dot"}, "K_t": 1, "K_b": 1, "R_a": 1, "V_s": 1, "counts": 10, "dead_band": 10}, "actuator.dead_band"),
+        (
+            {
+                "type": "pwm",
+                "speed": {"F": "x_dot"},
+                "K_t": 1,
+                "K_b": 1,
+                "R_a": 1,
+                "V_s": 1,
+                "counts": 10,
+                "dead_band": 10,
+            },
+            "actuator.dead_band",
+        ),
         ({"type": "servo"}, "actuator.type"),
     ):
         with pytest.raises(DesignError, match=needle.replace(".", r"\.")):
@@ -201,7 +213,9 @@ def test_actuator_table_errors_name_the_key(tmp_path):
 
 
 def test_exported_step_outputs_the_duty_with_the_safe_output_on_a_bad_status():
-    design = _design_with({"type": "dc-motor", "speed": {"F": "x_dot"}, "K_t": 0.5, "K_b": 0.1, "R_a": 2.0, "V_s": 12.0})
+    design = _design_with(
+        {"type": "dc-motor", "speed": {"F": "x_dot"}, "K_t": 0.5, "K_b": 0.1, "R_a": 2.0, "V_s": 12.0}
+    )
     syn = synthesize(design)
     dt = 1.0 / float(syn.rate)
     raw = step_function(syn, dt)
@@ -218,7 +232,14 @@ def test_exported_step_outputs_the_duty_with_the_safe_output_on_a_bad_status():
 
 
 def test_export_precision_from_the_design_file(tmp_path):
-    text = Path(FURUTA).read_text().replace('model = "../../examples/models/furuta.toml"', f'model = "{Path(FURUTA).parent.parent.parent / "examples/models/furuta.toml"}"')
+    text = (
+        Path(FURUTA)
+        .read_text()
+        .replace(
+            'model = "../../examples/models/furuta.toml"',
+            f'model = "{Path(FURUTA).parent.parent.parent / "examples/models/furuta.toml"}"',
+        )
+    )
     path = tmp_path / "d.toml"
     path.write_text(text + '\n[export]\nprecision = "single"\n')
     design = load_design(str(path))

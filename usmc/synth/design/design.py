@@ -13,8 +13,8 @@ from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
     AdaptiveSpec,
-    ExportSpec,
     ControlSpec,
+    ExportSpec,
     FreeAcceleration,
     FreeReference,
     GainsSpec,

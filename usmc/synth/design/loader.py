@@ -27,8 +27,8 @@ from usmc.synth.design.estimation import EstimationSpec
 from usmc.synth.design.spec import (
     ActuatorSpec,
     AdaptiveSpec,
-    ExportSpec,
     ControlSpec,
+    ExportSpec,
     FreeReference,
     GainsSpec,
     MatchSpec,

@@ -543,7 +543,9 @@ class ActuatorSpec(_Spec):
             if inp not in s:
                 s.fail(inp, f"missing (expected one motor speed expression per input: {', '.join(sig.inputs)})")
             speed[inp] = s.expression(inp, names)
-        return cls(speed, kind, duty=duty, counts=counts, dead_band=dead_band, **consts)
+        return cls(
+            speed, kind, consts["K_t"], consts["K_b"], consts["R_a"], consts["V_s"], duty, None, counts, dead_band
+        )
 
     @property
     def motors(self) -> bool:
@@ -553,10 +555,10 @@ class ActuatorSpec(_Spec):
     def to_dict(self) -> dict:
         if self.type is ActuatorType.TORQUE:
             return _plain({"type": self.type, "limit": dict(self.limit or {})})
-        d = {"type": self.type, "speed": dict(self.speed), "duty": self.duty}
+        d: dict = {"type": self.type, "speed": dict(self.speed), "duty": self.duty}
         d.update({k: getattr(self, k) for k in self.CONSTANTS})
         if self.type is ActuatorType.PWM:
-            d.update(counts=self.counts, dead_band=self.dead_band)
+            d.update({"counts": self.counts, "dead_band": self.dead_band})
         return _plain(d)
 
 

@@ -302,7 +302,11 @@ def run_parity(
         _run(["cc", "-O2", *COMMON_FLAGS, "controller.c", "parity_main.c", *extra, "-lm", "-o", "host"], work, what)
         host = _run([str(work / "host")], work, what)
         gcc = ["arm-none-eabi-gcc", *TARGET_FLAGS, *COMMON_FLAGS, "-DUSMC_TARGET", "-nostartfiles", "-T", "mps2.ld"]
-        _run([*gcc, "controller.c", "parity_main.c", "mps2_start.c", *extra, "-lm", "-lc", "-lgcc", "-o", "m4f.elf"], work, what)
+        _run(
+            [*gcc, "controller.c", "parity_main.c", "mps2_start.c", *extra, "-lm", "-lc", "-lgcc", "-o", "m4f.elf"],
+            work,
+            what,
+        )
         qemu = [QEMU, "-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none"]
         qemu += ["-semihosting-config", "enable=on,target=native", "-icount", "shift=0", "-kernel", "m4f.elf"]
         target = _run(qemu, work, f"{folder}: the QEMU run", timeout, stderr=True)

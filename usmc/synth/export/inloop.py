@@ -134,7 +134,7 @@ def _run(setup, F, step, act) -> tuple[SimulationResult, list[np.ndarray], list[
 
 
 def tracking_metrics(res: SimulationResult) -> dict[str, float]:
-    """The compared metrics: mean position error per lap (``lap_k``), else rms error per tracked coordinate."""
+    """The compared metrics: mean position error per lap (``lap_k``), rms errors (``rms_error_<coordinate>``)."""
     m = res.metrics
     out: dict[str, float] = {}
     pos = m.get("position_error") if isinstance(m.get("position_error"), dict) else None
@@ -144,6 +144,8 @@ def tracking_metrics(res: SimulationResult) -> dict[str, float]:
     for key, value in m.items():
         if isinstance(value, dict) and "rms" in value and key != "position_error":
             out[f"{key}_rms"] = float(value["rms"])
+    for coordinate, value in (m.get("rms_error") or {}).items():
+        out[f"rms_error_{coordinate}"] = float(value)
     return out
 
 
@@ -181,5 +183,7 @@ def precision_comparison(design, synthesis=None, t_end: float | None = None) -> 
         worst = max(worst, float(np.max(np.abs(us - ud))))
     md, ms = tracking_metrics(res_d), tracking_metrics(res_s)
     changes = {k: (ms[k] / md[k] - 1.0 if md[k] else math.inf) for k in md if k in ms}
-    unit = {"torque": "N m", "dc-motor": "1", "pwm": "counts"}[str(design.actuator.type) if design.actuator else "torque"]
+    unit = {"torque": "N m", "dc-motor": "1", "pwm": "counts"}[
+        str(design.actuator.type) if design.actuator else "torque"
+    ]
     return PrecisionComparison(res_d, res_s, worst, unit, changes)
