@@ -158,3 +158,22 @@ def test_qemu_within_the_single_tolerance_with_each_libm_and_instructions_per_st
     assert 0.5 * ops <= run.instructions_per_step <= 50 * ops, (run.instructions_per_step, ops)
     identical = float(np.mean(run.host == run.target))
     print(f"{name}: {run.instructions_per_step:.0f} instructions per step, {identical:.1%} of words bit-identical")
+
+
+@pytest.mark.slow
+def test_the_firmware_skeleton_builds_for_the_cortex_m4f(cases, tmp_path):
+    """examples/firmware builds around a single-precision export with -Werror, no double helper, no heap."""
+    import subprocess
+
+    firmware = Path(__file__).parent.parent / "examples" / "firmware"
+    for name in ("main.c", "vectors.c", "board.ld", "Makefile"):
+        shutil.copyfile(firmware / name, tmp_path / name)
+    for name in DESIGNS:
+        done = subprocess.run(
+            ["make", "-s", "-B", f"CONTROLLER={cases[name].folder}"], cwd=tmp_path, capture_output=True, text=True
+        )
+        assert done.returncode == 0, done.stderr
+        nm = subprocess.run(["arm-none-eabi-nm", "firmware.elf"], cwd=tmp_path, capture_output=True, text=True).stdout
+        symbols = {line.split()[-1] for line in nm.splitlines() if line.strip()}
+        assert {"SysTick_Handler", "usmc_step", "Reset_Handler"} <= symbols
+        assert not {s for s in symbols if s.startswith("__aeabi_d")} and "malloc" not in symbols

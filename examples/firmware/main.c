@@ -53,8 +53,9 @@ static void safe_output(void)
 
 void SysTick_Handler(void)
 {
-    float x[USMC_DIM(USMC_NX)], qe[USMC_DIM(USMC_NQE)], u[USMC_NU];
+    float x[USMC_DIM(USMC_NX)] = { 0.0f }, qe[USMC_DIM(USMC_NQE)] = { 0.0f }, u[USMC_NU];
     int status;
+    (void) SYST_CSR; /* clears COUNTFLAG: set again only if the counter wraps during this sample */
     if (stopped) {
         safe_output();
         return;
@@ -65,7 +66,8 @@ void SysTick_Handler(void)
     }
     busy = 1;
     board_read_state(x, qe);
-    /* t wraps at the period of the reference, not at float precision: keep it below ~1e4 s */
+    /* t = samples x USMC_DT: a float t resolves 1 ms up to about 8,000 s; for longer runs restart
+       ticks at a period of the reference */
     status = usmc_step((float) ticks * USMC_DT, x, qe, z, p, u, z);
     if (status == USMC_STATUS_OK) {
         board_write_actuator(u);
@@ -91,7 +93,7 @@ int main(void)
     (*(volatile uint32_t *) 0xE000ED88u) |= (0xFu << 20); /* enable the FPU */
     __asm__ volatile("dsb\n isb" ::: "memory");
     safe_output();
-    SYST_RVR = (uint32_t) ((float) CPU_HZ / (float) USMC_RATE_HZ) - 1u;
+    SYST_RVR = (uint32_t) ((float) CPU_HZ / USMC_RATE_HZ) - 1u;
     SYST_CVR = 0u;
     (void) SYST_CSR; /* clear COUNTFLAG */
     SYST_CSR = 7u;   /* processor clock, interrupt, enabled */

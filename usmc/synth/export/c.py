@@ -202,7 +202,7 @@ extern "C" {{
 #define USMC_MODEL {_c_string(info["model"])}
 #define USMC_DESIGN {_c_string(info["design"])}
 #define USMC_DT {_c_real(info, info["dt"])}  /* sample time in s */
-#define USMC_RATE_HZ {_c_double(1.0 / info["dt"])}  /* sample rate the loop was judged at */
+#define USMC_RATE_HZ {_c_real(info, 1.0 / info["dt"])}  /* sample rate the loop was judged at */
 #define USMC_SINGLE_PRECISION {int(_single(info))}  /* 1: float arithmetic throughout */
 #define USMC_ACTUATOR {_c_string(info.get("actuator", "torque"))}  /* what u drives: torque, dc-motor or pwm */
 #define USMC_U_UNIT {_c_string(info.get("command_unit", "N m"))}  /* unit of u: N m, 1 (duty in [-1, 1]) or counts */
