@@ -3,7 +3,18 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-fast lint bench clean cross-tools m4f
+
+# The Cortex-M4F cross compiler and QEMU for the embedded tests (tests/test_export_m4f.py): installed
+# with apt-get where it can (root, or sudo without a password); the tests say plainly when skipped.
+CROSS_PACKAGES = gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+cross-tools:
+	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then :; \
+	elif command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
+		apt-get update -qq && apt-get install -y -qq $(CROSS_PACKAGES) >/dev/null; \
+	elif command -v apt-get >/dev/null && sudo -n true 2>/dev/null; then \
+		sudo apt-get update -qq && sudo apt-get install -y -qq $(CROSS_PACKAGES) >/dev/null; \
+	else echo "note: cannot install $(CROSS_PACKAGES): the Cortex-M4F tests will be skipped"; fi
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,7 +36,7 @@ lint: $(VENV)/.installed
 	$(BIN)/ruff format --check usmc tests bench examples
 	$(BIN)/mypy
 
-test: lint
+test: lint cross-tools
 	$(BIN)/python -m pytest -q -n 2   # two worker processes (pytest-xdist): the suite takes about 6 min on 2 cores
 
 test-fast: $(VENV)/.installed
@@ -35,6 +46,14 @@ bench: $(VENV)/.installed
 	$(BIN)/python bench/derive.py
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/export.py
+	$(BIN)/python bench/export_m4f.py
+
+# A single-precision export of DESIGN built for the Cortex-M4F, with its size and stack report.
+DESIGN ?= segbot-hw-figure8-sampled
+m4f: $(VENV)/.installed cross-tools
+	$(BIN)/usmc synthesize $(DESIGN) --precision single --out build/m4f-$(DESIGN)
+	$(BIN)/usmc export build/m4f-$(DESIGN) --target cortex-m4f
+	$(MAKE) -C examples/firmware CONTROLLER=../../build/m4f-$(DESIGN)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
