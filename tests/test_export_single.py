@@ -250,3 +250,23 @@ def test_export_precision_from_the_design_file(tmp_path):
 
     with pytest.raises(DesignError, match=r"export\.precision"):
         load_design(str(bad))
+
+
+@pytest.mark.slow
+def test_torque_actuator_in_the_simulation_is_the_saturation():
+    """A limit above the peak torque changes nothing; a limit below it caps every held torque at it."""
+    from dataclasses import replace
+
+    from usmc.synth.sim.runner import simulate
+
+    base = load_design(str(Path(__file__).parent.parent / "examples" / "designs" / "cart-pole-sampled.toml"))
+    free = simulate(base, synthesis=synthesize(base))
+    peak = float(np.max(np.abs(free.u)))
+    wide = replace(base, actuator={"type": "torque", "limit": 10.0 * peak})
+    run = simulate(wide, synthesis=synthesize(wide))
+    assert np.array_equal(run.u, free.u) and run.metrics["rms_error"] == free.metrics["rms_error"]
+    assert run.metrics["saturated_fraction"] == 0.0
+    tight = replace(base, actuator={"type": "torque", "limit": 0.8 * peak})
+    capped = simulate(tight, synthesis=synthesize(tight))
+    assert np.max(np.abs(capped.u)) == pytest.approx(0.8 * peak, rel=1e-15)
+    assert capped.metrics["saturated_fraction"] > 0.0

@@ -69,7 +69,10 @@ def metrics(res: SimulationResult, model, design, window=None) -> dict:
     out.update(input_metrics(res, model, design))
     out["t_end"] = float(res.t[-1])
     if res.duty.size:
-        out["saturated_fraction"] = float(np.mean(np.any(np.abs(res.duty) >= 1.0 - 1e-12, axis=1)))
+        act = getattr(design, "actuator", None)
+        torque = act is not None and str(getattr(act, "type", "dc-motor")) == "torque"
+        full = np.array([act.limit[c] for c in model.inputs]) if torque else 1.0  # a torque limit, else duty 1
+        out["saturated_fraction"] = float(np.mean(np.any(np.abs(res.duty) >= full * (1.0 - 1e-12), axis=1)))
     if res.path.size:
         out.update(planar_metrics(res, model, design, window))
     V = res.V
@@ -98,9 +101,11 @@ def inner_loop_error(res: SimulationResult, model, design) -> dict:
 
 
 def input_limits(model, design) -> dict:
-    """{input: limit} from the design's DC motors (stall torque K_t V_s / R_a) or the model's limits."""
+    """{input: limit} from the design's actuator (a torque limit; DC motors' stall torque K_t V_s / R_a) or the model's."""
     limits = dict(getattr(model, "input_limits", None) or {})
     act = getattr(design, "actuator", None)
+    if act is not None and str(getattr(act, "type", "dc-motor")) == "torque":
+        limits.update({name: float(act.limit[name]) for name in model.inputs})
     if isinstance(act, dict) and act.get("type", "dc-motor") == "dc-motor":
         par = dict(zip(model.parameters, model.p_vector()))
         raw = {k: act.get(k, par.get(k)) for k in ("K_t", "V_s", "R_a")}
