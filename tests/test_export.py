@@ -319,7 +319,8 @@ def exported(tmp_path_factory) -> dict[str, Exported]:
         for fname, content in files.items():
             (folder / fname).write_text(content)
         module = import_file(folder / "controller.py", f"usmc_exported_{name.replace('-', '_')}")
-        out[name] = Exported(name, syn, hardware_step(syn.design, step_function(syn, DT)), export_info(syn, DT), files, folder, module)
+        step = hardware_step(syn.design, step_function(syn, DT))  # the export's u: what the actuator takes
+        out[name] = Exported(name, syn, step, export_info(syn, DT), files, folder, module)
     return out
 
 

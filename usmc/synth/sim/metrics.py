@@ -70,8 +70,9 @@ def metrics(res: SimulationResult, model, design, window=None) -> dict:
     out["t_end"] = float(res.t[-1])
     if res.duty.size:
         act = getattr(design, "actuator", None)
-        torque = act is not None and str(getattr(act, "type", "dc-motor")) == "torque"
-        full = np.array([act.limit[c] for c in model.inputs]) if torque else 1.0  # a torque limit, else duty 1
+        full: np.ndarray | float = 1.0  # duty 1, or the torque limit of a torque actuator
+        if act is not None and str(getattr(act, "type", "dc-motor")) == "torque":
+            full = np.array([act.limit[c] for c in model.inputs])
         out["saturated_fraction"] = float(np.mean(np.any(np.abs(res.duty) >= full * (1.0 - 1e-12), axis=1)))
     if res.path.size:
         out.update(planar_metrics(res, model, design, window))
@@ -101,7 +102,7 @@ def inner_loop_error(res: SimulationResult, model, design) -> dict:
 
 
 def input_limits(model, design) -> dict:
-    """{input: limit} from the design's actuator (a torque limit; DC motors' stall torque K_t V_s / R_a) or the model's."""
+    """{input: limit}: a torque actuator's limit, DC motors' stall torque K_t V_s / R_a, or the model's limits."""
     limits = dict(getattr(model, "input_limits", None) or {})
     act = getattr(design, "actuator", None)
     if act is not None and str(getattr(act, "type", "dc-motor")) == "torque":
