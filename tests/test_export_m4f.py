@@ -177,3 +177,45 @@ def test_the_firmware_skeleton_builds_for_the_cortex_m4f(cases, tmp_path):
         symbols = {line.split()[-1] for line in nm.splitlines() if line.strip()}
         assert {"SysTick_Handler", "usmc_step", "Reset_Handler"} <= symbols
         assert not {s for s in symbols if s.startswith("__aeabi_d")} and "malloc" not in symbols
+
+
+def _usmc(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "usmc", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_synthesize_precision_single_and_export_target_on_the_command_line(tmp_path):
+    import json
+
+    out = tmp_path / "m4f"
+    done = _usmc("synthesize", str(Path(__file__).parent / "data" / "furuta-pwm.toml"), "--precision", "single")
+    assert done.returncode == 2 and "--out" in done.stderr  # --out is required: nothing written
+    done = _usmc(
+        "synthesize",
+        str(Path(__file__).parent / "data" / "furuta-pwm.toml"),
+        "--precision",
+        "single",
+        "--out",
+        str(out),
+    )
+    assert done.returncode == 0, done.stderr
+    gains = json.loads((out / "gains.json").read_text())
+    assert gains["export"] == {"precision": "single", "actuator": "pwm"}
+    header = (out / "controller.h").read_text()
+    assert "#define USMC_SINGLE_PRECISION 1" in header and '#define USMC_U_UNIT "counts"' in header
+    done = _usmc("export", str(out), "--target", "cortex-m4f", "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["double_helpers"] == [] and report["heap_calls"] == [] and report["stack"] > 0
+    bad = _usmc("export", str(out), "--target", "avr")
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith("usmc: error: --target")
+    half = _usmc("synthesize", "cart-pole-theta", "--precision", "half", "--out", str(tmp_path / "h"))
+    assert half.returncode == 2 and "--precision" in half.stderr and not (tmp_path / "h").exists()
+    double = tmp_path / "double"
+    assert _usmc("synthesize", "cart-pole-theta", "--out", str(double)).returncode == 0
+    refused = _usmc("export", str(double))
+    assert refused.returncode == 2 and "double-precision export" in refused.stderr
+    assert "Traceback" not in refused.stderr + bad.stderr + half.stderr

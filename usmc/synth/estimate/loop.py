@@ -109,7 +109,14 @@ def _layout(syn, spec, ctrl, x0, qe0, p) -> UpdateLayout:
     estimate = [Channel(name, unit.get(name, ""), "estimated state") for name in model.state]
     estimate += [Channel(c, "m", "dead-reckoned") for c in model.eliminated]
     estimate += [Channel("heading", "rad", "heading of the estimated coordinates")]
-    duty = [Channel(u, "1" if syn.design.actuator else "N m", "duty cycle in [-1, 1]") for u in model.inputs]
+    act = syn.design.actuator
+    kind = str(act.type) if act is not None else "torque"
+    duty_unit, what = {
+        "torque": ("N m", "torque"),
+        "dc-motor": ("1", "duty cycle in [-1, 1]"),
+        "pwm": ("counts", "PWM count"),
+    }[kind]
+    duty = [Channel(u, duty_unit, what) for u in model.inputs]
     return UpdateLayout(tuple(sensors), tuple(state), tuple(estimate), tuple(duty), np.array(s0, dtype=float))
 
 
@@ -118,6 +125,8 @@ def _motor_map(design, model, p):
     if design.actuator is None:
         return None
     numeric = Actuator.of(design, model.p_vector())
+    if not numeric.motors:
+        return numeric
     consts = []
     for k in ("K_t", "K_b", "R_a", "V_s"):
         given = getattr(design.actuator, k)
@@ -173,7 +182,7 @@ def build_update(syn, dt: float, x0=None, qe0=None) -> Update:
     step = step_function(syn, dt, controller=ctrl)(t=t, x=x_hat, qe=reck["qe_next"], z=z, p=p)
     u = step["u"]
     act = _motor_map(design, model, p)
-    duty = act.duty_cycle(u, act.speed(x_hat)) if act is not None else u
+    duty = act.command(u, act.speed(x_hat)) if act is not None else u  # what the hardware takes
     s_next_v = ca.vertcat(*s_next, qv, reck["qe_next"], step["z_next"])
     estimate = ca.vertcat(x_hat, reck["qe_next"], reck["heading"])
     status = ca.if_else(

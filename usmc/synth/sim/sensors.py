@@ -175,7 +175,7 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
     verdict, t_div, reason = "ok", None, ""
     for k, t_now in enumerate(grid[:-1]):
         x = state[: 2 * n]
-        tau = np.array(act.torque(duty, act.speed(x))).ravel() if act is not None else duty
+        tau = np.array(act.torque(act.held(duty), act.speed(x))).ravel() if act is not None else duty
         qdd = np.array(f(x, tau, setup.p_plant)).ravel()[n:]
         sensors = sm.read(x, qdd, setup.p_plant, rng)
         duty, s, status, est = call(float(t_now), sensors, s)
