@@ -270,3 +270,22 @@ def test_torque_actuator_in_the_simulation_is_the_saturation():
     capped = simulate(tight, synthesis=synthesize(tight))
     assert np.max(np.abs(capped.u)) == pytest.approx(0.8 * peak, rel=1e-15)
     assert capped.metrics["saturated_fraction"] > 0.0
+
+
+@pytest.mark.slow
+def test_simulate_precision_single_on_the_command_line():
+    import json
+    import subprocess
+
+    def usmc(*args):
+        return subprocess.run([sys.executable, "-m", "usmc", *args], capture_output=True, text=True, timeout=600)
+
+    done = usmc("simulate", FURUTA, "--precision", "single", "--t-end", "2", "--json")
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert data["precision"]["verdict_single"] == data["precision"]["verdict_double"] == data["verdict"] == "ok"
+    assert data["precision"]["command_unit"] == "counts" and data["precision"]["max_input_difference"] == 0.0
+    bad = usmc("simulate", FURUTA, "--precision", "single", "--rate", "100", "--t-end", "1")
+    assert bad.returncode == 2 and "judged" in bad.stderr and "Traceback" not in bad.stderr
+    wrong = usmc("simulate", FURUTA, "--precision", "quad")
+    assert wrong.returncode == 2 and "--precision" in wrong.stderr

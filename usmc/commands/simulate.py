@@ -49,6 +49,11 @@ def simulate_cmd(
     gains: Optional[str] = typer.Option(
         None, "--gains", help="Use the gains of an earlier synthesis (DIR/gains.json) instead of matching them again."
     ),
+    precision: str = typer.Option(
+        "double",
+        "--precision",
+        help="single: run the exported float C controller in the loop and compare it with double (sampled runs).",
+    ),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Simulate the closed loop and print the verdict and metrics.
@@ -73,10 +78,19 @@ def simulate_cmd(
         from usmc.errors import InputError
 
         raise InputError("--input: only with --controller none (expected no --input for a controller)")
+    if precision not in ("double", "single"):
+        from usmc.errors import InputError
+
+        raise InputError(f"--precision: is {precision!r} (expected double or single)")
+    if precision == "single" and (sensors or controller != "usmc"):
+        from usmc.errors import InputError
+
+        raise InputError("--precision single: runs the usmc controller's exported step (expected no --sensors)")
     d = with_parameters(load_design(design), param)
     if gains is not None:
         d = _with_gains_file(d, gains)
     t_end, rate, win = _simulation_flags(d, t_end, rate, window)
+    comparison = None
     estimation = None
     with _progress(f"synthesising {d.name}"):
         syn = synthesize(d, strict=False)  # what usmc synthesize exports (from --gains: no match)
@@ -91,6 +105,14 @@ def simulate_cmd(
                 d, syn, t_end=t_end, rate=rate, window=win, initial=_assignments(initial, "--initial")
             )
         res, estimation = run.result, run.estimation
+    elif precision == "single":
+        from usmc.synth.export.inloop import precision_comparison
+
+        with _progress(f"simulating {d.name} with the single- and the double-precision controller"):
+            comparison = precision_comparison(
+                d, syn, t_end=t_end, initial=_assignments(initial, "--initial"), rate=rate, window=win
+            )
+        res = comparison.single
     else:
         with _progress(f"simulating {d.name} with the {controller} controller"):
             res = simulate(
@@ -112,6 +134,8 @@ def simulate_cmd(
     data = res.to_dict()
     if estimation is not None:
         data["estimation"] = estimation  # lean error, encoder speed errors, dead-reckoning drift
+    if comparison is not None:
+        data["precision"] = comparison.to_dict()  # the single run's data, and what changed against double
     over = data["metrics"].get("inputs_over_limit") or {}
     if json_out:
         _emit_json(data)
@@ -124,6 +148,14 @@ def simulate_cmd(
         typer.echo(f"design {data['design']}, controller {data['controller']}: {data['verdict']}{tail}{flag}")
         units = units_of(d.model)
         print_rows(metric_rows(data["metrics"], units), ("metric", "of", "value", "unit"), title="metrics of the run")
+        if comparison is not None:
+            cmp = comparison.to_dict()
+            typer.echo(
+                f"single precision: verdict {cmp['verdict_single']} (double {cmp['verdict_double']}), largest input "
+                f"difference {cmp['max_input_difference']:.3g} {cmp['command_unit']}"
+            )
+            for key, change in cmp["metric_changes"].items():
+                typer.echo(f"  {key}: {change:+.3g} relative to double")
         if estimation is not None:
             rows = estimation_rows(estimation, units, d.estimation.lean)
             print_rows(rows, ("estimate", "of", "value", "unit"), title="estimation through the sensors")

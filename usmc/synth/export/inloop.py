@@ -149,8 +149,18 @@ def tracking_metrics(res: SimulationResult) -> dict[str, float]:
     return out
 
 
-def precision_comparison(design, synthesis=None, t_end: float | None = None) -> PrecisionComparison:
-    """Run ``design`` with the double and the single-precision controller (module docstring)."""
+def precision_comparison(
+    design,
+    synthesis=None,
+    t_end: float | None = None,
+    initial: dict | None = None,
+    rate: float | None = None,
+    window: tuple | None = None,
+) -> PrecisionComparison:
+    """Run ``design`` with the double and the single-precision controller (module docstring).
+
+    ``t_end``, ``initial``, ``rate``, ``window`` as :func:`usmc.synth.sim.runner.simulate`'s.
+    """
     from usmc.synth.export import render_all
 
     syn = synthesis
@@ -158,12 +168,12 @@ def precision_comparison(design, synthesis=None, t_end: float | None = None) -> 
         from usmc.synth.pipeline import synthesize
 
         syn = synthesize(design)
-    setup = prepare(design, "usmc", t_end=t_end, synthesis=syn)
+    setup = prepare(design, "usmc", t_end=t_end, synthesis=syn, initial=initial, rate=rate, window=window)
     if setup.rate is None:
         raise DesignError(f"design {design.name!r}: has no sample rate (expected a sampled design)")
     model = setup.model
     sizes = (2 * model.n, len(model.eliminated), len(setup.ctrl.z_names), len(model.parameters), model.m)
-    single = SingleStep(render_all(syn, precision="single"), sizes)
+    single = SingleStep(render_all(syn, setup.dt, precision="single"), sizes)  # refuses an unjudged rate
     double_fn = hardware_step(design, step_function(syn, setup.dt, controller=setup.ctrl))
 
     def double(t, x, qe, z, p):
