@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from usmc.errors import ExpressionError, UsmcError
-from usmc.models.expr import MAX_DEPTH, MAX_LENGTH, parse_assignments, parse_expression, parse_number
+from usmc.models.expr import MAX_DEPTH, parse_assignments, parse_expression, parse_number
 
 X, Y = ca.SX.sym("x"), ca.SX.sym("y")
 NAMES = {"x": X, "y": Y}
@@ -147,11 +147,43 @@ def test_nesting_at_the_limit_parses():
     assert parse_number("1^" * MAX_DEPTH + "1") == 1.0
 
 
-def test_length_limit():
-    long = "+".join(["x"] * (MAX_LENGTH // 2))  # 2 * 5000 - 1 characters: accepted
-    assert value(long) == pytest.approx(0.7 * (MAX_LENGTH // 2))
-    with pytest.raises(ExpressionError, match=f"at most {MAX_LENGTH}"):
-        parse_expression("x" + "+x" * (MAX_LENGTH // 2), NAMES)
+def _machine_written(terms: int) -> tuple[str, float]:
+    """A long sum as a symbolic tool writes it (17-digit coefficients), and its value at x = 0.7
+    computed term by term."""
+    parts, total = [], 0.0
+    for i in range(1, terms + 1):
+        c = f"{i / 7919:.17f}"
+        parts.append(f"{c}*x*cos({i % 5}*x)")
+        total += float(c) * 0.7 * math.cos((i % 5) * 0.7)
+    return "+".join(parts), total
+
+
+@pytest.mark.parametrize("terms", [3500, pytest.param(35000, marks=pytest.mark.slow)])
+def test_machine_written_expressions_of_100k_characters_and_more_load(terms):
+    text, expected = _machine_written(terms)
+    assert len(text) >= 100_000 * (terms // 3500)
+    assert value(text) == pytest.approx(expected, rel=1e-12)
+
+
+def test_token_limit_refuses_at_the_token_over_it(monkeypatch):
+    monkeypatch.setattr("usmc.models.expr.MAX_TOKENS", 1000)
+    assert value("+".join(["x"] * 500)) == pytest.approx(0.7 * 500)  # 999 tokens
+    with pytest.raises(ExpressionError, match="more than 1000 tokens") as err:
+        parse_expression("+".join(["x"] * 10**6), NAMES)
+    assert err.value.position == 1000  # the 1001st token: the rest of the text is never scanned
+
+
+def test_deep_nesting_is_refused_before_the_rest_is_read():
+    with pytest.raises(ExpressionError, match=f"deeper than {MAX_DEPTH}") as err:
+        parse_expression("(" * 10**7 + "x" + ")" * 10**7, NAMES)
+    assert err.value.position == MAX_DEPTH
+
+
+def test_length_limit(monkeypatch):
+    monkeypatch.setattr("usmc.models.expr.MAX_LENGTH", 100)
+    assert value("+".join(["x"] * 50)) == pytest.approx(35.0)  # 99 characters
+    with pytest.raises(ExpressionError, match="at most 100"):
+        parse_expression("+".join(["x"] * 51), NAMES)
 
 
 @pytest.mark.parametrize(

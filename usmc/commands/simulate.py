@@ -130,7 +130,7 @@ def _free(model_name, param, inputs, initial, t_end, csv, plot, json_out):
     from usmc.synth.sim.free import free_motion
     from usmc.writing import write_file
 
-    if is_builtin(model_name) or model_name.endswith(".toml") and "model" in _toml_keys(model_name):
+    if is_builtin(model_name) or model_name.endswith(".toml") and "model" not in _toml_keys(model_name):
         model = _load(model_name, param)
     else:
         from usmc.synth.design.loader import load_design

@@ -13,9 +13,13 @@ parameters, definitions, inputs) or be the constant ``pi``; calls are limited to
 :data:`FUNCTIONS`.  Anything else raises :class:`~usmc.errors.ExpressionError` carrying the
 0-based character position of the offending token.
 
-Limits: an expression is at most :data:`MAX_LENGTH` characters and nests at most
-:data:`MAX_DEPTH` levels (each parenthesis, function call, unary sign and power exponent is one
-level).  Constant sub-expressions are folded in IEEE double precision as they are parsed; a
+Limits guard the parser's work, not the length a symbolic tool writes: an expression nests at
+most :data:`MAX_DEPTH` levels (each parenthesis, function call, unary sign and power exponent is
+one level) and has at most :data:`MAX_TOKENS` tokens; tokens are scanned as the parser asks for
+them, so a violation is refused after the tokens before it, not after reading the whole text.
+Parsing and the SX graph are linear in the length (a definition used twice is one shared node,
+so definitions built on definitions do not grow exponentially).  :data:`MAX_LENGTH` bounds the
+text's memory.  Constant sub-expressions are folded in IEEE double precision as they are parsed; a
 number literal, a constant sub-expression or a constant result that is not finite
 (``1e999``, ``1/0``, ``0/0``, ``sqrt(-1)``, ``log(0)``, ``9**9**9**9``, a 400-digit integer) is
 an error at its position, and so is a division by a constant zero.
@@ -32,8 +36,12 @@ import numpy as np
 
 from usmc.errors import ExpressionError
 
-#: Longest expression accepted, in characters.
-MAX_LENGTH = 10_000
+#: Longest expression accepted, in characters: a bound on memory only.  Machine-written
+#: energies of a modest robot run to 10^5 - 10^6 characters; parsing is linear in the length.
+MAX_LENGTH = 50_000_000
+#: Most tokens accepted in one expression: the parse's work (and so its time) is proportional to
+#: the tokens scanned (about 10^5 tokens per second of SX construction).
+MAX_TOKENS = 5_000_000
 #: Deepest nesting accepted (parentheses, calls, unary signs and power exponents each count one).
 MAX_DEPTH = 100
 
@@ -65,24 +73,45 @@ _TOKEN = re.compile(
 _Value = Union[float, ca.SX]
 
 
-def _tokenize(text: str) -> list[tuple[str, str, int]]:
-    tokens = []
-    pos = 0
-    while pos < len(text):
-        if text[pos:].strip() == "":
-            break
+class _Tokens:
+    """The tokens of a text, scanned on demand (so a refusal early in a long text is immediate).
+
+    Each token is ``(kind, text, position)``; the last is ``("end", "", len(text))``.  Counting
+    them as they are scanned bounds the parse's work (:data:`MAX_TOKENS`).
+    """
+
+    def __init__(self, text: str):
+        self.text = text
+        self.end = len(text.rstrip())
+        self.pos = 0
+        self.count = 0
+        self.head = self._scan()
+
+    def _scan(self) -> tuple[str, str, int]:
+        text, pos = self.text, self.pos
+        if pos >= self.end:
+            return ("end", "", len(text))
         m = _TOKEN.match(text, pos)
         if not m or m.end() == pos:
             # Reported when the parser reaches it, so earlier problems (a forbidden call) win.
-            bad = pos + (len(text[pos:]) - len(text[pos:].lstrip()))
-            tokens.append(("bad", text[bad], bad))
-            break
+            bad = pos + (len(text) - pos - len(text[pos:].lstrip()))
+            self.pos = self.end
+            return ("bad", text[bad], bad)
+        self.count += 1
+        if self.count > MAX_TOKENS:
+            raise ExpressionError(f"more than {MAX_TOKENS} tokens (expected at most {MAX_TOKENS})", m.start())
         kind = m.lastgroup or ""
-        start = m.start(kind)
-        tokens.append((kind, m.group(kind), start))
-        pos = m.end()
-    tokens.append(("end", "", len(text)))
-    return tokens
+        self.pos = m.end()
+        return (kind, m.group(kind), m.start(kind))
+
+    def peek(self) -> tuple[str, str, int]:
+        return self.head
+
+    def take(self) -> tuple[str, str, int]:
+        tok = self.head
+        if tok[0] != "end":
+            self.head = self._scan() if tok[0] != "bad" else ("end", "", len(self.text))
+        return tok
 
 
 def _fold(fn: Callable, args: tuple[float, ...], what: str, pos: int) -> float:
@@ -99,26 +128,27 @@ def _binary(op: str, a: _Value, b: _Value, pos: int) -> _Value:
     if isinstance(a, float) and isinstance(b, float):
         fn = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}[op]
         return _fold(fn, (a, b), f"'{op}' of constants", pos)
-    x, y = ca.SX(a), ca.SX(b)
-    return {"+": x + y, "-": x - y, "*": x * y, "/": x / y}[op]
+    if op == "+":
+        return a + b
+    if op == "-":
+        return a - b
+    return a * b if op == "*" else a / b
 
 
 class _Parser:
     def __init__(self, text: str, names: Mapping[str, ca.SX]):
         self.text = text
         self.names = names
-        self.tokens = _tokenize(text)
-        self.i = 0
+        self.tokens = _Tokens(text)
         self.depth = 0
 
     def peek(self):
-        return self.tokens[self.i]
+        return self.tokens.peek()
 
     def take(self):
-        tok = self.tokens[self.i]
+        tok = self.tokens.take()
         if tok[0] == "bad":
             raise ExpressionError(f"unexpected character {tok[1]!r}", tok[2])
-        self.i += 1
         return tok
 
     def expect(self, value: str):

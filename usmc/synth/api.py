@@ -125,23 +125,7 @@ def simulation_html(res) -> str:
 
 def simulation_columns(res) -> dict:
     """Named columns of a run's time series (the columns of its CSV, without ``t``)."""
-    cols: dict = {}
-    for j, name in enumerate(res.state):
-        cols[name] = res.x[:, j]
-    for j, name in enumerate(res.eliminated):
-        cols[name] = res.qe[:, j]
-    for j, name in enumerate(res.z_names):
-        cols[name] = res.z[:, j]
-    for j, name in enumerate(res.inputs):
-        cols[name] = res.u[:, j]
-    for j in range(res.duty.shape[1] if res.duty.ndim == 2 else 0):
-        cols[f"duty_{res.inputs[j]}"] = res.duty[:, j]
-    cols["V"] = res.V
-    for j, name in enumerate(res.state[: res.desired.shape[1]]):
-        cols[f"{name}_d"] = res.desired[:, j]
-    for j in range(res.path.shape[1] if res.path.ndim == 2 else 0):
-        cols[("X_d", "Y_d")[j] if j < 2 else f"path{j}"] = res.path[:, j]
-    return cols
+    return res.columns()
 
 
 def simulation_dataframe(res):

@@ -130,11 +130,16 @@ def solve_levels(nt: ca.SX, free, unknowns: dict, probe_inputs: list, p_index: i
 def solve_unknowns(nt: ca.SX, w: ca.SX) -> tuple[ca.SX, ca.SX | None]:
     """w solving the affine equations nt(w) = 0, and the solve's denominator det(d nt/dw).
 
+    A fully actuated model (m = n) has no rows and no unknowns: w is empty and the denominator
+    is det of the 0 x 0 Jacobian, 1 (the law is never singular on that account).
+
     Raises
     ------
     DesignError
         When nt is not affine in w.
     """
+    if w.shape[0] == 0:
+        return ca.SX(0, 1), ca.SX(1)
     Jw = ca.jacobian(nt, w)
     if ca.depends_on(Jw, w):
         raise DesignError("N^T tau is not affine in the free coordinates' desired values")

@@ -102,4 +102,5 @@ def free_motion(
         reason=reason,
         metrics=metrics,
         inputs=list(model.inputs),
+        energy=E,
     )

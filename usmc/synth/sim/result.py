@@ -20,6 +20,8 @@ class SimulationResult:
     u : (N, m) inputs applied to the plant (torques after the motor model)
     duty : (N, m) duty cycles, or empty without a motor model
     V : (N,) 1/2 s^T M s of the USMC sliding vector (nan for baselines)
+    energy : (N,) total energy T + V of the plant for free motion (no controller: no column V),
+        or empty
     desired : (N, n) desired positions of every coordinate
     desired_rate : (N, n) desired rates (the navigation's commands for the tracked coordinates)
     path : (N, 2) desired planar position, or empty
@@ -46,6 +48,7 @@ class SimulationResult:
     eliminated: list = field(default_factory=list)
     inputs: list = field(default_factory=list)
     desired_rate: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    energy: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def to_dict(self) -> dict:
         return {
@@ -57,9 +60,13 @@ class SimulationResult:
             "metrics": self.metrics,
         }
 
-    def to_csv(self) -> str:
-        """The time series as CSV text (one row per sample, named columns)."""
-        cols = {"t": self.t}
+    def columns(self) -> dict:
+        """Named columns of the time series (the CSV's, without ``t``).
+
+        ``V`` (the sliding vector's Lyapunov function) for a controlled run, ``E`` (the plant's
+        total energy) for free motion.
+        """
+        cols: dict = {}
         for j, name in enumerate(self.state):
             cols[name] = self.x[:, j]
         for j, name in enumerate(self.eliminated):
@@ -68,14 +75,21 @@ class SimulationResult:
             cols[name] = self.z[:, j]
         for j, name in enumerate(self.inputs):
             cols[name] = self.u[:, j]
-        for j in range(self.duty.shape[1]):
+        for j in range(self.duty.shape[1] if self.duty.ndim == 2 else 0):
             cols[f"duty_{self.inputs[j]}"] = self.duty[:, j]
-        cols["V"] = self.V
-        n = self.desired.shape[1]
-        for j, name in enumerate(self.state[:n]):
+        if self.energy.size:
+            cols["E"] = self.energy
+        else:
+            cols["V"] = self.V
+        for j, name in enumerate(self.state[: self.desired.shape[1]]):
             cols[f"{name}_d"] = self.desired[:, j]
-        for j in range(self.path.shape[1]):
+        for j in range(self.path.shape[1] if self.path.ndim == 2 else 0):
             cols[("X_d", "Y_d")[j] if j < 2 else f"path{j}"] = self.path[:, j]
+        return cols
+
+    def to_csv(self) -> str:
+        """The time series as CSV text (one row per sample, named columns)."""
+        cols = {"t": self.t, **self.columns()}
         names = list(cols)
         rows = [",".join(names)]
         data = np.column_stack([cols[k] for k in names])
