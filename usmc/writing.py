@@ -42,7 +42,7 @@ from typing import Callable, Iterable, Mapping
 from usmc import interrupt
 from usmc.errors import InputError
 
-__all__ = ["write_folder", "write_file"]
+__all__ = ["check_file", "check_folder", "write_file", "write_folder"]
 
 _KNOWN = ("gains.json", "report.pdf")
 _AT_FDCWD = -100
@@ -154,6 +154,74 @@ def _commit_folder(tmp: Path, folder: Path, names: Iterable[str], label: str | N
     raise InputError(f"{_where(folder, label)}: other processes keep replacing it; try again")
 
 
+def check_folder(folder, names: Iterable[str] = (), label: str | None = None) -> Path:
+    """Refuse, before any work, what :func:`write_folder` would refuse at the end.
+
+    ``folder`` must be a usable name; if it exists it must be a folder that :func:`write_folder`
+    may replace (only regular files named ``names``, ``gains.json``, ``report.pdf`` or
+    ``controller*``); otherwise its nearest existing ancestor must be a writable folder.
+
+    Raises
+    ------
+    InputError
+        Naming the path and what is wrong (one line).
+    """
+    folder = Path(folder)
+    _check_name(folder, label)
+    try:
+        st = os.lstat(folder)
+    except (FileNotFoundError, NotADirectoryError):
+        st = None  # an ancestor is missing or is a file: said below
+    except OSError as err:
+        raise _oserror(folder, label, err, "inspect the folder") from None
+    if st is not None:
+        if not stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{_where(folder, label)}: exists and is not a folder")
+        _replaceable(folder, names, label)
+        _writable(folder.parent if str(folder.parent) else Path("."), folder, label)
+        return folder
+    ancestor = folder.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InputError(f"{_where(folder, label)}: {ancestor} is not a folder")
+    _writable(ancestor, folder, label)
+    return folder
+
+
+def check_file(path, label: str | None = None) -> Path:
+    """Refuse, before any work, what :func:`write_file` would refuse at the end (a folder, a
+    missing parent folder, a device or pipe, a read-only folder).
+
+    Raises
+    ------
+    InputError
+        Naming the path and what is wrong (one line).
+    """
+    path = Path(path)
+    _check_name(path, label)
+    parent = path.parent
+    if not parent.is_dir():
+        raise InputError(f"{_where(path, label)}: the folder {parent} does not exist")
+    if path.is_dir():
+        raise InputError(f"{_where(path, label)}: is a folder (expected a file name)")
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as err:
+        raise _oserror(path, label, err, "write the file") from None
+    if st is not None and not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+        raise InputError(f"{_where(path, label)}: exists and is not a regular file (expected a file name)")
+    _writable(parent, path, label)
+    return path
+
+
+def _writable(folder: Path, path: Path, label: str | None) -> None:
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"{_where(path, label)}: cannot write in the folder {folder} (permission denied)")
+
+
 def write_folder(folder, files: Mapping[str, str | bytes], label: str | None = None) -> Path:
     """Write ``files`` (name -> content) as the folder ``folder``, atomically (module docstring).
 
@@ -222,23 +290,8 @@ def write_file(path, content: str | bytes, label: str | None = None) -> Path:
     Interrupted
         When SIGINT/SIGTERM arrived before the commit (nothing is written).
     """
-    path = Path(path)
-    _check_name(path, label)
+    path = check_file(path, label)  # a device or a pipe (/dev/full, /dev/stdout): a rename would replace it
     parent = path.parent
-    if not parent.is_dir():
-        raise InputError(f"{_where(path, label)}: the folder {parent} does not exist")
-    if path.is_dir():
-        raise InputError(f"{_where(path, label)}: is a folder (expected a file name)")
-    try:
-        st = os.lstat(path)
-    except FileNotFoundError:
-        pass
-    except OSError as err:
-        raise _oserror(path, label, err, "write the file") from None
-    else:
-        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
-            # a device or a pipe (/dev/full, /dev/stdout): a rename would replace it
-            raise InputError(f"{_where(path, label)}: exists and is not a regular file (expected a file name)")
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
     except OSError as err:

@@ -223,6 +223,9 @@ def _assignments(text: Optional[str], flag: str) -> dict:
 #: Longest simulated time and most output steps of one run (a run beyond either is refused).
 MAX_T_END = 1e5
 MAX_STEPS = 1e7
+#: Most integration substeps in one sample of a sampled run (of at most ``H_MAX`` s each, unrolled
+#: in the compiled loop): a slower rate is refused, 1 / (MAX_SUBSTEPS H_MAX) = 4 Hz.
+MAX_SUBSTEPS = 100
 
 
 def _simulation_span(t_end: float, step: float, flag: str) -> None:
@@ -234,11 +237,25 @@ def _simulation_span(t_end: float, step: float, flag: str) -> None:
         raise InputError(f"{flag}: {steps:.3g} steps of {step:g} s over {t_end:g} s (expected at most {MAX_STEPS:g})")
 
 
+def _sample_substeps(rate: float, flag: str) -> None:
+    """Refuse a sample rate whose one sample would take more than :data:`MAX_SUBSTEPS` substeps."""
+    from usmc.errors import InputError
+    from usmc.synth.sim.compiled import H_MAX
+
+    substeps = 1.0 / (rate * H_MAX)
+    if substeps > MAX_SUBSTEPS * (1 + 1e-9):
+        raise InputError(
+            f"{flag}: {rate:g} Hz holds each command {1.0 / rate:.3g} s, {substeps:.3g} integration substeps of "
+            f"{H_MAX:g} s (expected at most {MAX_SUBSTEPS}: a rate >= {1.0 / (MAX_SUBSTEPS * H_MAX):g} Hz)"
+        )
+
+
 def _simulation_flags(design, t_end: float | None, rate: float | None, window: str | None):
     """Check ``--t-end``, ``--rate`` and ``--window`` of ``simulate`` against each other and the design.
 
-    t_end in (0, :data:`MAX_T_END`], rate > 0, at most :data:`MAX_STEPS` steps (of 1/rate when
-    sampled, else of the 0.01 s output step), window t0 <= t1 inside [0, t_end].
+    t_end in (0, :data:`MAX_T_END`], rate > 0 with at most :data:`MAX_SUBSTEPS` integration
+    substeps per sample, at most :data:`MAX_STEPS` steps (of 1/rate when sampled, else of the
+    0.01 s output step), window t0 <= t1 inside [0, t_end].
 
     Returns
     -------
@@ -252,7 +269,17 @@ def _simulation_flags(design, t_end: float | None, rate: float | None, window: s
     rate = _number(rate, "--rate", low=0.0, low_open=True)
     span = t_end if t_end is not None else float(get("t_end", 10.0) or 10.0)
     hz = rate if rate is not None else get("rate")
-    _simulation_span(span, 1.0 / float(hz) if hz else 0.01, "--rate" if rate is not None else "--t-end")
+    if t_end is not None and t_end > float(get("t_end", 10.0) or 10.0):
+        from usmc.synth.design.validate import reference_window_problem
+
+        for key, text in (getattr(design, "reference", None) or {}).items():
+            problem = reference_window_problem(text, t_end)
+            if problem:
+                raise InputError(f"--t-end: reference.{key}: {problem}")
+    flag = "--rate" if rate is not None else "--t-end"
+    if hz:
+        _sample_substeps(float(hz), "--rate" if rate is not None else "[simulation] rate")
+    _simulation_span(span, 1.0 / float(hz) if hz else 0.01, flag)
     win = None
     if window is not None:
         parts = window.split(",")

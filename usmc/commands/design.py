@@ -16,6 +16,12 @@ from usmc.commands.common import (
 )
 from usmc.commands.human import PARAM_HELP_DESIGN, with_parameters
 
+#: Every file ``synthesize`` may write into --out.
+EXPORT_NAMES = (
+    "gains.json", "controller.c", "controller.h", "controller_main.c", "controller.py",
+    "update.c", "update.h", "update.py", "report.pdf",
+)  # fmt: skip
+
 
 @app.command("designs")
 @_user_errors
@@ -79,7 +85,9 @@ def synthesize_cmd(
     from usmc.commands.common import _number
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
+    from usmc.writing import check_folder
 
+    check_folder(out, EXPORT_NAMES, label="--out")  # before the synthesis, not after it printed
     dt = float(_number(dt, "--dt", low=0.0, low_open=True) or dt)
     d = with_parameters(load_design(design), param)
     if match_rate is not None:

@@ -43,8 +43,11 @@ def identify_cmd(
     from usmc.models.expr import parse_assignments
     from usmc.synth.identify import MOTOR_MODEL, FitSpec, dc_motor_model, identify, read_csv
     from usmc.synth.identify.report import plot_fit, toml_snippet
-    from usmc.writing import write_file
+    from usmc.writing import check_file, write_file
 
+    for path, flag in ((plot, "--plot"), (toml_out, "--toml")):
+        if path:
+            check_file(path, label=flag)  # before the fit
     names = tuple(n.strip() for n in fit.split(",") if n.strip())
     if not names:
         raise InputError("--fit: no parameter names (expected name,...)")
@@ -63,10 +66,10 @@ def identify_cmd(
     with _progress(f"fitting {', '.join(names)} of {m.name}"):
         result = identify(m, log, spec)
     if plot:
-        write_file(plot, plot_fit(result))
+        write_file(plot, plot_fit(result), label="--plot")
     snippet = toml_snippet(result)
     if toml_out:
-        write_file(toml_out, snippet)
+        write_file(toml_out, snippet, label="--toml")
     if json_out:
         _emit_json(result.to_dict())
     else:

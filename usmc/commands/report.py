@@ -35,13 +35,11 @@ def report_cmd(
     """
     from pathlib import Path
 
-    from usmc.errors import InputError
     from usmc.synth.design.loader import load_design
     from usmc.synth.run import run
+    from usmc.writing import check_file
 
-    path = Path(out)
-    if not path.parent.is_dir():  # before the run, not after it
-        raise InputError(f"--out {path}: the folder {path.parent} does not exist")
+    path = check_file(Path(out), label="--out")  # before the run, not after it
     d = with_parameters(load_design(design), param)
     with _progress(f"verifying, synthesising and simulating {d.name}"):
         result = run(d, sweep=sweep)

@@ -64,8 +64,11 @@ def simulate_cmd(
     from usmc.models.units import units_of
     from usmc.synth.design.loader import load_design
     from usmc.synth.sim.runner import simulate
-    from usmc.writing import write_file
+    from usmc.writing import check_file, write_file
 
+    for path, flag in ((csv, "--csv"), (plot, "--plot")):
+        if path is not None:
+            check_file(path, label=flag)  # before the run, not after it printed its results
     if controller == "none":
         return _free(design, param, inputs, initial, t_end, csv, plot, json_out)
     if inputs:
@@ -139,9 +142,9 @@ def _free(model_name, param, inputs, initial, t_end, csv, plot, json_out):
     span = _number(t_end, "--t-end", low=0.0, low_open=True, high=1e5) or 10.0
     with _progress(f"integrating the free motion of {model.name} over {span:g} s"):
         res = free_motion(model, span, _assignments(initial, "--initial"), _expressions(inputs))
-    if csv:
+    if csv is not None:
         write_file(csv, res.to_csv(), label="--csv")
-    if plot:
+    if plot is not None:
         from usmc.synth.api import figure_png, simulation_plot
 
         write_file(plot, figure_png(simulation_plot(res, units_of(model))), label="--plot")

@@ -9,6 +9,9 @@ import typer
 
 from usmc.commands.common import DESIGN_HELP, JSON_HELP, _assignments, _emit_json, _user_errors, app
 
+#: The files a sweep writes into --out.
+SWEEP_NAMES = ("runs.csv", "summary.json", "roa.png")
+
 
 @app.command("sweep")
 @_user_errors
@@ -43,7 +46,9 @@ def sweep_cmd(
     from usmc.errors import InputError
     from usmc.synth.sim.sweep import Axis, SweepSpec, Vary
     from usmc.synth.sim.sweep_run import execute
+    from usmc.writing import check_folder
 
+    check_folder(out, SWEEP_NAMES, label="--out")
     if workers is not None and scheduler:
         raise InputError("--workers and --scheduler: give one of them")
     if workers is not None and workers < 0:

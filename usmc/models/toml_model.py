@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import casadi as ca
+import numpy as np
 
 from usmc.errors import ExpressionError, ModelError
 from usmc.models.expr import parse_expression
@@ -219,6 +220,12 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
     extra = sorted(set(nh) - {"eliminate"} - {c + "_dot" for c in eliminated})
     if extra:
         fail(f"nonholonomic.{extra[0]}", "is not the rate of an eliminated coordinate")
+    checked = [("energy.kinetic", T), ("energy.potential", V)]
+    checked += [(f"inputs.map[{i}][{j}]", B[i, j]) for i in range(n) for j in range(m)]
+    if Cd is not None:
+        checked += [(f"damping.matrix[{i}][{j}]", Cd[i, j]) for i in range(n) for j in range(n)]
+    checked += [(f"nonholonomic.{c}_dot", rates[c]) for c in eliminated]
+    _require_finite(checked, s, fail)
     try:
         return Model.declare(
             name,
@@ -236,6 +243,34 @@ def model_from_dict(data: dict, label: str = "<model>") -> Model:
         )
     except ModelError as err:
         raise ModelError(f"{label}: {err}") from None
+
+
+#: Seed and count of the states (besides rest) at which a model file's expressions must be finite.
+FINITE_SEED = 7
+FINITE_STATES = 8
+
+
+def _require_finite(entries, s, fail) -> None:
+    """Every expression finite at rest and at :data:`FINITE_STATES` seeded states, default parameters.
+
+    ``(g - g)/(g - g)`` is not folded by the parser (g is a parameter), yet is NaN everywhere: a
+    model whose energy is not a number would otherwise fail only later, as a failed integration.
+    """
+    args = [ca.vertcat(s.q, s.qe), ca.vertcat(s.q_dot, s.qe_dot), s.p]
+    fn = ca.Function("finite", args, [ca.vertcat(*[ca.SX(e) for _, e in entries])])
+    p0 = np.array(list(s.parameters.values()), float)
+    names = [*s.coordinates, *s.eliminated]
+    n = len(names)
+    rng = np.random.default_rng(FINITE_SEED)
+    states = [np.zeros(2 * n)] + [np.r_[rng.uniform(-1.5, 1.5, n), rng.uniform(-2, 2, n)] for _ in range(FINITE_STATES)]
+    for x in states:
+        with np.errstate(all="ignore"):
+            values = np.array(fn(x[:n], x[n:], p0), float).ravel()
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            key = entries[int(bad[0])][0]
+            at = ", ".join(f"{c}={v:.4g}" for c, v in zip([*names, *(c + "_dot" for c in names)], x))
+            fail(key, f"is {values[bad[0]]:g} at {at} with the default parameters (expected a finite value)")
 
 
 def _matrix(rows, n, m, key, shape_text, expr, fail) -> ca.SX:

@@ -35,7 +35,7 @@ from usmc.synth.design.spec import (
     SimulationSpec,
     parameter_values,
 )
-from usmc.synth.design.validate import Table
+from usmc.synth.design.validate import Table, reference_window_problem
 
 TOP_KEYS = (
     "model",
@@ -123,6 +123,10 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
         if len(control.tracked) != 2:
             nav_t.fail_here(f"maps (v, omega) to two tracked coordinates (expected 2, got {len(control.tracked)})")
     simulation = SimulationSpec.parse(top.table("simulation", {}), sig)
+    for key, text in reference.items():
+        problem = reference_window_problem(text, simulation.t_end)
+        if problem:
+            top.table("reference").fail(key, problem)
     actuator = ActuatorSpec.parse(top.table("actuator"), sig) if "actuator" in top else None
     estimation = EstimationSpec.parse(top.table("estimation"), sig) if "estimation" in top else None
     linear_K = None

@@ -18,6 +18,7 @@ import math
 from enum import Enum
 from typing import Any, Iterable, NoReturn, TypeVar
 
+import casadi as ca
 import numpy as np
 
 from usmc.errors import DesignError, ExpressionError
@@ -75,6 +76,37 @@ def check_number(
     if maximum is not None and x > maximum:
         raise DesignError(f"{where}: is {x:g} (expected a number <= {maximum:g})")
     return x
+
+
+#: Times at which a reference and its derivatives are checked over the simulated window.
+REFERENCE_SAMPLES = 2001
+#: Derivatives of a reference the law uses (q_d, q_d_dot, q_d_ddot, q_d_dddot).
+REFERENCE_ORDER = 4
+
+
+def reference_window_problem(text: str | float, t_end: float) -> str | None:
+    """Why a reference q_d(t) cannot be tracked on 0 <= t <= t_end, or None.
+
+    q_d and its first three time derivatives (by AD: the law uses all four) must be finite at
+    :data:`REFERENCE_SAMPLES` evenly spaced times of the window, both ends included.
+    """
+    t = ca.SX.sym("t")
+    expr = parse_expression(text, {"t": t})
+    rows = [expr]
+    for _ in range(REFERENCE_ORDER - 1):
+        rows.append(ca.jacobian(rows[-1], t))
+    times = np.linspace(0.0, float(t_end), REFERENCE_SAMPLES)
+    with np.errstate(all="ignore"):
+        values = np.array(ca.Function("qd", [t], [ca.vertcat(*rows)]).map(REFERENCE_SAMPLES)(times), float)
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return None
+    order, k = (int(i) for i in np.argwhere(bad)[np.argmin(np.argwhere(bad)[:, 1])])
+    what = ("the value", "its first derivative", "its second derivative", "its third derivative")[order]
+    return (
+        f"{text!r}: {what} is {values[order, k]:g} at t = {times[k]:g} s (expected q_d and its first "
+        f"{REFERENCE_ORDER - 1} derivatives finite on the simulated window 0 <= t <= {float(t_end):g} s)"
+    )
 
 
 def horizon_problem(t_end: float, rate: float | None, dt: float = DT_DEFAULT) -> str | None:
@@ -192,10 +224,12 @@ class Table:
         value = self.raw(key, default)
         if isinstance(value, enum):
             return value
+        allowed = ", ".join(repr(m.value) for m in enum)  # type: ignore[attr-defined]
+        if not isinstance(value, str):
+            self.fail(key, f"is {_type_name(value)} (expected one of {allowed})")
         try:
             return enum(value)
         except ValueError:
-            allowed = ", ".join(repr(m.value) for m in enum)  # type: ignore[attr-defined]
             self.fail(key, f"is {value!r} (expected one of {allowed})")
 
     def expression(self, key: str, names: dict, default=_MISSING) -> str | float:
