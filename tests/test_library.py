@@ -246,7 +246,7 @@ def test_every_model_has_documented_c_and_reference(name):
     m = get_model(name)
     assert m.c_choice in ("christoffel", "christoffel+skew")
     assert m.reference and m.description
-    assert set(m.units) == set(m.parameters)
+    assert set(m.units) - set(m.inputs) == set(m.parameters)  # an input may state its unit (D: 1)
     from usmc.models import library
 
     assert "Christoffel" in library.BUILTIN[name].__doc__  # each model documents its C

@@ -76,6 +76,12 @@ CONVENTIONS: dict[str, tuple[str, ...]] = {
         "Coordinates and parameters as for the acrobot model.",
         "tau is the torque at the shoulder (joint 1).",
     ),
+    "dc-motor": (
+        "psi is the wheel angle; D is the duty cycle of the motor driver, -1..1, applying V = V_s D (eq 113).",
+        "The armature inductance is neglected (eq 112): the torque is tau = K_t (V_s D - K_b psi_dot) / R_a.",
+        "J is the inertia of the wheel, gearbox and motor about the axle; b_v is viscous friction, 0 by default "
+        "(the thesis lumps it into the back-emf term).",
+    ),
 }
 
 

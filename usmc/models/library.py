@@ -333,6 +333,47 @@ def pendubot() -> Model:
     return _double_pendulum("pendubot", 1)
 
 
+#: Name of the DC motor model (``usmc identify dc-motor``).
+MOTOR_MODEL = "dc-motor"
+
+#: Thesis values: K_t = K_b and R_a from Table 10's "From Motor Data", J its result, V_s = 11.94 V.
+THESIS_MOTOR = {"J": 0.00157, "K_t": 0.594198, "K_b": 0.594198, "R_a": 12.35609, "V_s": 11.94, "b_v": 0.0}
+
+
+def _dc_motor_symbols() -> Symbols:
+    return Symbols(["psi"], THESIS_MOTOR, ["D"])
+
+
+def dc_motor() -> Model:
+    """The wheel driven by a DC motor through a PWM driver (thesis eq 110-113).
+
+    With the armature inductance neglected (eq 111 -> eq 112, i_a = (V - K_b psi_dot) / R_a),
+    the torque tau = K_t i_a (eq 110) at the duty cycle D of a driver on a supply V_s (V = V_s D,
+    eq 113) drives the wheel inertia J: J psi_ddot = K_t (V_s D - K_b psi_dot) / R_a - b_v psi_dot.
+    As a Lagrangian model T = 1/2 J psi_dot^2, V = 0, B = K_t V_s / R_a, Cd = K_t K_b / R_a + b_v;
+    the Christoffel C is 0 (M is constant).  The thesis lumps viscous friction into the back-emf
+    term, so ``b_v`` defaults to 0.  Definitions ``i_a`` (armature current, eq 112) and ``tau``
+    (motor torque, eq 110) can be named in data headers.
+    """
+    s = _dc_motor_symbols()
+    J, K_t, K_b, R_a, V_s, b_v = (s[k] for k in ("J", "K_t", "K_b", "R_a", "V_s", "b_v"))
+    psi_dot, D = s["psi_dot"], s["D"]
+    i_a = s.define("i_a", (V_s * D - K_b * psi_dot) / R_a)
+    s.define("tau", K_t * i_a)
+    return Model.declare(
+        MOTOR_MODEL,
+        s,
+        0.5 * J * psi_dot**2,
+        0,
+        [[K_t * V_s / R_a]],
+        damping=[[K_t * K_b / R_a + b_v]],
+        units=dict(J="kg m^2", K_t="N m/A", K_b="V s/rad", R_a="ohm", V_s="V", b_v="N m s/rad", D="1"),
+        positive=_POSITIVE[MOTOR_MODEL],
+        description="wheel on a DC motor driven at duty cycle D from a supply V_s",
+        reference="thesis eq 110-113",
+    )
+
+
 BUILTIN = {
     "cart-pole": cart_pole,
     "segbot-holonomic": segbot_holonomic,
@@ -341,6 +382,7 @@ BUILTIN = {
     "segbot-hw": segbot_hw,
     "acrobot": acrobot,
     "pendubot": pendubot,
+    MOTOR_MODEL: dc_motor,
 }
 
 #: Parameters that must be positive (masses, lengths, inertias, gravity, motor constants).
@@ -352,6 +394,7 @@ _POSITIVE: dict[str, tuple[str, ...]] = {
     "segbot-hw": ("J", "I1", "I2", "I3", "W", "m_w", "R", "m_p", "h_c", "g", "K_b", "K_t", "R_a", "V_s"),
     "acrobot": ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g"),
     "pendubot": ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g"),
+    MOTOR_MODEL: ("J", "K_t", "K_b", "R_a", "V_s"),
 }
 
 _SYMBOLS: dict[str, Callable[[], Symbols]] = {
@@ -362,6 +405,7 @@ _SYMBOLS: dict[str, Callable[[], Symbols]] = {
     "segbot-hw": _segbot_hw_symbols,
     "acrobot": _double_pendulum_symbols,
     "pendubot": _double_pendulum_symbols,
+    MOTOR_MODEL: _dc_motor_symbols,
 }
 
 

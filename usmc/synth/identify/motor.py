@@ -17,40 +17,20 @@ from functools import lru_cache
 
 import numpy as np
 
-from usmc.models.model import Model, Symbols
+from usmc.models.library import MOTOR_MODEL, THESIS_MOTOR, dc_motor
+from usmc.models.model import Model
 
-#: Registry name of the motor model for ``usmc identify``.
-MOTOR_MODEL = "dc-motor"
-
-#: Thesis values: K_t = K_b and R_a from Table 10's "From Motor Data", J its result, V_s = 11.94 V.
-THESIS_MOTOR = {"J": 0.00157, "K_t": 0.594198, "K_b": 0.594198, "R_a": 12.35609, "V_s": 11.94, "b_v": 0.0}
+__all__ = ["MOTOR_MODEL", "THESIS_MOTOR", "dc_motor_model", "step_response"]
 
 
 @lru_cache(maxsize=1)
 def dc_motor_model() -> Model:
-    """The wheel driven by a DC motor through a PWM driver (see module docstring).
+    """The built-in ``dc-motor`` model (:func:`usmc.models.library.dc_motor`), derived once.
 
     Coordinate ``psi`` (wheel angle, rad), input ``D`` (duty cycle, -1..1), parameters ``J``
     (kg m^2), ``K_t`` (N m/A), ``K_b`` (V s/rad), ``R_a`` (ohm), ``V_s`` (V), ``b_v`` (N m s/rad).
-    Definitions ``i_a`` (armature current, eq 112) and ``tau`` (motor torque, eq 110) can be
-    named in data headers.
     """
-    s = Symbols(["psi"], THESIS_MOTOR, ["D"])
-    J, K_t, K_b, R_a, V_s, b_v = (s[k] for k in ("J", "K_t", "K_b", "R_a", "V_s", "b_v"))
-    psi_dot, D = s["psi_dot"], s["D"]
-    i_a = s.define("i_a", (V_s * D - K_b * psi_dot) / R_a)
-    s.define("tau", K_t * i_a)
-    return Model.declare(
-        MOTOR_MODEL,
-        s,
-        0.5 * J * psi_dot**2,
-        0,
-        [[K_t * V_s / R_a]],
-        damping=[[K_t * K_b / R_a + b_v]],
-        units=dict(J="kg m^2", K_t="N m/A", K_b="V s/rad", R_a="ohm", V_s="V", b_v="N m s/rad", D="1"),
-        description="wheel on a DC motor driven at duty cycle D from a supply V_s",
-        reference="thesis eq 110-113",
-    )
+    return dc_motor()
 
 
 def step_response(t, J, K_t, K_b, R_a, V, b_v=0.0) -> np.ndarray:
