@@ -305,3 +305,49 @@ def test_user_errors(wheel):
         audit_system(_unicycle(), {"Z": 1.0})
     with pytest.raises(InputError, match="expected"):
         _unicycle().vector_field("[g1,g3]")
+
+
+# --------------------------------------------------------------------------- PBH test of every mode
+
+
+def test_pbh_modes_of_a_system_with_one_uncontrollable_mode():
+    """A = diag(-1, -2, 3), B = e1 + e3: the mode -2 has no input (its PBH rank drops), the others
+    keep rank 3 with sigma_min([A - lambda I, B]) as numpy's SVD gives it."""
+    from usmc.models.controllability import pbh_modes
+
+    A = np.diag([-1.0, -2.0, 3.0])
+    B = np.array([[1.0], [0.0], [1.0]])
+    modes = pbh_modes(A, B)
+    assert [m["eigenvalue"] for m in modes] == [-2.0, -1.0, 3.0]
+    assert [m["controllable"] for m in modes] == [False, True, True]
+    norm = np.linalg.norm(np.hstack([A, B]), 2)
+    for m in modes[1:]:
+        lam = m["eigenvalue"]
+        expected = np.linalg.svd(np.hstack([A - lam * np.eye(3), B]), compute_uv=False)[-1] / norm
+        assert m["sigma_min_relative"] == pytest.approx(expected, rel=1e-12)
+        assert m["multiplicity"] == 1
+    assert modes[0]["sigma_min_relative"] == 0.0
+
+
+def test_audit_shows_the_pbh_test_of_every_mode_human_and_json():
+    from typer.testing import CliRunner
+
+    from usmc.cli import app
+
+    runner = CliRunner()
+    result = runner.invoke(app, ["audit", "cart-pole", "--json"])
+    assert result.exit_code == 0, result.stderr
+    modes = json.loads(result.stdout)["pbh_modes"]
+    # Upright cart-pole: eigenvalues 0 (twice) and +-sqrt(m_p g (l/2) Mm / (J Mm - (m_p l/2)^2)).
+    m = get_model("cart-pole")
+    v = m.defaults
+    a = v["m_p"] * v["l"] / 2
+    w = np.sqrt(a * v["g"] * v["Mm"] / (v["J"] * v["Mm"] - a**2))
+    assert [mode["eigenvalue"] for mode in modes] == pytest.approx([-w, 0.0, w], abs=1e-9)
+    assert [mode["multiplicity"] for mode in modes] == [1, 2, 1]
+    assert all(mode["controllable"] for mode in modes)
+    human = runner.invoke(app, ["audit", "rolling-wheel", "--at", "psi_dot=2", "--depth", "3"])
+    assert human.exit_code == 0, human.stderr
+    assert "PBH test of each mode" in human.stdout
+    row = next(line for line in human.stdout.splitlines() if line.startswith("0 "))
+    assert row.split()[:3] == ["0", "4", "NO"]  # the heading's mode is lost in the linearisation

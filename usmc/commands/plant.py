@@ -236,6 +236,23 @@ def _modes_table(modes: list):
     return t
 
 
+def _pbh_table(modes: list):
+    """Every mode of the linearisation: eigenvalue, multiplicity, the PBH verdict and its margin."""
+    from usmc.commands.human import complex_number, number, table
+
+    t = table(
+        "PBH test of each mode: rank [A - lambda I, B] = n",
+        *("eigenvalue", "multiplicity", "controllable", "sigma_min / ||[A, B]||"),
+        right=("multiplicity", "sigma_min / ||[A, B]||"),
+    )
+    for mode in modes:
+        value = mode["eigenvalue"]
+        shown = complex_number(value) if isinstance(value, (list, tuple)) else number(value)
+        margin = number(mode["sigma_min_relative"], 3) if mode["controllable"] else "0"
+        t.add_row(shown, str(mode["multiplicity"]), "yes" if mode["controllable"] else "NO", margin)
+    return t
+
+
 def _print_audit(data: dict, model, point: dict) -> None:
     """The point, linear rank and PBH modes, the accessibility rank by depth and the verdict."""
     from usmc.commands.human import key_value_table, show, table, values_table
@@ -245,6 +262,7 @@ def _print_audit(data: dict, model, point: dict) -> None:
     at = {name: point.get(name, 0.0) for name in data["state"]}
     at.update({k: v for k, v in point.items() if k not in at})
     parts = [values_table(f"audit of {model.name} at", at, units, 6, "state / input")]
+    parts.append(_pbh_table(data["pbh_modes"]))
     if data["uncontrollable_modes"]:
         parts.append(_modes_table(data["uncontrollable_modes"]))
     depths = table("Lie-bracket accessibility rank by depth", "depth", "rank", "of", right=("depth", "rank", "of"))

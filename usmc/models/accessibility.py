@@ -41,7 +41,7 @@ from usmc.models.brackets import (  # noqa: F401  (ControlAffine, lie_bracket, h
     lie_bracket,
     numerical_rank,
 )
-from usmc.models.controllability import RANK_RTOL, controllability_rank, uncontrollable_modes
+from usmc.models.controllability import RANK_RTOL, controllability_rank, pbh_modes, uncontrollable_modes
 from usmc.models.linearise import operating_point
 
 #: The modules whose code decides the result (part of the cache key, :mod:`usmc.models.memo`).
@@ -75,6 +75,8 @@ class AuditResult:
         Dimension of the controllable subspace of the linearisation (staircase).
     uncontrollable_modes : list of dict
         PBH modes as produced by :meth:`UncontrollableMode.describe`.
+    pbh_modes : list of dict
+        The PBH test of every mode of the linearisation (:func:`~usmc.models.controllability.pbh_modes`).
     accessibility_rank : int
         Rank at x0 of the accessibility distribution from brackets of degree <= ``depth``.
     brackets : list of str
@@ -106,6 +108,7 @@ class AuditResult:
     tolerance: dict
     rank_by_depth: list = field(default_factory=list)
     stopped: str = "fixed depth"
+    pbh_modes: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """Plain JSON-ready data with the documented keys."""
@@ -115,6 +118,7 @@ class AuditResult:
             "n_states": len(self.state),
             "linear_rank": int(self.linear_rank),
             "uncontrollable_modes": list(self.uncontrollable_modes),
+            "pbh_modes": list(self.pbh_modes),
             "accessibility_rank": int(self.accessibility_rank),
             "brackets": list(self.brackets),
             "generic_rank": int(self.generic_rank),
@@ -141,6 +145,7 @@ class AuditResult:
             tolerance=dict(data["tolerance"]),
             rank_by_depth=[int(r) for r in data["rank_by_depth"]],
             stopped=str(data["stopped"]),
+            pbh_modes=list(data.get("pbh_modes", [])),
         )
 
 
@@ -279,6 +284,7 @@ def _audit(system: ControlAffine, table: _Brackets, x0: np.ndarray, depth: int |
     A, B = system.linearize(x0, u0)
     linear_rank = controllability_rank(A, B)
     modes = [mode.describe(system.names) for mode in uncontrollable_modes(A, B)]
+    pbh = pbh_modes(A, B)
 
     limit = DEPTH_CAP if depth is None else depth
     selected, names, generated, by_depth, generic = _search(table, x0, N, limit, adaptive=depth is None)
@@ -302,6 +308,7 @@ def _audit(system: ControlAffine, table: _Brackets, x0: np.ndarray, depth: int |
         state=list(system.names),
         linear_rank=linear_rank,
         uncontrollable_modes=modes,
+        pbh_modes=pbh,
         accessibility_rank=rank,
         brackets=names,
         generic_rank=generic,

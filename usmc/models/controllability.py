@@ -149,3 +149,38 @@ def uncontrollable_modes(A, B, rtol: float = RANK_RTOL) -> list[UncontrollableMo
             w = w.real
         modes.append(UncontrollableMode(lam_r if lam_r.imag else lam_r.real, w, mult))
     return modes
+
+
+def pbh_modes(A, B, rtol: float = RANK_RTOL) -> list[dict]:
+    """The PBH test of every mode: each distinct eigenvalue of A, its multiplicity, whether it is
+    controllable, and sigma_min([A - lambda I, B]) / ||[A, B]|| (0 for an uncontrollable mode).
+
+    The verdict is that of :func:`uncontrollable_modes` (the staircase's uncontrollable block);
+    the relative singular value says how close a controllable mode is to losing control.
+    Sorted by real part, then imaginary part.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n = A.shape[0]
+    eigs = np.linalg.eigvals(A) if n else np.zeros(0)
+    scale = max(float(np.linalg.norm(A, 2)), 1.0)
+    norm = max(float(np.linalg.norm(np.hstack([A, B]), 2)), 1e-300)
+    lost = [m.eigenvalue for m in uncontrollable_modes(A, B, rtol)]
+    out: list[dict] = []
+    seen: list[complex] = []
+    for lam in sorted(eigs, key=lambda v: (round(v.real, 9), round(v.imag, 9))):
+        if any(abs(lam - s) <= 1e-7 * scale for s in seen):
+            continue
+        seen.append(lam)
+        mult = int(np.sum(np.abs(eigs - lam) <= 1e-7 * scale))
+        sigma = np.linalg.svd(np.hstack([A - lam * np.eye(n), B]).astype(complex), compute_uv=False)[-1]
+        controllable = not any(abs(lam - w) <= 1e-7 * scale for w in lost)
+        out.append(
+            {
+                "eigenvalue": _num(lam),
+                "multiplicity": mult,
+                "controllable": bool(controllable),
+                "sigma_min_relative": float(sigma / norm) if controllable else 0.0,
+            }
+        )
+    return out

@@ -121,6 +121,7 @@ class Synthesis:
             "Kd": self.Kd.tolist(),
             "K_lqr": None if self.K_lqr is None else self.K_lqr.tolist(),
             "K_linearized": self.K_linearized.tolist(),
+            "operating_point": dict(zip(model.state, np.asarray(self.x0, float).tolist())),
             "state": model.state,
             "columns": list(d.match.columns) if d.match else model.state,
             "residual": self.residual,

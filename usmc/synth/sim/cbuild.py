@@ -71,10 +71,12 @@ def compiled_by_key(
     names: Sequence[str],
     name: str = "usmc_sim",
     optimise: str = OPTIMISE,
+    what: str = "",
 ) -> dict[str, ca.Function]:
     """Compiled Functions ``names`` of a library keyed by ``key_parts``; ``make`` builds them on a miss.
 
-    ``optimise`` is gcc's optimisation flag (part of the key).
+    ``optimise`` is gcc's optimisation flag (part of the key); ``what`` names what the library
+    is for in the stage line (each loop of a run is its own library: one line per loop compiled).
 
     ``key_parts`` must fix the generated C: the serialisations of the Functions, or of the
     Functions they are assembled from together with everything else the assembly depends on
@@ -89,7 +91,7 @@ def compiled_by_key(
     folder = cache_dir()
     lib = folder / f"{key}.so"
     if not lib.exists():
-        progress.stage(f"compiling the simulation loop {name} in C (once: it is kept in the user cache)")
+        progress.stage(f"compiling {what or 'the simulation loop'} in C ({name}; kept in the user cache)")
         functions = make()
         if sorted(fn.name() for fn in functions) != sorted(names):
             raise ValueError(f"{name}: built {[fn.name() for fn in functions]}, expected {list(names)}")

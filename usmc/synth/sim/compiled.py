@@ -176,7 +176,8 @@ def _chunk(setup: RunSetup, nsub: int, parts: _Parts) -> ca.Function:
         args = inner.mx_in()
         return [ca.Function(CHUNK_NAME, args, inner.call(args), inner.name_in(), inner.name_out())]
 
-    return compiled_by_key(parts.key(setup, nsub), make, [CHUNK_NAME], CHUNK_NAME)[CHUNK_NAME]
+    what = f"the sampled loop with the {setup.kind} controller"
+    return compiled_by_key(parts.key(setup, nsub), make, [CHUNK_NAME], CHUNK_NAME, what=what)[CHUNK_NAME]
 
 
 def _row_layout(setup: RunSetup) -> dict[str, slice]:

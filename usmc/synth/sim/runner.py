@@ -186,7 +186,8 @@ def compiled_loop(setup: RunSetup) -> CompiledLoop:
     names = ["usmc_dae", "fwd1_usmc_dae", outputs.name()]
     # -O1: the segbot's right-hand side compiles in 10 s instead of 33 s at -O2, and a 25 s run
     # takes the same 0.22 s (CVODES' own work dominates a continuous run)
-    lib = compiled_by_key([_ASSEMBLY, rhs.serialize(), outputs.serialize()], make, names, "usmc_dae", "-O1")
+    what = f"the closed loop with the {setup.kind} controller" if setup.kind != "none" else "the free motion"
+    lib = compiled_by_key([_ASSEMBLY, rhs.serialize(), outputs.serialize()], make, names, "usmc_dae", "-O1", what)
     return CompiledLoop(lib["usmc_dae"], lib[outputs.name()])
 
 
