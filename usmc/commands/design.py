@@ -80,7 +80,7 @@ def synthesize_cmd(
     is inexact (unless accept_best_fit = true), 4 when the law is singular at the operating point
     or a loop is unstable (unless accept_unstable = true in [control]).
 
-    Example: usmc synthesize segbot-matched --out build/segbot
+    Example: usmc synthesize segbot-matched --dt 0.002 --out build/segbot
     """
     from usmc.commands.common import _number
     from usmc.synth.design.loader import load_design

@@ -41,7 +41,7 @@ def identify_cmd(
     from usmc.errors import InputError
     from usmc.models import get_model
     from usmc.models.expr import parse_assignments
-    from usmc.synth.identify import MOTOR_MODEL, FitSpec, dc_motor_model, identify, read_csv
+    from usmc.synth.identify import FitSpec, identify, read_csv
     from usmc.synth.identify.report import plot_fit, toml_snippet
     from usmc.writing import check_file, write_file
 
@@ -61,7 +61,7 @@ def identify_cmd(
         ignore=tuple(c.strip() for c in (ignore or "").split(",") if c.strip()),
         steps=steps,
     )
-    m = dc_motor_model() if model == MOTOR_MODEL else get_model(model)
+    m = get_model(model)  # dc-motor is a built-in model
     log = read_csv(data)
     with _progress(f"fitting {', '.join(names)} of {m.name}"):
         result = identify(m, log, spec)
