@@ -42,15 +42,16 @@ def gravity(q):
     return np.array([(P["m1"] * P["lc1"] + P["m2"] * P["l1"]) * P["g"] * math.sin(q[0]) + g2, g2])
 
 
-def gravity_jacobian_at_rest():
-    a = P["m2"] * P["g"] * P["lc2"]
-    return np.array([[(P["m1"] * P["lc1"] + P["m2"] * P["l1"]) * P["g"] + a, a], [a, a]])
+def gravity_jacobian(q):
+    a = (P["m1"] * P["lc1"] + P["m2"] * P["l1"]) * P["g"]
+    b = P["m2"] * P["g"] * P["lc2"] * math.cos(q[0] + q[1])
+    return np.array([[a * math.cos(q[0]) + b, b], [b, b]])
 
 
-def linearised_gain(lam, Kd):
-    """K of u = -K x for the plain law at rest: [Kd Lambda - dG/dq, M(0) Lambda + Kd]."""
+def linearised_gain(lam, Kd, q=(0.0, 0.0)):
+    """K of u = -K x for the plain law at (q, 0) tracking q_d = q: [Kd Lambda - dG/dq, M(q) Lambda + Kd]."""
     L = np.diag(lam)
-    return np.hstack([Kd @ L - gravity_jacobian_at_rest(), mass_matrix([0.0, 0.0]) @ L + Kd])
+    return np.hstack([Kd @ L - gravity_jacobian(q), mass_matrix(q) @ L + Kd])
 
 
 @pytest.fixture(scope="module")
@@ -62,6 +63,7 @@ def test_the_law_is_the_plain_sliding_mode_law(syn):
     law = syn.law
     assert law.free == () and law.underactuation.rows == [] and law.nz == 0
     np.testing.assert_allclose(syn.K_linearized, linearised_gain(syn.Lambda, syn.Kd), rtol=1e-12, atol=1e-12)
+    assert syn.gains_json()["operating_point"] == {"q1": 0.0, "q2": 0.0, "q1_dot": 0.0, "q2_dot": 0.0}
     # At rest (q_dot = 0: C = 0) tau = M q_r_ddot + G - Kd s at any configuration and reference.
     rng = np.random.default_rng(1)
     for _ in range(5):
@@ -76,15 +78,19 @@ def test_the_law_is_the_plain_sliding_mode_law(syn):
 
 
 def test_a_given_target_is_matched_exactly_and_the_gains_recovered():
+    """Matched at q1 = 0.3 (not an equilibrium of the plant: the law holds the arm there)."""
     lam, Kd = np.array([3.0, 4.0]), np.array([[8.0, 1.0], [0.5, 6.0]])
+    q_star = (0.3, 0.0)
     data = tomllib.loads(DESIGN.read_text())
     data.pop("gains")
-    data["match"] = {"K": linearised_gain(lam, Kd).tolist(), "starts": 4}
+    data["match"] = {"K": linearised_gain(lam, Kd, q_star).tolist(), "starts": 4, "at": {"q1": 0.3}}
     design = design_from_dict(data, "arm-matched", DESIGN.parent, "arm-matched")
     result = synthesize(design)
     assert result.exact and result.residual < 1e-8
     np.testing.assert_allclose(result.Lambda, lam, rtol=1e-6)
     np.testing.assert_allclose(result.Kd, Kd, rtol=1e-6, atol=1e-6)
+    point = result.gains_json()["operating_point"]
+    assert point == {"q1": 0.3, "q2": 0.0, "q1_dot": 0.0, "q2_dot": 0.0}
 
 
 def test_the_simulated_lyapunov_function_decays_at_the_guaranteed_rate(syn):
