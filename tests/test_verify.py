@@ -90,3 +90,20 @@ def test_power_neutrality_detects_a_working_residual():
     assert ok and value < 1e-12  # q_dot^T g = qd0^2 qd1 - qd1 qd0^2 = 0
     ok, value = _power_neutral(ca.vertcat(qd[0] ** 2, 0), q, qd, p, S)
     assert not ok and value > 0.1
+
+
+def test_a_potential_that_is_not_a_number_fails_the_checks_it_enters():
+    """(g - g)/(g - g) cos(a) is NaN everywhere: Lagrange's residual is NaN, which must fail (not
+    count as 0), and so must the energy drift."""
+    import casadi as ca
+
+    from usmc.models.model import Model, Symbols
+    from usmc.models.verify import verify
+
+    s = Symbols(["a"], {"g": 9.81}, ["u"])
+    a, a_dot, g = s["a"], s["a_dot"], s["g"]
+    model = Model.declare("nan-potential", s, 0.5 * a_dot**2, (g - g) / (g - g) * ca.cos(a), [[1]])
+    report = verify(model, cache=False)
+    assert not report.passed
+    assert not report.check("euler_lagrange").passed and report.check("euler_lagrange").value == float("inf")
+    assert not report.check("energy_drift").passed

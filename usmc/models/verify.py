@@ -112,6 +112,8 @@ def _mapped(fun: ca.Function, *columns) -> list[np.ndarray]:
 
 def check_mass_matrix(model, p, q) -> Check:
     (M,) = _mapped(model.dynamics.functions["M"], q, p)
+    if not np.all(np.isfinite(M)):  # eigvalsh of a NaN matrix is not defined: not positive definite
+        return Check("mass_matrix_pd", False, float("nan"), 0.0, "M is not finite at some samples")
     worst = float(np.min(np.linalg.eigvalsh(M)[:, 0]))
     return Check("mass_matrix_pd", worst > 0.0, worst, 0.0, "min eigenvalue of M (must be > tolerance)")
 
@@ -183,7 +185,8 @@ def check_euler_lagrange(model, p, q, qd, u, dynamics=None) -> Check:
         ref = full[:, : model.n, 0]
         per_sample = np.max(np.abs(acc - ref), axis=1) / np.maximum(np.max(np.abs(ref), axis=1), 1.0)
         detail = "relative difference of q_ddot from the full Lagrangian with multipliers (KKT solve)"
-    worst = max(0.0, float(np.max(per_sample, initial=0.0)))
+    # max(0.0, nan) would be 0.0: a residual that is not a number fails, it does not vanish.
+    worst = float(np.max(per_sample, initial=0.0)) if np.all(np.isfinite(per_sample)) else float("inf")
     tol = 1e-8
     return Check("euler_lagrange", worst <= tol, worst, tol, detail)
 
