@@ -162,3 +162,13 @@ def test_free_motion_of_a_model_file_and_its_csv(tmp_path):
     # E(0) = V(q1 = 0.4, q2 = 0) = -(m1 lc1 + m2 (l1 + lc2)) g cos 0.4, by hand.
     assert energy[0] == pytest.approx(-(0.5 + 1.5) * 9.81 * 0.9210609940028851, rel=1e-9)  # 10 digits
     assert max(abs(e - energy[0]) for e in energy) < 1e-6 * abs(energy[0])
+
+
+def test_out_over_an_earlier_run_with_its_report_is_replaced(tmp_path):
+    out = tmp_path / "arm"
+    out.mkdir()
+    for name in ("gains.json", "controller.c", "report.pdf", "dynamics.json", "update.py"):
+        (out / name).write_text("earlier run")
+    code, _, err = cli("synthesize", ARM_DESIGN, "--out", out)
+    assert code == 0, err
+    assert "report.pdf" not in {p.name for p in out.iterdir()}  # the folder is the new run's, whole

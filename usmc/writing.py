@@ -14,7 +14,7 @@ Folders
 
     To keep ``--out ~`` from replacing a home folder, an existing folder is replaced only if
     it holds nothing but regular files with names usmc writes (``gains.json``, ``report.pdf``,
-    ``controller*`` and the names being written).
+    ``dynamics.json``, ``update.*``, ``controller*`` and the names being written).
 
 Files
     Written to a hidden temporary sibling and put in place by ``os.replace``.  A symlink at
@@ -44,7 +44,7 @@ from usmc.errors import InputError
 
 __all__ = ["check_file", "check_folder", "write_file", "write_folder"]
 
-_KNOWN = ("gains.json", "report.pdf")
+_KNOWN = ("gains.json", "report.pdf", "dynamics.json", "update.c", "update.h", "update.py")
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
 
@@ -158,8 +158,8 @@ def check_folder(folder, names: Iterable[str] = (), label: str | None = None) ->
     """Refuse, before any work, what :func:`write_folder` would refuse at the end.
 
     ``folder`` must be a usable name; if it exists it must be a folder that :func:`write_folder`
-    may replace (only regular files named ``names``, ``gains.json``, ``report.pdf`` or
-    ``controller*``); otherwise its nearest existing ancestor must be a writable folder.
+    may replace (only regular files named ``names`` or as the module docstring lists); otherwise
+    its nearest existing ancestor must be a writable folder.
 
     Raises
     ------

@@ -19,7 +19,7 @@ from usmc.commands.human import PARAM_HELP_DESIGN, with_parameters
 #: Every file ``synthesize`` may write into --out.
 EXPORT_NAMES = (
     "gains.json", "controller.c", "controller.h", "controller_main.c", "controller.py",
-    "update.c", "update.h", "update.py", "report.pdf",
+    "update.c", "update.h", "update.py", "report.pdf", "dynamics.json",
 )  # fmt: skip
 
 
