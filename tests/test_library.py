@@ -273,3 +273,20 @@ def test_acrobot_and_pendubot_closed_form(rng):
             Cspong = np.array([[h * qd[1], h * qd[1] + h * qd[0]], [-h * qd[0], 0]])
             assert np.allclose(evaluate(m, "C", q, qd, p), Cspong, atol=TOL)
         assert np.allclose(evaluate(m, "B", [0, 0], p).ravel(), B)
+
+
+def test_dc_motor_is_a_built_in_model_with_the_motor_equation():
+    """J psi_ddot = K_t (V_s D - K_b psi_dot) / R_a - b_v psi_dot (thesis eq 110-113), by hand."""
+    from typer.testing import CliRunner
+
+    from usmc.cli import app
+
+    m = get_model("dc-motor")
+    v = {**m.defaults, "b_v": 0.002}
+    p = m.p_vector({"b_v": 0.002})
+    qdd = float(np.array(m.dynamics.functions["q_ddot"](q=[0.3], q_dot=[2.0], u=[0.5], p=p)["q_ddot"]).item())
+    by_hand = (v["K_t"] * (v["V_s"] * 0.5 - v["K_b"] * 2.0) / v["R_a"] - v["b_v"] * 2.0) / v["J"]
+    assert qdd == pytest.approx(by_hand, rel=1e-12)
+    result = CliRunner().invoke(app, ["models", "dc-motor", "--json"])
+    assert result.exit_code == 0, result.stderr
+    assert '"inputs": [\n    "D"\n  ]' in result.stdout
