@@ -286,7 +286,9 @@ def test_to_dict_keys_and_json(wheel):
         "depth",
         "verdict",
     }
-    assert required <= set(data) <= required | {"model", "n_states", "tolerance", "rank_by_depth", "stopped"}
+    assert (
+        required <= set(data) <= required | {"model", "n_states", "tolerance", "rank_by_depth", "stopped", "pbh_modes"}
+    )
     assert json.loads(json.dumps(data)) == data
     assert data["uncontrollable_modes"][0]["eigenvalue"] == 0.0
 

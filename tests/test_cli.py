@@ -26,7 +26,16 @@ def test_help_exits_zero(command):
 def test_models_lists_every_builtin():
     result = run("models", "--json")
     names = [row["name"] for row in json.loads(result.stdout)]
-    builtins = ["cart-pole", "segbot-holonomic", "rolling-wheel", "segbot", "segbot-hw", "acrobot", "pendubot"]
+    builtins = [
+        "cart-pole",
+        "segbot-holonomic",
+        "rolling-wheel",
+        "segbot",
+        "segbot-hw",
+        "acrobot",
+        "pendubot",
+        "dc-motor",
+    ]
     assert names == builtins + ["chain-N"]
 
 
