@@ -170,3 +170,20 @@ def test_forty_link_chain_passes_every_check():
     report = verify(cart_pendulum_chain(40), cache=False)
     assert report.passed, report.to_dict()
     assert report.check("energy_drift").value < PATHS_AGREE
+
+
+def test_a_potential_that_is_not_a_number_fails_the_checks_it_enters():
+    """(g - g)/(g - g) cos(a) is NaN everywhere: Lagrange's residual is NaN, which must fail (not
+    count as 0), and so must the energy drift."""
+    import casadi as ca
+
+    from usmc.models.model import Model, Symbols
+    from usmc.models.verify import verify
+
+    s = Symbols(["a"], {"g": 9.81}, ["u"])
+    a, a_dot, g = s["a"], s["a_dot"], s["g"]
+    model = Model.declare("nan-potential", s, 0.5 * a_dot**2, (g - g) / (g - g) * ca.cos(a), [[1]])
+    report = verify(model, cache=False)
+    assert not report.passed
+    assert not report.check("euler_lagrange").passed and report.check("euler_lagrange").value == float("inf")
+    assert not report.check("energy_drift").passed

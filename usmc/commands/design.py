@@ -16,6 +16,12 @@ from usmc.commands.common import (
 )
 from usmc.commands.human import PARAM_HELP_DESIGN, with_parameters
 
+#: Every file ``synthesize`` may write into --out.
+EXPORT_NAMES = (
+    "gains.json", "controller.c", "controller.h", "controller_main.c", "controller.py",
+    "update.c", "update.h", "update.py", "report.pdf", "dynamics.json",
+)  # fmt: skip
+
 
 @app.command("designs")
 @_user_errors
@@ -87,7 +93,9 @@ def synthesize_cmd(
     from usmc.commands.common import _number
     from usmc.synth.design.loader import load_design
     from usmc.synth.pipeline import controller_rate, synthesize
+    from usmc.writing import check_folder
 
+    check_folder(out, EXPORT_NAMES, label="--out")  # before the synthesis, not after it printed
     dt = _number(dt, "--dt", low=1e-6, high=10.0)
     if precision is not None and precision not in ("double", "single"):
         from usmc.errors import InputError

@@ -36,7 +36,7 @@ from usmc.synth.design.spec import (
     SimulationSpec,
     parameter_values,
 )
-from usmc.synth.design.validate import Table
+from usmc.synth.design.validate import Table, reference_window_problem
 
 TOP_KEYS = (
     "model",
@@ -131,6 +131,10 @@ def design_from_dict(data: dict, label: str = "<design>", folder: Path | None = 
             f"is {simulation.rate:g} Hz but [match] rate is {match.rate:g} Hz (expected one rate: the loop is "
             "matched, judged and exported at the same rate)",
         )
+    for key, text in reference.items():
+        problem = reference_window_problem(text, simulation.t_end)
+        if problem:
+            top.table("reference").fail(key, problem)
     actuator = ActuatorSpec.parse(top.table("actuator"), sig) if "actuator" in top else None
     estimation = EstimationSpec.parse(top.table("estimation"), sig) if "estimation" in top else None
     export = ExportSpec.parse(top.table("export")) if "export" in top else ExportSpec()
