@@ -24,15 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from usmc import interrupt
 from usmc.errors import DesignError, ExportError
 from usmc.models.integrator import cvodes
 from usmc.synth.export.cortex import COMMON_FLAGS
 from usmc.synth.export.hardware import hardware_step
 from usmc.synth.law.controller import step_function
 from usmc.synth.sim.result import SimulationResult
-from usmc.synth.sim.runner import compiled_loop, integrate
-from usmc.synth.sim.setup import LOOP_ARGS, finish, loop_parameters, prepare, state_check
+from usmc.synth.sim.runner import compiled_loop, held_sample
+from usmc.synth.sim.setup import LOOP_ARGS, finish, loop_parameters, prepare
 
 
 @dataclass(frozen=True)
@@ -114,18 +113,14 @@ def _run(setup, F, step, act) -> tuple[SimulationResult, list[np.ndarray], list[
             break
         hold = np.array(act.held(cmd)).ravel() if act is not None else cmd
         state = np.r_[state[: 2 * n + ne], z_next]
-        try:
-            new = integrate(F, state, np.r_[t_now, hold, *(pars[key] for key in LOOP_ARGS[3:])]).ravel()
-        except RuntimeError:
-            interrupt.check()
-            verdict, t_div, reason = "diverged", float(t_now), "the integration failed"
-            break
-        holds.append(hold)
-        ws.append(new)
-        state = new
-        why = state_check(setup, new)
-        if why:
-            verdict, t_div, reason = "diverged", float(grid[k + 1]), why
+        p = np.r_[t_now, hold, *(pars[key] for key in LOOP_ARGS[3:])]
+        new, end = held_sample(setup, F, state, p, t_now, grid[k + 1])
+        if new is not None:
+            holds.append(hold)
+            ws.append(new)
+            state = new
+        if end:
+            verdict, (t_div, reason) = "diverged", end
             break
     holds.append(holds[-1] if holds else np.zeros(m))
     W = np.array(ws)

@@ -196,6 +196,19 @@ def _dae(setup: RunSetup) -> ca.Function:
     return compiled_loop(setup).dae
 
 
+def held_sample(setup: RunSetup, F: ca.Function, state: np.ndarray, p: np.ndarray, t_now: float, t_next: float):
+    """One sample with the input held in ``p``: ``(new state, None)``, or ``(new state or None,
+    (t, reason))`` when the run ends there (a failed integration at t_now, a state past its
+    bounds at t_next)."""
+    try:
+        new = integrate(F, state, p).ravel()
+    except RuntimeError as err:
+        interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
+        return None, (float(t_now), integration_failure(err))
+    why = state_check(setup, new)
+    return new, ((float(t_next), why) if why else None)
+
+
 def integrate(F: ca.Function, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``F(x0=x0, p=p)["xf"]`` as an array; an interrupt during the call raises :class:`~usmc.errors.Interrupted`.
 
@@ -240,18 +253,13 @@ def _sampled(setup: RunSetup, loop: CompiledLoop) -> SimulationResult:
             verdict, t_div, reason = "diverged", float(t_now), f"controller status {status}"
             break
         state = np.r_[state[: 2 * n + ne], out["z_next"].full().ravel()]
-        try:
-            new = integrate(F, state, _p(setup, t_now, u_k)).ravel()
-        except RuntimeError as err:
-            interrupt.check()  # CVODES reports an interrupt as a failed right-hand side
-            verdict, t_div, reason = "diverged", float(t_now), integration_failure(err)
-            break
-        holds.append(u_k)
-        ws.append(new)
-        state = new
-        why = state_check(setup, new)
-        if why:
-            verdict, t_div, reason = "diverged", float(grid[k + 1]), why
+        new, end = held_sample(setup, F, state, _p(setup, t_now, u_k), t_now, grid[k + 1])
+        if new is not None:
+            holds.append(u_k)
+            ws.append(new)
+            state = new
+        if end:
+            verdict, (t_div, reason) = "diverged", end
             break
     holds.append(holds[-1] if holds else np.zeros(m))
     W = np.array(ws)

@@ -29,7 +29,6 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from usmc import interrupt
 from usmc.errors import DesignError
 from usmc.models.expr import parse_expression
 from usmc.synth.design.estimation import EstimationSpec
@@ -150,8 +149,8 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
     """
     from usmc.models.integrator import cvodes
     from usmc.synth.estimate.loop import build_update
-    from usmc.synth.sim.runner import _dae, _p, integrate
-    from usmc.synth.sim.setup import finish, integration_failure, prepare, state_check
+    from usmc.synth.sim.runner import _dae, _p, held_sample
+    from usmc.synth.sim.setup import finish, prepare
 
     seed = opts.pop("seed", None)
     setup = prepare(design, "usmc", t_end=t_end, synthesis=synthesis, **opts)
@@ -184,19 +183,14 @@ def simulate_sensors(design, synthesis=None, t_end: float | None = None, update:
         if status != 0:
             verdict, t_div, reason = "diverged", float(t_now), f"controller status {status}"
             break
-        try:
-            new = integrate(F, state, _p(setup, t_now, duty)).ravel()
-        except RuntimeError as err:
-            interrupt.check()
-            verdict, t_div, reason = "diverged", float(t_now), integration_failure(err)
-            break
-        new[2 * n + ne :] = s[len(s) - nz :]
-        holds.append(duty)
-        ws.append(new)
-        state = new
-        why = state_check(setup, new)
-        if why:
-            verdict, t_div, reason = "diverged", float(grid[k + 1]), why
+        new, end = held_sample(setup, F, state, _p(setup, t_now, duty), t_now, grid[k + 1])
+        if new is not None:
+            new[2 * n + ne :] = s[len(s) - nz :]
+            holds.append(duty)
+            ws.append(new)
+            state = new
+        if end:
+            verdict, (t_div, reason) = "diverged", end
             break
     holds.append(holds[-1] if holds else np.zeros(model.m))
     W = np.array(ws)
