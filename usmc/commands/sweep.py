@@ -34,11 +34,19 @@ def sweep_cmd(
     param: Optional[str] = typer.Option(
         None, "--param", help="Plant parameter overrides for every run: name=value,... (the controller follows)."
     ),
+    sobol: bool = typer.Option(
+        False, "--sobol", help="--samples quasi-random points (scrambled Sobol') over the --grid ranges and --vary."
+    ),
+    refine: Optional[float] = typer.Option(
+        None, "--refine", help="Bisect the survival boundary along every grid line to this tolerance (axis units)."
+    ),
     json_out: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
     """Sweep initial values (--grid) and plant parameters (--vary) and summarise the verdicts.
 
     Example: usmc sweep segbot-holonomic --grid theta=-1.4:1.4:57 --compare linear --out roa
+
+    Quasi-random: --grid NAME=a:b (ranges) --samples 1024 --sobol.  Boundaries: --refine 1e-3.
     """
     from usmc.errors import InputError
     from usmc.synth.sim.sweep import Axis, SweepSpec, Vary
@@ -60,6 +68,8 @@ def sweep_cmd(
             seed=seed,
             method=method,
             parameters=_assignments(param, "--param"),
+            sobol=sobol,
+            refine=refine,
         )
     except InputError as err:
         raise InputError(f"--{err}") from None
@@ -112,7 +122,40 @@ def _print_summary(summary: dict, design: str) -> None:
             unit = units.get(metric.rpartition(".")[2], "")
             value = number(w.get("value")) + (f" {unit}" if unit and w.get("value") is not None else "")
             worst.add_row(c, str(w.get("run", "")), where, str(w.get("verdict", "")), metric, value)
+    vol = table(
+        "estimated share of the swept box that stays bounded",
+        *("controller", "estimate", "uncertainty", "kind"),
+        right=("estimate", "uncertainty"),
+        wrap=["kind"],
+    )
+    for c, s in summary["controllers"].items():
+        v = s.get("volume_fraction")
+        if v:
+            if "standard_error" in v:
+                unc = f"+- {v['standard_error']:.4f} (1 s.e.)"
+            else:
+                unc = f"{v['cells_inside']:.4f} to {v['cells_touching']:.4f}"
+            vol.add_row(c, f"{v['estimate']:.4f}", unc, v["method"])
     parts = [ok]
+    if vol.row_count:
+        parts.append(vol)
+    refined = summary.get("refined")
+    if refined:
+        pts = table(
+            f"survival boundary by bisection to {number(refined['tolerance'])} ({refined['runs']} runs on "
+            f"{refined['grid_runs']} grid runs)",
+            *("controller", "axis", "at", "boundary", "inside", "outside", "unit"),
+            right=("boundary", "inside", "outside"),
+            wrap=["at"],
+        )
+        for p in refined["points"]:
+            at = ", ".join(f"{k} = {number(v, 5)}" for k, v in p["at"].items())
+            inside, outside = p["bracket"]
+            pts.add_row(
+                p["controller"], p["axis"], at, number(p["boundary"], 6), number(inside, 6), number(outside, 6),
+                units.get(p["axis"], ""),
+            )  # fmt: skip
+        parts.append(pts)
     if bounds.row_count:
         parts.append(bounds)
     if worst.row_count:

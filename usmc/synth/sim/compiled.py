@@ -59,6 +59,9 @@ CHUNK = 100
 H_MAX = 2.5e-3
 FLAG_OK, FLAG_STATUS, FLAG_STATE, FLAG_DEAD = 0, 1, 2, 3
 CHUNK_NAME = "usmc_chunk"
+#: Runs per call of the batched loop (:meth:`CompiledRunner.run_many`; a short batch is padded).
+BATCH = 32
+BATCH_NAME = "usmc_batch"
 
 
 def _rk4(rhs: ca.Function, nw: int, m: int, npar: int, h: float) -> ca.Function:
@@ -176,6 +179,18 @@ def _chunk(setup: RunSetup, nsub: int, parts: _Parts) -> ca.Function:
         return [ca.Function(CHUNK_NAME, args, inner.call(args), inner.name_in(), inner.name_out())]
 
     return compiled_by_key(parts.key(setup, nsub), make, [CHUNK_NAME], CHUNK_NAME)[CHUNK_NAME]
+
+
+def _batch(setup: RunSetup, nsub: int, parts: _Parts) -> ca.Function:
+    """:data:`BATCH` independent runs of one chunk each in one call: the chunk mapped in the
+    generated C (``Function.map``), run b's inputs and outputs in the b-th block of columns."""
+
+    def make() -> list[ca.Function]:
+        inner = _body(setup, nsub, parts).mapaccum(CHUNK_NAME, CHUNK, [0], [0]).map(BATCH)
+        args = inner.mx_in()
+        return [ca.Function(BATCH_NAME, args, inner.call(args), inner.name_in(), inner.name_out())]
+
+    return compiled_by_key([*parts.key(setup, nsub), f"batch={BATCH}"], make, [BATCH_NAME], BATCH_NAME)[BATCH_NAME]
 
 
 def _row_layout(setup: RunSetup) -> dict[str, slice]:
@@ -308,6 +323,73 @@ class CompiledRunner:
         data = {k: D[:, sl] for k, sl in layout.items()}
         return self._assemble(s, T, S[:, : s.nw], data, first)
 
+    def run_many(self, setups: list[RunSetup]) -> list[SimulationResult]:
+        """The runs of ``setups`` (each from :meth:`setup`), :data:`BATCH` at a time in one call
+        of the batched loop; each result equals :meth:`run_setup` of its set-up bit for bit (the
+        same generated sample, the same inputs; runs that ended or finished early are carried
+        along frozen, their extra samples dropped)."""
+        fn = self.__dict__.setdefault("_batch_cache", {})
+        if "fn" not in fn:
+            fn["fn"] = _batch(self.base, self.nsub, _Parts.of(self.base))
+        out: list[SimulationResult] = []
+        for i in range(0, len(setups), BATCH):
+            out.extend(self._run_batch(fn["fn"], setups[i : i + BATCH]))
+        return out
+
+    def _run_batch(self, batch: ca.Function, group: list[RunSetup]) -> list[SimulationResult]:
+        s0 = group[0]
+        padded = group + [s0] * (BATCH - len(group))
+        grids = [s.time_grid() for s in group]
+        Ns = [len(T) - 1 for T in grids]
+        noises = [s.noise() if s.rate is not None else np.zeros((N, 0)) for s, N in zip(group, Ns)]
+        layout = _row_layout(s0)
+        flag_row = layout["flag"].start
+        # Column-major (rows, CHUNK * BATCH) blocks = C-order (BATCH, CHUNK, rows).
+        acc = np.ascontiguousarray([np.r_[s.w0(), 0.0, 0.0] for s in padded])
+        e = np.zeros((BATCH, CHUNK, noises[0].shape[1]))
+        pars = [loop_parameters(s) for s in padded]
+        ins = [acc, e]
+        for k in LOOP_ARGS[3:]:
+            ins.append(np.ascontiguousarray([np.tile(p[k], (CHUNK, 1)) for p in pars]))
+        ins.append(np.ascontiguousarray([np.tile(s.limit_vector(), (CHUNK, 1)) for s in padded]))
+        buf, evaluate = batch.buffer()
+        for i, arr in enumerate(ins):
+            buf.set_arg(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
+        nb = len(group)
+        states: list[list] = [[] for _ in group]
+        rows: list[list] = [[] for _ in group]
+        first: list[int | None] = [None] * nb
+        active = [True] * nb
+        done = 0
+        while any(active):
+            for b in range(nb):
+                if active[b]:
+                    take = min(CHUNK, Ns[b] - done)
+                    e[b, :take] = noises[b][done : done + take]
+            A, R = np.empty((BATCH, CHUNK, s0.nw + 2)), np.empty((BATCH, CHUNK, flag_row + 1))
+            buf.set_res(0, memoryview(A))  # type: ignore[call-arg, arg-type]
+            buf.set_res(1, memoryview(R))  # type: ignore[call-arg, arg-type]
+            evaluate()
+            for b in range(nb):
+                if not active[b]:
+                    continue
+                take = min(CHUNK, Ns[b] - done)
+                states[b].append(A[b, :take])
+                rows[b].append(R[b, :take])
+                bad = np.flatnonzero(R[b, :take, flag_row] != FLAG_OK)
+                if bad.size:
+                    first[b] = done + int(bad[0])
+                active[b] = first[b] is None and done + take < Ns[b]
+            acc[:] = A[:, -1]
+            done += CHUNK
+        results = []
+        for b, s in enumerate(group):
+            S = np.vstack(states[b]) if states[b] else np.zeros((0, s.nw + 2))
+            D = np.vstack(rows[b]) if rows[b] else np.zeros((0, flag_row + 1))
+            data = {k: D[:, sl] for k, sl in layout.items()}
+            results.append(self._assemble(s, grids[b], S[:, : s.nw], data, first[b]))
+        return results
+
     def _assemble(self, s: RunSetup, T: np.ndarray, states, data: dict, first: int | None) -> SimulationResult:
         verdict, t_div, reason = "ok", None, ""
         if first is None:
@@ -324,11 +406,34 @@ class CompiledRunner:
         m = s.model.m
         holds = data["duty"][:k_end] if s.rate is not None else np.zeros((k_end, m))
         last_hold = holds[-1] if len(holds) else np.zeros(m)
-        fin = self.final(t=T[-1], w=W[-1], hold=last_hold, **loop_parameters(s))
+        fin = self._final(T[-1], W[-1], last_hold, loop_parameters(s))
         keys = ("u", "duty", "V", "q_des", "p_des", "v_des")
-        out = {k: np.vstack([data[k][:k_end], fin[k].full().reshape(1, -1)]) for k in keys}
+        out = {k: np.vstack([data[k][:k_end], fin[k].reshape(1, -1)]) for k in keys}
         holds = np.vstack([holds, last_hold.reshape(1, m)])
         return finish(s, T, W, holds, verdict, t_div, reason, out, self._sampled_metrics(s))
+
+    def _final(self, t: float, w: np.ndarray, hold: np.ndarray, pars: dict) -> dict:
+        """The outputs at the last instant (``final`` by name, through numpy buffers)."""
+        fn = self.final
+        args = {"t": np.array([t], dtype=float), "w": w, "hold": hold, **pars}
+        buf, evaluate = fn.buffer()
+        keep = []
+        for i, name in enumerate(fn.name_in()):
+            a = np.ascontiguousarray(args[name], dtype=float)
+            keep.append(a)
+            buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        out = {name: np.zeros(fn.nnz_out(i)) for i, name in enumerate(fn.name_out())}
+        for i, name in enumerate(fn.name_out()):
+            buf.set_res(i, memoryview(out[name]))  # type: ignore[call-arg, arg-type]
+        evaluate()
+        return {name: self._dense(i, v) for i, (name, v) in enumerate(out.items())}
+
+    def _dense(self, i: int, nz: np.ndarray) -> np.ndarray:
+        """Output i of ``final`` as a dense vector from its nonzeros."""
+        sp = self.final.sparsity_out(i)
+        if sp.is_dense():
+            return nz
+        return np.asarray(ca.DM(sp, nz).full()).ravel()
 
     def _sampled_metrics(self, s: RunSetup) -> dict:
         """Spectral radius and rate of a sampled run (the design's, computed once per runner)."""

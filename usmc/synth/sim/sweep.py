@@ -36,7 +36,9 @@ import numpy as np
 
 from usmc.errors import InputError
 
-CHUNK_RUNS = 200
+CHUNK_RUNS = 192
+#: Independent scrambled Sobol' sequences of a quasi-random sweep (their spread: the standard error).
+SOBOL_BLOCKS = 8
 FIXED_COLUMNS = ("run", "controller")
 RESULT_COLUMNS = ("verdict", "t_diverged", "reason")
 
@@ -55,15 +57,16 @@ class Axis:
 
     @classmethod
     def parse(cls, text: str) -> "Axis":
+        """``NAME=a:b:n``, or ``NAME=a:b`` (a range only, n = 0: quasi-random samples)."""
         name, _, rng = text.partition("=")
         parts = rng.split(":")
         try:
-            if not name or len(parts) != 3:
+            if not name or len(parts) not in (2, 3):
                 raise ValueError
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2]) if len(parts) == 3 else 0
         except ValueError:
             raise InputError(f"grid {text!r}: expected NAME=a:b:n (two numbers and a count)") from None
-        if n < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or (n > 1 and hi <= lo):
+        if len(parts) == 3 and n < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or (n != 1 and hi <= lo):
             raise InputError(f"grid {text!r}: expected finite a < b and n >= 1")
         return cls(name.strip(), lo, hi, n)
 
@@ -79,6 +82,14 @@ class Vary:
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return rng.uniform(self.a, self.b, n) if self.kind == "uniform" else rng.normal(self.a, self.b, n)
+
+    def quantile(self, u: np.ndarray) -> np.ndarray:
+        """The distribution's quantile function at u in (0, 1) (a point of a quasi-random sample)."""
+        if self.kind == "uniform":
+            return self.a + u * (self.b - self.a)
+        from scipy.stats import norm
+
+        return norm.ppf(u, loc=self.a, scale=self.b)
 
     @classmethod
     def parse(cls, text: str) -> "Vary":
@@ -110,6 +121,10 @@ class SweepSpec:
     parameters : fixed overrides of the plant's parameters (``--param``; the controller follows)
     gains : the synthesis's Lambda and Kd (lists), set once by the driver so that every worker
         runs the gains ``usmc synthesize`` exports (no match on a worker)
+    sobol : ``samples`` quasi-random points over the box of the grid ranges and the varied
+        distributions instead of a grid (:func:`sobol_points`)
+    refine : bisection tolerance of the survival boundary along each grid line, or None
+        (:mod:`usmc.synth.sim.sweep_refine`)
     """
 
     design: str
@@ -124,6 +139,8 @@ class SweepSpec:
     options: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
     gains: dict | None = None
+    sobol: bool = False
+    refine: float | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -137,6 +154,8 @@ class SweepSpec:
             "seed": self.seed,
             "method": self.method,
             "parameters": dict(self.parameters),
+            "sobol": self.sobol,
+            "refine": self.refine,
         }
 
 
@@ -154,6 +173,20 @@ def validate(spec: SweepSpec, design) -> None:
         if v.name not in model.parameters:
             expected = ", ".join(model.parameters)
             raise InputError(f"vary {v.name!r}: not a parameter of model {model.name!r} (expected one of {expected})")
+    if spec.sobol:
+        if spec.samples < SOBOL_BLOCKS or spec.samples % SOBOL_BLOCKS:
+            raise InputError(f"samples: {spec.samples} quasi-random points (expected a multiple of {SOBOL_BLOCKS})")
+        if spec.refine is not None:
+            raise InputError("refine: needs a grid (expected no quasi-random samples)")
+    else:
+        for a in spec.grid:
+            if a.n < 1:
+                raise InputError(f"grid {a.name!r}: a range without a count is for quasi-random samples only")
+    if spec.refine is not None:
+        if not spec.refine > 0:
+            raise InputError(f"refine: tolerance {spec.refine} (expected a positive number)")
+        if spec.vary or not spec.grid:
+            raise InputError("refine: bisects along grid lines (expected a grid and no varied parameters)")
     if spec.vary and spec.samples < 1:
         raise InputError("samples: varied parameters need samples >= 1")
     if not spec.grid and not spec.vary:
@@ -173,9 +206,42 @@ def nominal_initial(design) -> dict:
     return {k: float(init.get(k, 0.0)) for k in list(design.model.state) + list(design.model.eliminated)}
 
 
+def sobol_points(spec: SweepSpec) -> np.ndarray:
+    """(samples, d) quasi-random points over the grid ranges and the varied distributions.
+
+    :data:`SOBOL_BLOCKS` independent Owen-scrambled Sobol' sequences (``scipy.stats.qmc``,
+    seeds spawned from ``seed``) of samples / SOBOL_BLOCKS points each, one after another: the
+    spread of the blocks' estimates is the standard error of randomised QMC.
+    """
+    import warnings
+
+    from scipy.stats import qmc
+
+    d = len(spec.grid) + len(spec.vary)
+    per = spec.samples // SOBOL_BLOCKS
+    blocks = []
+    for child in np.random.SeedSequence(spec.seed).spawn(SOBOL_BLOCKS):
+        sampler = qmc.Sobol(d, scramble=True, seed=np.random.default_rng(child))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # balance properties need 2^m points
+            blocks.append(sampler.random(per))
+    u = np.vstack(blocks)
+    cols = [a.lo + u[:, i] * (a.hi - a.lo) for i, a in enumerate(spec.grid)]
+    cols += [v.quantile(u[:, len(spec.grid) + j]) for j, v in enumerate(spec.vary)]
+    return np.column_stack(cols)
+
+
 def plan(spec: SweepSpec, design) -> list[dict]:
     """Every run of the sweep, in index order: run, controller, grid values, varied parameters."""
     validate(spec, design)
+    if spec.sobol:
+        pts = sobol_points(spec)
+        names = [a.name for a in spec.grid] + [v.name for v in spec.vary]
+        out: list[dict] = []
+        for c in spec.controllers:
+            for p in pts:
+                out.append({"run": len(out), "controller": c, **{nm: float(x) for nm, x in zip(names, p)}})
+        return out
     rng = np.random.default_rng(spec.seed)
     n_samples = spec.samples if spec.vary else 1
     draws = {v.name: v.draw(rng, n_samples) for v in spec.vary}
@@ -220,15 +286,27 @@ class Simulator:
                 self.design, controller, rate=rate, continuous=rate is None, synthesis=self.syn
             )
 
+    def initial(self, values: dict, relative: bool) -> dict:
+        return {k: (self.nominal[k] + v if relative else v) for k, v in values.items()}
+
     def run(self, values: dict, parameters: dict, t_end: float | None, relative: bool):
         """One run: ``values`` initial values (offsets if relative), ``parameters`` of the plant."""
-        initial = {k: (self.nominal[k] + v if relative else v) for k, v in values.items()}
+        initial = self.initial(values, relative)
         if self.runner is not None:
             return self.runner.run(initial=initial, parameters=parameters, t_end=t_end)
         from usmc.synth.sim.runner import simulate
 
         opts: dict[str, Any] = {"t_end": t_end, "initial": initial, "synthesis": self.syn, "parameters": parameters}
         return simulate(self.design, self.kind, method="cvodes", **opts)
+
+    def run_many(self, cases: list[tuple[dict, dict]], t_end: float | None, relative: bool) -> list:
+        """The runs of ``cases`` (values, parameters): batched calls of the compiled loop
+        (:meth:`usmc.synth.sim.compiled.CompiledRunner.run_many`), or one by one with CVODES."""
+        if self.runner is None:
+            return [self.run(v, p, t_end, relative) for v, p in cases]
+        runner = self.runner
+        setups = [runner.setup(initial=self.initial(v, relative), parameters=p, t_end=t_end) for v, p in cases]
+        return runner.run_many(setups)
 
 
 def simulator(
@@ -245,23 +323,35 @@ def spec_simulator(spec: SweepSpec, controller: str) -> Simulator:
     return simulator(spec.design, controller, spec.method, tuple(sorted(spec.parameters.items())), spec.gains)
 
 
-def run_one(spec: SweepSpec, run: dict) -> dict:
-    """The result row of one planned run (the planned columns, verdict, t_diverged, reason, metrics)."""
+def _case(spec: SweepSpec, run: dict) -> tuple[dict, dict]:
+    """A planned run's initial values (grid axes) and plant parameters (varied names)."""
+    return {a.name: run[a.name] for a in spec.grid}, {v.name: run[v.name] for v in spec.vary}
+
+
+def _row(run: dict, res) -> dict:
     from usmc.synth.sim.compiled import flatten
 
-    sim = spec_simulator(spec, run["controller"])
-    values = {a.name: run[a.name] for a in spec.grid}
-    params = {v.name: run[v.name] for v in spec.vary}
-    res = sim.run(values, params, spec.t_end, spec.relative)
     row = dict(run)
     row.update(verdict=res.verdict, t_diverged=res.t_diverged, reason=res.reason)
     row.update({f"metric.{k}": v for k, v in flatten(res.metrics).items()})
     return row
 
 
+def run_one(spec: SweepSpec, run: dict) -> dict:
+    """The result row of one planned run (the planned columns, verdict, t_diverged, reason, metrics)."""
+    values, params = _case(spec, run)
+    return _row(run, spec_simulator(spec, run["controller"]).run(values, params, spec.t_end, spec.relative))
+
+
 def run_chunk(spec: SweepSpec, runs: list[dict]) -> list[dict]:
-    """Rows of a chunk of runs (the Dask task)."""
-    return [run_one(spec, r) for r in runs]
+    """Rows of a chunk of runs (the Dask task): each controller's runs in batched calls of its
+    compiled loop (the same rows as :func:`run_one` of each, bit for bit)."""
+    rows: dict[int, dict] = {}
+    for c in dict.fromkeys(r["controller"] for r in runs):
+        mine = [r for r in runs if r["controller"] == c]
+        results = spec_simulator(spec, c).run_many([_case(spec, r) for r in mine], spec.t_end, spec.relative)
+        rows.update({r["run"]: _row(r, res) for r, res in zip(mine, results)})
+    return [rows[r["run"]] for r in runs]
 
 
 # --- runs.csv ---------------------------------------------------------------------------------

@@ -17,6 +17,10 @@ from usmc.errors import InputError
 from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan, read_runs, run_chunk
 from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
 
+#: Sweeps of at most this many runs (to do) run in this process unless workers or a scheduler
+#: are given: a local cluster costs about 2.8 s to start, some 800 compiled 2 s runs.
+IN_PROCESS_RUNS = 1000
+
 
 def _client(workers: int | None, scheduler: str | None):
     """A Dask client: an existing scheduler, or a LocalCluster of worker processes."""
@@ -44,8 +48,8 @@ def execute(
     Parameters
     ----------
     workers : int, optional
-        Worker processes of the local cluster (default: the number of cores); 0 runs in this
-        process without Dask.
+        Worker processes of the local cluster (default: the number of cores, or this process
+        for at most :data:`IN_PROCESS_RUNS` runs); 0 runs in this process without Dask.
     scheduler : str, optional
         Address of an existing Dask scheduler (then ``workers`` is ignored).
     resume : bool
@@ -83,17 +87,32 @@ def execute(
 
         write_file(path, csv_lines(cols, [dict(zip(cols, cols))]))
     todo = [r for r in runs if r["run"] not in done]
+    if workers is None and not scheduler and len(todo) <= IN_PROCESS_RUNS:
+        workers = 0  # a small sweep: starting a cluster would cost more than the runs
     n_workers = 1 if workers == 0 else (workers or os.cpu_count() or 1)
-    size = chunk_runs or max(1, min(CHUNK_RUNS, math.ceil(len(todo) / (2 * n_workers))))
+    size = chunk_runs or _chunk_size(len(todo), n_workers)
     chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
+    computed = 0
     with _Progress(len(runs), len(done), progress) as bar:
         for n_written, rows in enumerate(_results(spec, chunks, workers, scheduler), start=1):
             with open(path, "a", newline="") as fh:
                 fh.write(csv_lines(cols, rows))
+            computed += len(rows)
             bar.advance(len(rows))
             if on_chunk is not None:
                 on_chunk(n_written)
-    return write_results(spec, design, folder, cols)
+    summary = write_results(spec, design, folder, cols)
+    where = "in process" if workers == 0 and not scheduler else (scheduler or f"local cluster of {n_workers}")
+    execution = {"runs_kept": len(done), "runs_computed": computed, "chunks": len(chunks), "where": where}
+    return {**summary, "execution": execution}
+
+
+def _chunk_size(n: int, n_workers: int) -> int:
+    """Runs per task: up to CHUNK_RUNS, at least two tasks per worker, whole compiled batches."""
+    from usmc.synth.sim.compiled import BATCH
+
+    size = max(1, min(CHUNK_RUNS, math.ceil(n / (2 * n_workers))))
+    return size if size <= BATCH else BATCH * math.ceil(size / BATCH)
 
 
 def _results(spec: SweepSpec, chunks: list, workers: int | None, scheduler: str | None):

@@ -125,6 +125,63 @@ def worst_case(rows: list[dict], planned: list[str]) -> dict | None:
     return {**pick(r), "metric": key[len("metric.") :], "value": v}
 
 
+def volume_fraction(spec: SweepSpec, rows: list[dict]) -> dict | None:
+    """The estimated fraction of the swept box (states and parameters) whose runs stay bounded.
+
+    * quasi-random (``sobol``): the mean over :data:`usmc.synth.sim.sweep.SOBOL_BLOCKS`
+      independently scrambled Sobol' blocks, with the standard error of that mean (std of the
+      block fractions / sqrt(blocks)): randomised-QMC error, not a binomial interval;
+    * Monte-Carlo draws without a grid: the fraction k / n and its standard error
+      sqrt(p (1 - p) / n) (independent draws);
+    * a grid (no draws): the fraction of grid points (deterministic, no statistical error) and
+      the bounds of the cells: the fraction of grid cells all of whose 2^d corners survive, and
+      of those with any corner surviving (the region's share lies between them when the grid
+      resolves it).
+    """
+    if not rows:
+        return None
+    ok = np.array([r["verdict"] == "ok" for r in rows], dtype=float)
+    if spec.sobol:
+        from usmc.synth.sim.sweep import SOBOL_BLOCKS
+
+        per = len(ok) // SOBOL_BLOCKS
+        blocks = ok[: per * SOBOL_BLOCKS].reshape(SOBOL_BLOCKS, per).mean(axis=1)
+        return {
+            "estimate": float(blocks.mean()),
+            "standard_error": float(blocks.std(ddof=1) / math.sqrt(SOBOL_BLOCKS)),
+            "method": f"randomised QMC: {SOBOL_BLOCKS} independently scrambled Sobol' blocks of {per} points",
+        }
+    if spec.vary and not spec.grid:
+        p = float(ok.mean())
+        return {
+            "estimate": p,
+            "standard_error": math.sqrt(p * (1 - p) / len(ok)),
+            "method": f"Monte-Carlo: {len(ok)} independent draws, binomial standard error",
+        }
+    if spec.vary or not spec.grid:
+        return None
+    shape = tuple(a.n for a in spec.grid)
+    names = [a.name for a in spec.grid]
+    index = [{float(v): i for i, v in enumerate(a.values())} for a in spec.grid]
+    cube = np.zeros(shape, dtype=bool)
+    for r, good in zip(rows, ok):
+        cube[tuple(ix[float(r[n])] for ix, n in zip(index, names))] = bool(good)
+    corners_all, corners_any = cube.copy(), cube.copy()
+    for d in range(cube.ndim):
+        if shape[d] < 2:
+            continue
+        a, b = [slice(None)] * cube.ndim, [slice(None)] * cube.ndim
+        a[d], b[d] = slice(None, -1), slice(1, None)
+        corners_all = corners_all[tuple(a)] & corners_all[tuple(b)]
+        corners_any = corners_any[tuple(a)] | corners_any[tuple(b)]
+    return {
+        "estimate": float(cube.mean()),
+        "cells_inside": float(corners_all.mean()),
+        "cells_touching": float(corners_any.mean()),
+        "method": "grid: fraction of grid points (deterministic); bounds: cells with all / any corners surviving",
+    }
+
+
 def summarise(spec: SweepSpec, design, rows: list[dict], bisect: bool = True) -> dict:
     """summary.json: per controller success fraction, ci95 (Wilson), boundaries, worst case."""
     planned = [a.name for a in spec.grid] + [v.name for v in spec.vary]
@@ -137,11 +194,14 @@ def summarise(spec: SweepSpec, design, rows: list[dict], bisect: bool = True) ->
             "successes": k,
             "success_fraction": k / len(mine) if mine else None,
             "ci95": wilson(k, len(mine)),
-            "boundaries": {a.name: boundary(spec, design, c, a) for a in spec.grid} if bisect else {},
+            "boundaries": {a.name: boundary(spec, design, c, a) for a in spec.grid}
+            if bisect and not spec.sobol
+            else {},
             "worst_case": worst_case(mine, planned),
+            "volume_fraction": volume_fraction(spec, mine),
         }
     first = by[spec.controllers[0]]
-    return {
+    out = {
         "design": design.name,
         "sweep": spec.to_dict(),
         "runs": len(rows),
@@ -151,8 +211,14 @@ def summarise(spec: SweepSpec, design, rows: list[dict], bisect: bool = True) ->
         "ci95_method": "Wilson score interval, 95 %",
         "boundaries": first["boundaries"],
         "worst_case": first["worst_case"],
+        "volume_fraction": first["volume_fraction"],
         "controllers": by,
     }
+    if spec.refine is not None:
+        from usmc.synth.sim.sweep_refine import refine
+
+        out["refined"] = refine(spec, rows, spec.refine)
+    return out
 
 
 def write_results(spec: SweepSpec, design, folder: Path, cols: list[str], bisect: bool = True) -> dict:
@@ -186,6 +252,14 @@ def roa_png(spec: SweepSpec, design, rows: list[dict], summary: dict) -> bytes:
 
     nominal = nominal_initial(design)
     ctrls = list(spec.controllers)
+    if spec.sobol or len(spec.grid) >= 3:
+        fig = _projections(spec, rows, summary, nominal)
+        fig.suptitle(f"{design.name}: verdicts of {len(rows)} runs, 2-D projections")
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90)
+        plt.close(fig)
+        return buf.getvalue()
     fig, axes = plt.subplots(1, len(ctrls), figsize=(5 * len(ctrls), 4), squeeze=False)
     for ax, c in zip(axes[0], ctrls):
         mine = [r for r in rows if r["controller"] == c]
@@ -207,6 +281,11 @@ def roa_png(spec: SweepSpec, design, rows: list[dict], summary: dict) -> bytes:
             n1 = 0.0 if spec.relative else nominal[a1.name]
             n2 = 0.0 if spec.relative else nominal[a2.name]
             ax.plot([n1], [n2], "k*", ms=14, label="nominal")
+            pts = [p for p in summary.get("refined", {}).get("points", []) if p["controller"] == c]
+            if pts:
+                px = [p["boundary"] if p["axis"] == a1.name else p["at"][a1.name] for p in pts]
+                py = [p["boundary"] if p["axis"] == a2.name else p["at"][a2.name] for p in pts]
+                ax.plot(px, py, "k.", ms=3, label="refined boundary")
             ax.set_xlabel(a1.name)
             ax.set_ylabel(a2.name)
         elif spec.grid:
@@ -216,6 +295,9 @@ def roa_png(spec: SweepSpec, design, rows: list[dict], summary: dict) -> bytes:
             fr = [ok[x == v].mean() if np.any(x == v) else np.nan for v in xs]
             ax.scatter(xs, fr, c=fr, cmap="RdYlGn", vmin=0, vmax=1, edgecolors="k")
             ax.axvline(0.0 if spec.relative else nominal[a1.name], color="k", ls="--", label="nominal")
+            for p in summary.get("refined", {}).get("points", []):
+                if p["controller"] == c:
+                    ax.axvline(p["boundary"], color="tab:blue", lw=0.8)
             ax.set_xlabel(a1.name)
             ax.set_ylabel("success fraction")
             ax.set_ylim(-0.05, 1.05)
@@ -233,6 +315,46 @@ def roa_png(spec: SweepSpec, design, rows: list[dict], summary: dict) -> bytes:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     return buf.getvalue()
+
+
+def _projections(spec: SweepSpec, rows: list[dict], summary: dict, nominal: dict):
+    """One row of panels per controller, one panel per pair of swept names: quasi-random points
+    coloured by verdict, or a grid's success fraction averaged over the other axes."""
+    import itertools
+
+    import matplotlib.pyplot as plt
+
+    names = [a.name for a in spec.grid] + [v.name for v in spec.vary]
+    pairs = list(itertools.combinations(range(len(names)), 2))[:6] or [(0, 0)]
+    ctrls = list(spec.controllers)
+    fig, axes = plt.subplots(len(ctrls), len(pairs), figsize=(3.6 * len(pairs), 3.2 * len(ctrls)), squeeze=False)
+    for row_axes, c in zip(axes, ctrls):
+        mine = [r for r in rows if r["controller"] == c]
+        ok = np.array([r["verdict"] == "ok" for r in mine], dtype=float)
+        vals = {n: np.array([float(r[n]) for r in mine]) for n in names}
+        vf = summary["controllers"][c].get("volume_fraction") or {}
+        for ax, (i, j) in zip(row_axes, pairs):
+            x, y = vals[names[i]], vals[names[j]]
+            if spec.sobol:
+                ax.scatter(x, y, c=ok, cmap="RdYlGn", vmin=0, vmax=1, s=4, linewidths=0)
+            else:
+                xs, ys = spec.grid[i].values(), spec.grid[j].values()
+                frac = np.full((len(ys), len(xs)), np.nan)
+                for jy, yv in enumerate(ys):
+                    for ix, xv in enumerate(xs):
+                        sel = (x == xv) & (y == yv)
+                        if np.any(sel):
+                            frac[jy, ix] = ok[sel].mean()
+                ax.imshow(frac, origin="lower", aspect="auto", extent=_extent(xs, ys), cmap="RdYlGn", vmin=0, vmax=1)
+            if names[i] in nominal and names[j] in nominal:
+                nx = 0.0 if spec.relative else nominal[names[i]]
+                ny = 0.0 if spec.relative else nominal[names[j]]
+                ax.plot([nx], [ny], "k*", ms=10)
+            ax.set_xlabel(names[i])
+            ax.set_ylabel(names[j])
+            est = vf.get("estimate")
+            ax.set_title(f"{c}: volume {est:.3f}" if est is not None else c, fontsize=9)
+    return fig
 
 
 def _extent(xs, ys):
