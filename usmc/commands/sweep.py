@@ -10,6 +10,10 @@ import typer
 from usmc.commands.common import DESIGN_HELP, JSON_HELP, _assignments, _emit_json, _user_errors, app
 
 
+#: Refined boundary points printed (all are in summary.json).
+SHOWN_POINTS = 40
+
+
 @app.command("sweep")
 @_user_errors
 def sweep_cmd(
@@ -148,13 +152,16 @@ def _print_summary(summary: dict, design: str) -> None:
             right=("boundary", "inside", "outside"),
             wrap=["at"],
         )
-        for p in refined["points"]:
-            at = ", ".join(f"{k} = {number(v, 5)}" for k, v in p["at"].items())
-            inside, outside = p["bracket"]
+        for pt in refined["points"][:SHOWN_POINTS]:
+            line = ", ".join(f"{k} = {number(v, 5)}" for k, v in pt["at"].items())
+            inside, outside = pt["bracket"]
             pts.add_row(
-                p["controller"], p["axis"], at, number(p["boundary"], 6), number(inside, 6), number(outside, 6),
-                units.get(p["axis"], ""),
+                pt["controller"], pt["axis"], line, number(pt["boundary"], 6), number(inside, 6), number(outside, 6),
+                units.get(pt["axis"], ""),
             )  # fmt: skip
+        more = len(refined["points"]) - SHOWN_POINTS
+        if more > 0:
+            pts.add_row("", "", f"... {more} more in summary.json", "", "", "", "")
         parts.append(pts)
     if bounds.row_count:
         parts.append(bounds)
