@@ -378,11 +378,12 @@ def csv_lines(cols: list[str], rows: list[dict]) -> str:
 
 
 def read_runs(path: Path) -> tuple[list[str], list[dict]]:
-    """Header and rows (strings) of a runs.csv."""
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, [])
-        rows = [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+    """Header and rows (strings) of a runs.csv; a last line without its newline (an append cut
+    short by a killed process) is not a row."""
+    text = Path(path).read_text()
+    reader = csv.reader(io.StringIO(text[: text.rfind("\n") + 1]))
+    header = next(reader, [])
+    rows = [dict(zip(header, r)) for r in reader if len(r) == len(header)]
     return header, rows
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from usmc.errors import InputError
-from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan, read_runs, run_chunk
+from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan, read_runs, run_chunk, validate
 from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
 
 #: Sweeps of at most this many runs (to do) run in this process unless workers or a scheduler
@@ -62,6 +62,7 @@ def execute(
     from usmc.synth.design.loader import load_design
 
     design = load_design(spec.design).with_plant_parameters(dict(spec.parameters))
+    validate(spec, design)  # before the synthesis and any file
     if spec.gains is None:
         from dataclasses import replace
 
@@ -80,6 +81,10 @@ def execute(
         header, old = read_runs(path)
         done = {int(r["run"]) for r in old}
         cols = header
+        from usmc.writing import write_file
+
+        # Only whole rows are kept (a killed process may have cut its last append short).
+        write_file(path, csv_lines(cols, [dict(zip(cols, cols)), *old]))
     else:
         cols = columns(spec, nominal_metric_names(spec))
         folder.mkdir(parents=True, exist_ok=True)
