@@ -271,12 +271,7 @@ def roa_png(spec: SweepSpec, design, rows: list[dict], summary: dict) -> bytes:
             x = np.array([float(r[a1.name]) for r in mine])
             y = np.array([float(r[a2.name]) for r in mine])
             xs, ys = a1.values(), a2.values()
-            grid = np.full((len(ys), len(xs)), np.nan)
-            for j, yv in enumerate(ys):
-                for i, xv in enumerate(xs):
-                    sel = (x == xv) & (y == yv)
-                    if np.any(sel):
-                        grid[j, i] = ok[sel].mean()
+            grid = _cell_means(x, y, xs, ys, ok)
             ax.imshow(grid, origin="lower", aspect="auto", extent=_extent(xs, ys), cmap="RdYlGn", vmin=0, vmax=1)
             n1 = 0.0 if spec.relative else nominal[a1.name]
             n2 = 0.0 if spec.relative else nominal[a2.name]
@@ -339,12 +334,7 @@ def _projections(spec: SweepSpec, rows: list[dict], summary: dict, nominal: dict
                 ax.scatter(x, y, c=ok, cmap="RdYlGn", vmin=0, vmax=1, s=4, linewidths=0)
             else:
                 xs, ys = spec.grid[i].values(), spec.grid[j].values()
-                frac = np.full((len(ys), len(xs)), np.nan)
-                for jy, yv in enumerate(ys):
-                    for ix, xv in enumerate(xs):
-                        sel = (x == xv) & (y == yv)
-                        if np.any(sel):
-                            frac[jy, ix] = ok[sel].mean()
+                frac = _cell_means(x, y, xs, ys, ok)
                 ax.imshow(frac, origin="lower", aspect="auto", extent=_extent(xs, ys), cmap="RdYlGn", vmin=0, vmax=1)
             if names[i] in nominal and names[j] in nominal:
                 nx = 0.0 if spec.relative else nominal[names[i]]
@@ -355,6 +345,19 @@ def _projections(spec: SweepSpec, rows: list[dict], summary: dict, nominal: dict
             est = vf.get("estimate")
             ax.set_title(f"{c}: volume {est:.3f}" if est is not None else c, fontsize=9)
     return fig
+
+
+def _cell_means(x, y, xs, ys, ok) -> np.ndarray:
+    """(len(ys), len(xs)) mean of ``ok`` over the runs at each pair of grid values (NaN: none)."""
+    ix = {float(v): i for i, v in enumerate(xs)}
+    iy = {float(v): j for j, v in enumerate(ys)}
+    total, count = np.zeros((len(ys), len(xs))), np.zeros((len(ys), len(xs)))
+    cols = np.array([ix[float(v)] for v in x], dtype=int)
+    rows = np.array([iy[float(v)] for v in y], dtype=int)
+    np.add.at(total, (rows, cols), ok)
+    np.add.at(count, (rows, cols), 1.0)
+    with np.errstate(invalid="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1.0), np.nan)
 
 
 def _extent(xs, ys):
