@@ -322,7 +322,9 @@ def _projections(spec: SweepSpec, rows: list[dict], summary: dict, nominal: dict
     names = [a.name for a in spec.grid] + [v.name for v in spec.vary]
     pairs = list(itertools.combinations(range(len(names)), 2))[:6] or [(0, 0)]
     ctrls = list(spec.controllers)
-    fig, axes = plt.subplots(len(ctrls), len(pairs), figsize=(max(6.0, 3.6 * len(pairs)), 3.2 * len(ctrls)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(ctrls), len(pairs), figsize=(max(6.0, 3.6 * len(pairs)), 3.2 * len(ctrls)), squeeze=False
+    )
     for row_axes, c in zip(axes, ctrls):
         mine = [r for r in rows if r["controller"] == c]
         ok = np.array([r["verdict"] == "ok" for r in mine], dtype=float)
