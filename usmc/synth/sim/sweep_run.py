@@ -8,6 +8,7 @@ sweep resumes and skips finished runs; at the end the folder gets its summary
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from pathlib import Path
@@ -29,7 +30,11 @@ def _client(workers: int | None, scheduler: str | None):
     if scheduler:
         return Client(scheduler), None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    # Worker logs below CRITICAL are silenced: a task's error reaches the client through its
+    # future, and the heartbeats cut by the cluster's own shutdown are not news.
+    cluster = LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+    )
     return Client(cluster), cluster
 
 
