@@ -19,7 +19,8 @@ from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan
 from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
 
 #: Sweeps of at most this many runs (to do) run in this process unless workers or a scheduler
-#: are given: a local cluster costs about 2.8 s to start, some 800 compiled 2 s runs.
+#: are given: starting a local cluster and building the loop on each worker costs seconds
+#: (bench/sweep.py: 1,000 runs of 2 s took 3.9 s in process, 13.0 s on 2 local workers).
 IN_PROCESS_RUNS = 1000
 
 
