@@ -22,6 +22,11 @@ advanced; a state after integration that is not finite, beyond :data:`BLOW_UP` o
 coordinate limit ends it at t_k+1 with that state kept.  Either freezes the accumulated state
 inside the loop (the flag of every later sample is 3), and Python stops after that chunk.
 
+Many runs: :meth:`CompiledRunner.run_many` calls the chunk mapped over :data:`BATCH` runs in
+the generated C (``Function.map``; run b in the b-th block of columns of every input and
+output), all runs advancing chunk by chunk until each has ended or finished; a run's samples
+are those of its single run, bit for bit.
+
 Step size: ``nsub = ceil(dt / h_max)``; :func:`step_halving` runs a design at h and h / 2 and
 reports the change of every metric (the documented accuracy check, tests/test_compiled.py).
 """

@@ -8,10 +8,14 @@ initial`` giving the other coordinates) and its plant parameters (drawn once fro
 that controllers are compared on common random numbers).  The controller keeps the design's
 parameters; only the plant varies.
 
-Runs go to Dask in chunks (:func:`run_chunk`, hundreds of runs each): a
-``distributed.LocalCluster`` started in this process (``workers`` processes), or an existing
-scheduler (``scheduler="tcp://host:8786"``), by the same code path; ``workers=0`` runs the
-chunks in this process without Dask.  Each worker builds the compiled runner of the design
+With ``sobol``, the runs are instead quasi-random points over the grid ranges and the varied
+distributions (:func:`sobol_points`).
+
+Runs go to Dask in chunks (:func:`run_chunk`, up to :data:`CHUNK_RUNS` runs each, simulated by
+batched calls of the compiled loop): a ``distributed.LocalCluster`` started in this process
+(``workers`` processes), or an existing scheduler (``scheduler="tcp://host:8786"``), by the
+same code path; ``workers=0`` (and, by default, a small sweep) runs the chunks in this process
+without Dask.  Each worker builds the compiled runner of the design
 once (:class:`usmc.synth.sim.compiled.CompiledRunner`; the on-disk cache makes that a load
 on a machine that compiled it before).
 

@@ -1,5 +1,7 @@
-"""A finished sweep's figures: success fraction with a Wilson interval, survival boundaries
-refined by bisection, worst case, and the verdict map (roa.png).
+"""A finished sweep's figures: success fraction with a Wilson interval, the volume fraction
+with its uncertainty (:func:`volume_fraction`), survival boundaries refined by bisection (and
+along every grid line with ``refine``: :mod:`usmc.synth.sim.sweep_refine`), worst case, and the
+verdict map or its 2-D projections (roa.png).
 
 * ``ci95``: the Wilson score interval of the success fraction k / n at 95 %
   (z = 1.959964): (p + z^2 / 2n +- z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n).
