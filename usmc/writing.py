@@ -21,6 +21,12 @@ Files
     the path is replaced by the file (its target is left alone); a device or a pipe at the
     path (``/dev/full``) is refused, since the rename would replace it.
 
+Appends
+    :func:`append_file` adds whole lines to a log that grows as work finishes (a sweep's
+    ``runs.csv``): one ``write`` under ``O_APPEND``, synced, with a signal held until it is
+    done; a last line torn by a crash (no final newline) is cut off first, so the file always
+    ends with a whole line and a resumed run reads only whole rows.
+
 Every ``OSError`` (read-only file system, disk full, a folder where a file should go) becomes
 an :class:`~usmc.errors.InputError` of one line naming the path, and nothing is left behind.
 A SIGINT/SIGTERM received before the commit aborts it (:mod:`usmc.interrupt`); one arriving
@@ -42,7 +48,7 @@ from typing import Callable, Iterable, Mapping
 from usmc import interrupt
 from usmc.errors import InputError
 
-__all__ = ["replace_file", "write_file", "write_files", "write_folder"]
+__all__ = ["append_file", "replace_file", "write_file", "write_files", "write_folder"]
 
 _KNOWN = ("gains.json", "report.pdf")
 _AT_FDCWD = -100
@@ -284,4 +290,53 @@ def write_file(path, content: str | bytes, label: str | None = None) -> Path:
         replace_file(path, content, durable=True)
     except OSError as err:
         raise _oserror(path, label, err, "write the file") from None
+    return path
+
+
+#: Bytes read at a time when looking back for the end of the last whole line.
+_TAIL_BLOCK = 65536
+
+
+def _cut_torn_line(fd: int) -> None:
+    """Truncate the file after its last newline (to 0 when it has none)."""
+    end = size = os.fstat(fd).st_size
+    if size == 0 or os.pread(fd, 1, size - 1) == b"\n":
+        return
+    while end > 0:
+        start = max(0, end - _TAIL_BLOCK)
+        cut = os.pread(fd, end - start, start).rfind(b"\n")
+        if cut >= 0:
+            os.ftruncate(fd, start + cut + 1)
+            return
+        end = start
+    os.ftruncate(fd, 0)
+
+
+def append_file(path, text: str, label: str | None = None) -> Path:
+    """Append whole lines ``text`` to a file, created with mode 0666 less the umask when missing.
+
+    A torn last line (a crash during an earlier append) is cut off first; ``text`` then goes in
+    one synced write that a SIGINT/SIGTERM does not interrupt.  ``append_file(path, "")`` only
+    cuts a torn line (before the file is read to resume).
+
+    Raises
+    ------
+    InputError
+        On any ``OSError``, when ``path`` is a folder or its folder does not exist.
+    """
+    path = Path(path)
+    _check_file(path, label)
+    data = memoryview(text.encode("utf-8"))
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o666)  # open applies the umask
+        try:
+            with interrupt.deferred():
+                _cut_torn_line(fd)
+                while data:
+                    data = data[os.write(fd, data) :]
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError as err:
+        raise _oserror(path, label, err, "append to the file") from None
     return path

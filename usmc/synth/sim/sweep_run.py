@@ -16,6 +16,7 @@ from typing import Any, Callable
 from usmc.errors import InputError
 from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan, read_runs, run_chunk
 from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
+from usmc.writing import append_file, write_file
 
 
 def _client(workers: int | None, scheduler: str | None):
@@ -73,14 +74,13 @@ def execute(
     if path.exists():
         if not resume:
             raise InputError(f"{path}: exists (expected a new folder, or resume)")
+        append_file(path, "")  # a row torn by an interrupted run is cut before the rows are read
         header, old = read_runs(path)
         done = {int(r["run"]) for r in old}
         cols = header
     else:
         cols = columns(spec, nominal_metric_names(spec))
         folder.mkdir(parents=True, exist_ok=True)
-        from usmc.writing import write_file
-
         write_file(path, csv_lines(cols, [dict(zip(cols, cols))]))
     todo = [r for r in runs if r["run"] not in done]
     n_workers = 1 if workers == 0 else (workers or os.cpu_count() or 1)
@@ -88,8 +88,7 @@ def execute(
     chunks = [todo[i : i + size] for i in range(0, len(todo), size)]
     with _Progress(len(runs), len(done), progress) as bar:
         for n_written, rows in enumerate(_results(spec, chunks, workers, scheduler), start=1):
-            with open(path, "a", newline="") as fh:
-                fh.write(csv_lines(cols, rows))
+            append_file(path, csv_lines(cols, rows))
             bar.advance(len(rows))
             if on_chunk is not None:
                 on_chunk(n_written)
