@@ -344,3 +344,65 @@ def simplify(expr: sp.Expr, kinematic=(), definitions=(), nodes: int | None = No
     except (sp.PolynomialError, ValueError, TypeError, RecursionError, NotImplementedError):
         best = min(candidates, key=tree_size)  # a step sympy cannot do on this expression
     return Simplified(best, "unchanged" if best is folded and folded is expr else "simplified")
+
+
+def group_by_rates(expr: sp.Expr, rates, coordinates) -> sp.Expr:
+    """An expression polynomial in the rates as sum over rate monomials m_k of c_k(q) m_k (the
+    form of C(q, q_dot) q_dot an engineer reads), each coefficient simplified in ``coordinates``."""
+    rates = set(rates)
+    groups: dict = {}
+    for term in sp.Add.make_args(sp.expand(expr)):
+        mono = sp.Mul(*[f for f in sp.Mul.make_args(term) if f.free_symbols & rates and f.free_symbols <= rates])
+        groups.setdefault(mono, []).append(term / mono)
+    parts = []
+    for mono, coeffs in groups.items():
+        coeff = sp.Add(*coeffs)
+        if coeff != 0:
+            collected = simplify(coeff, coordinates).expr
+            parts.append(sp.Mul(collected, mono, evaluate=False) if mono != 1 else collected)
+    return sp.Add(*parts, evaluate=False) if len(parts) > 1 else (parts[0] if parts else sp.Integer(0))
+
+
+class ModelExpressions:
+    """The SX expressions of one model as simplified sympy (:func:`simplify`, results kept).
+
+    Attributes
+    ----------
+    symbols : dict name -> sympy.Symbol
+        A real symbol per state, eliminated coordinate and its rate, parameter, input and
+        holonomic definition.
+    coordinates, rates : list of sympy.Symbol
+        q (and the defined names, e.g. the Segbot's phi) and q_dot: the kinematic symbols
+        terms are grouped by.
+    definitions : list of (sympy.Symbol, sympy.Expr)
+        The holonomic definitions that depend on q only, written back as their symbol.
+    """
+
+    def __init__(self, model):
+        s = model.symbols
+        names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
+        names += list(model.parameters) + list(model.inputs) + list(s.definitions)
+        self.symbols = {n: sp.Symbol(n, real=True) for n in names}
+        self.coordinates = [self.symbols[n] for n in [*model.coordinates, *s.definitions]]
+        self.rates = [self.symbols[n + "_dot"] for n in model.coordinates]
+        self.definitions = [
+            (self.symbols[name], sx_to_sympy(ex, self.symbols)[0, 0])
+            for name, ex in s.definitions.items()
+            if not ca.depends_on(ex, ca.vertcat(s.q_dot, s.u))
+        ]
+        self._done: dict = {}
+
+    def simplified(self, sx, fold: bool = True) -> Simplified:
+        """One SX entry simplified (its holonomic definitions written back when ``fold``)."""
+        raw = sx_to_sympy(sx, self.symbols)[0, 0]
+        if (raw, fold) not in self._done:
+            defs = self.definitions if fold else ()
+            self._done[raw, fold] = simplify(raw, self.coordinates + self.rates, defs, ca.n_nodes(sx))
+        return self._done[raw, fold]
+
+    def rate_grouped(self, sx) -> Simplified:
+        """An entry linear or quadratic in the rates, simplified, then :func:`group_by_rates`."""
+        result = self.simplified(sx)
+        if result.status == "too large":
+            return result
+        return Simplified(group_by_rates(result.expr, self.rates, self.coordinates), "simplified")

@@ -14,11 +14,12 @@ import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
-from usmc.models.units import units_of
+from usmc.models import planar
+from usmc.models.units import gain_units, units_of
 from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
+from usmc.reports.formatting import number
 from usmc.reports.typstmath import symbol_typst
 
 __all__ = ["Equation", "MatrixData", "ReportData", "collect"]
@@ -53,40 +54,25 @@ class CheckRow:
 
 @dataclass(frozen=True)
 class LinearData:
-    """Linearisation and controllability audit at the operating point.
+    """Linearisation and controllability audit at the operating point, as the Run holds them.
 
     Attributes
     ----------
-    state, inputs : tuple of str
+    linearisation : usmc.models.linearise.Linearization
+        A, B (x_dot = A (x - x*) + B (u - u*)), max |q_ddot| at the point (0 at an equilibrium),
+        the staircase rank, the PBH uncontrollable modes.
+    audit : usmc.models.accessibility.AuditResult
+        Accessibility rank at the point, generic rank, bracket depth, the Hall words spanning
+        the accessibility distribution, the verdict.
     operating_point : dict name -> float
         The named values of the point (others are 0).
-    A : (2n, 2n) array;  B : (2n, m) array
     open_loop_eigenvalues : (2n,) complex array
-    acceleration_residual : float
-        max |q_ddot| at the point (0 at an equilibrium).
-    controllability_rank : int
-    uncontrollable_modes : tuple of dict
-    accessibility_rank, generic_rank, depth : int
-    brackets : tuple of str
-        Hall words spanning the accessibility distribution at the point.
-    verdict : str
     """
 
-    state: tuple
-    inputs: tuple
+    linearisation: object
+    audit: object
     operating_point: dict
-    A: np.ndarray
-    B: np.ndarray
     open_loop_eigenvalues: np.ndarray
-    acceleration_residual: float
-    controllability_rank: int
-    uncontrollable_modes: tuple
-    accessibility_rank: int
-    generic_rank: int
-    depth: int
-    brackets: tuple
-    verdict: str
-    audit_state: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -135,6 +121,16 @@ class SeriesData:
             return np.zeros(0)
         ix, iy = self.qe_names.index("X"), self.qe_names.index("Y")
         return np.hypot(self.qe[:, ix] - self.path[:, 0], self.qe[:, iy] - self.path[:, 1])
+
+    @property
+    def outcome(self) -> str:
+        """The verdict with when and why the run ended: ``ok``, ``diverged at t = 1.2 s (why)``,
+        ``unstable: why`` (a bounded run of a loop unstable at its rate has no time of divergence)."""
+        if self.verdict == "ok":
+            return "ok"
+        if self.t_diverged is None:
+            return f"{self.verdict}: {self.reason}" if self.reason else self.verdict
+        return f"{self.verdict} at t = {number(self.t_diverged)} s" + (f" ({self.reason})" if self.reason else "")
 
     @property
     def heading_error(self) -> np.ndarray:
@@ -310,83 +306,33 @@ def _plain(value):
     return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def _reference_path(model, result) -> np.ndarray:
-    """The planar path the desired coordinates trace: qe_dot(q_d, q_d_dot) integrated (trapezoid)."""
-    t, qd = result.t, result.desired
-    if len(t) < 2 or not {"X", "Y"} <= set(model.eliminated):
-        return np.zeros((len(t), 0))
-    vd = np.gradient(qd, t, axis=0)
-    rates = model.dynamics.functions["qe_dot"].map(len(t))
-    r = np.array(rates(qd.T, vd.T, np.tile(model.p_vector()[:, None], (1, len(t))))).T
-    ix, iy = model.eliminated.index("X"), model.eliminated.index("Y")
-    steps = 0.5 * (r[1:] + r[:-1]) * np.diff(t)[:, None]
-    start = result.qe[0]
-    path = np.vstack([start, start + np.cumsum(steps, axis=0)])
-    return path[:, [ix, iy]]
-
-
-def _heading(model, q: np.ndarray) -> np.ndarray:
-    """The heading phi along q(t): a coordinate, or the model's holonomic definition of phi."""
-    if "phi" in model.coordinates:
-        return q[:, model.coordinates.index("phi")]
-    ex = model.symbols.definitions.get("phi")
-    if ex is None or ca.depends_on(ex, ca.vertcat(model.symbols.q_dot, model.symbols.u)):
-        return np.zeros(0)
-    fn = ca.Function("phi", [model.symbols.q, model.symbols.p], [ex]).map(len(q))
-    return np.array(fn(q.T, np.tile(model.p_vector()[:, None], (1, len(q))))).ravel()
-
-
-#: Speed along the desired path [m/s] below which its tangent (the desired heading) is held.
-HEADING_MIN_SPEED = 1e-6
-
-
-def _path_heading(t: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """The direction of the desired path's tangent, atan2(dY_d, dX_d), held where the path stops."""
-    if path.size == 0 or len(t) < 2:
-        return np.zeros(0)
-    v = np.gradient(path, t, axis=0)
-    angle = np.arctan2(v[:, 1], v[:, 0])
-    moving = np.hypot(v[:, 0], v[:, 1]) > HEADING_MIN_SPEED
-    if not moving.any():
-        return np.zeros(len(t))
-    idx = np.where(moving, np.arange(len(t)), 0)
-    idx = np.maximum.accumulate(idx)
-    first = int(np.argmax(moving))
-    idx[:first] = first
-    return angle[idx]
-
-
 def _series(model, result, initial) -> SeriesData:
     n = model.n
-    path = getattr(result, "path", np.zeros((len(result.t), 0)))
-    label = "desired path"
-    if path is None or np.size(path) == 0:
-        path = _reference_path(model, result)
+    t, path, label = np.asarray(result.t, float), np.asarray(result.path, float), "desired path"
+    if path.size == 0:
+        path = planar.reference_path(model, t, np.asarray(result.desired, float), np.asarray(result.qe[0], float))
         label = "path of the reference (constraints integrated along q_d)"
     q = np.asarray(result.x[:, :n], float)
-    desired = np.asarray(result.desired, float)
-    heading = _heading(model, q) if {"X", "Y"} <= set(model.eliminated) else np.zeros(0)
+    heading = planar.heading(model, q) if {"X", "Y"} <= set(model.eliminated) else np.zeros(0)
     return SeriesData(
         controller=result.controller,
-        t=np.asarray(result.t, float),
+        t=t,
         q=q,
         q_dot=np.asarray(result.x[:, n:], float),
-        desired=desired,
+        desired=np.asarray(result.desired, float),
         u=np.asarray(result.u, float),
         V=np.asarray(result.V, float),
         qe=np.asarray(result.qe, float),
         qe_names=tuple(model.eliminated),
-        path=np.asarray(path, float),
+        path=path,
         path_label=label,
         verdict=result.verdict,
         t_diverged=result.t_diverged,
-        reason=getattr(result, "reason", ""),
+        reason=result.reason,
         initial={k: float(v) for k, v in initial.items()},
-        duty=np.asarray(getattr(result, "duty", np.zeros((0, 0))), float),
+        duty=np.asarray(result.duty, float),
         heading=heading,
-        heading_desired=_path_heading(np.asarray(result.t, float), np.asarray(path, float))
-        if heading.size
-        else np.zeros(0),
+        heading_desired=planar.path_heading(t, path) if heading.size else np.zeros(0),
     )
 
 
@@ -396,7 +342,7 @@ def _row(design, result) -> ComparisonRow:
         controller=result.controller,
         verdict=result.verdict,
         t_diverged=result.t_diverged,
-        reason=getattr(result, "reason", ""),
+        reason=result.reason,
         max_abs={c: m.get("max_abs", {}).get(c) for c in design.free},
         rms_error=dict(m.get("rms_error", {})),
         peak_input=dict(m.get("peak_input", {})),
@@ -406,24 +352,8 @@ def _row(design, result) -> ComparisonRow:
 
 
 def _linear(run) -> LinearData:
-    lin, aud = run.linearisation, run.audit
-    return LinearData(
-        state=tuple(lin.state),
-        inputs=tuple(lin.inputs),
-        operating_point=dict(run.operating_point),
-        A=np.array(lin.A, float),
-        B=np.array(lin.B, float),
-        open_loop_eigenvalues=np.linalg.eigvals(lin.A),
-        acceleration_residual=float(lin.acceleration_residual),
-        controllability_rank=int(lin.controllability_rank),
-        uncontrollable_modes=tuple(_plain(lin.uncontrollable_modes)),
-        accessibility_rank=int(aud.accessibility_rank),
-        generic_rank=int(aud.generic_rank),
-        depth=int(aud.depth),
-        brackets=tuple(aud.brackets),
-        verdict=str(aud.verdict),
-        audit_state=tuple(aud.state),
-    )
+    lin = run.linearisation
+    return LinearData(lin, run.audit, dict(run.operating_point), np.linalg.eigvals(lin.A))
 
 
 def _match_target(match) -> str:
@@ -465,12 +395,7 @@ def verdict_rows(run, checks, series) -> tuple:
     s = series.get("usmc")
     if s is not None:
         ok = s.verdict == "ok"
-        if ok:
-            detail = f"{s.t[-1]:.4g} s simulated"
-        elif s.t_diverged is None:
-            detail = f"{s.verdict}: {s.reason}"
-        else:
-            detail = f"diverged at t = {s.t_diverged:.4g} s ({s.reason})"
+        detail = f"{number(s.t[-1])} s simulated" if ok else s.outcome
         rows.append(VerdictRow("tracks (nonlinear simulation)?", "yes" if ok else "no", ok, detail))
     return tuple(rows)
 
@@ -576,21 +501,8 @@ def collect(run, version: str = "") -> ReportData:
         timings=dict(run.timings),
         sample_rate=_rate(getattr(design.simulation, "rate", None)),
         match_rate=_rate(getattr(design.match, "rate", None)),
-        gain_units=_gain_units(model, gains),
+        gain_units=gain_units(model, gains.get("state", [])),
     )
-
-
-def _gain_units(model, gains: dict) -> dict:
-    """Units of Kd and K entries (the rules of the CLI's tables, :mod:`usmc.commands.human`)."""
-    from usmc.commands.human import Dims, dims, entry_units, generalised_force, per
-    from usmc.models.units import units_of
-
-    units = units_of(model)
-    q = [dims(units.get(n)) for n in model.coordinates]
-    kd = entry_units([generalised_force(x) for x in q], q, Dims(s=1))
-    state = list(gains.get("state", []))
-    K = [[per(units.get(u, ""), units.get(c, "")) for c in state] for u in model.inputs]
-    return {"Kd": kd, "K": K}
 
 
 def _rate(value) -> float | None:

@@ -9,7 +9,7 @@ any other entry by entry in an aligned equation whose long sums break between th
 from __future__ import annotations
 
 from usmc.reports import figures
-from usmc.reports.formatting import complex_number, number, scientific
+from usmc.reports.formatting import eigenvalues_text, number, scientific
 from usmc.reports.markup import (
     bullets,
     esc,
@@ -209,7 +209,7 @@ def verification_section(data, figs: Figures) -> str:
 
 
 def linearisation_section(data) -> str:
-    lin = data.linear
+    lin, aud = data.linear.linearisation, data.linear.audit
     out = [heading(1, "Linearisation and controllability", "sec-linearisation")]
     kind = (
         "an equilibrium"
@@ -232,12 +232,10 @@ def linearisation_section(data) -> str:
             caption="$B = partial f / partial u$",
         )
     )
-    eig = ", ".join(
-        complex_number(z.real, z.imag) for z in sorted(lin.open_loop_eigenvalues, key=lambda z: (z.real, z.imag))
-    )
+    eig = eigenvalues_text(data.linear.open_loop_eigenvalues)
     out.append(paragraph(f"Open-loop eigenvalues of A: {esc(eig)} (1/s)."))
     out.append(heading(2, "Controllability"))
-    N = len(lin.audit_state) or len(lin.state)
+    N = len(aud.state) or len(lin.state)
     modes = "none"
     if lin.uncontrollable_modes:
         modes = "; ".join(
@@ -256,16 +254,16 @@ def linearisation_section(data) -> str:
                 ),
                 esc(f"Uncontrollable modes (PBH): {modes}."),
                 esc(
-                    f"Nonlinear: accessibility rank {lin.accessibility_rank} of {N} at the point with Lie brackets of "
-                    f"depth up to {lin.depth}; generic rank nearby {lin.generic_rank}."
+                    f"Nonlinear: accessibility rank {aud.accessibility_rank} of {N} at the point with Lie brackets of "
+                    f"depth up to {aud.depth}; generic rank nearby {aud.generic_rank}."
                 ),
                 esc("Spanning brackets (Philip Hall words; f the drift, g_i the input fields): ")
-                + ", ".join(f"`{b}`" for b in lin.brackets)
+                + ", ".join(f"`{b}`" for b in aud.brackets)
                 + ".",
             ]
         )
     )
-    out.append(paragraph(f"*Verdict:* {esc(lin.verdict)}."))
+    out.append(paragraph(f"*Verdict:* {esc(aud.verdict)}."))
     return "".join(out)
 
 
@@ -405,8 +403,7 @@ def _eigenvalues(data, figs: Figures) -> str:
         sets[k.replace("_", " ")] = v
     rows = []
     for k, v in sets.items():
-        z = sorted(figures.as_complex(v), key=lambda c: (c.real, c.imag))
-        rows.append([esc(k), esc(", ".join(complex_number(c.real, c.imag) for c in z) or "-")])
+        rows.append([esc(k), esc(eigenvalues_text(figures.as_complex(v)) or "-")])
     out = [heading(2, "Closed-loop eigenvalues", "sec-eigenvalues")]
     loop = g.get("closed_loop") or {}
     if loop:
@@ -419,13 +416,12 @@ def _eigenvalues(data, figs: Figures) -> str:
     )
     if sampled and sampled.get("eigenvalues"):
         rate = float(sampled["rate"])
-        zs = sorted(figures.as_complex(sampled["eigenvalues"]), key=lambda c: (c.real, c.imag))
         out.append(
             paragraph(
                 f"Sampled loop at {esc(number(rate))} Hz (zero-order hold, the plant and the law discretised "
                 f"together): *{esc(sampled.get('verdict', '-'))}*, spectral radius "
                 f"{esc(number(sampled.get('spectral_radius')))}; eigenvalues "
-                f"{esc(', '.join(complex_number(c.real, c.imag) for c in zs))}."
+                f"{esc(eigenvalues_text(figures.as_complex(sampled['eigenvalues'])))}."
                 + (
                     f" Slowest stable rate (rate scan): {esc(number(sampled['min_stable_rate']))} Hz."
                     if sampled.get("min_stable_rate") is not None

@@ -89,61 +89,22 @@ class ReadableDynamics:
 
 
 class _Readable:
-    """Converts and simplifies the SX entries of one model."""
+    """Typesets the simplified entries of one model (:class:`usmc.models.symbolic.ModelExpressions`)."""
 
     def __init__(self, model):
-        import sympy as sp
+        from usmc.models.symbolic import ModelExpressions
 
-        from usmc.models.symbolic import sx_to_sympy
-
-        s = model.symbols
-        names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
-        names += list(model.parameters) + list(model.inputs) + list(s.definitions)
-        self.symbols = {n: sp.Symbol(n, real=True) for n in names}
-        self.coordinates = [self.symbols[n] for n in model.coordinates] + [self.symbols[n] for n in s.definitions]
-        self.rates = [self.symbols[n + "_dot"] for n in model.coordinates]
-        self.kinematic = self.coordinates + self.rates
-        self.names = {sym: symbol_typst(n) for n, sym in self.symbols.items()}
-        self.definitions = []
-        for name, ex in s.definitions.items():
-            if not ca.depends_on(ex, ca.vertcat(s.q_dot, s.u)):
-                self.definitions.append((self.symbols[name], sx_to_sympy(ex, self.symbols)[0, 0]))
-        self._cache: dict = {}
+        self.sympy = ModelExpressions(model)
+        self.names = {sym: symbol_typst(n) for n, sym in self.sympy.symbols.items()}
 
     def entry(self, sx, fold: bool = True) -> Expression:
-        from usmc.models.symbolic import simplify, sx_to_sympy
-
-        raw = sx_to_sympy(sx, self.symbols)[0, 0]
-        key = (raw, fold)
-        if key not in self._cache:
-            result = simplify(raw, self.kinematic, self.definitions if fold else (), ca.n_nodes(sx))
-            self._cache[key] = expression_typst(result.expr, self.names, result.status)
-        return self._cache[key]
+        result = self.sympy.simplified(sx, fold)
+        return expression_typst(result.expr, self.names, result.status)
 
     def velocity_grouped(self, sx) -> Expression:
         """An entry linear or quadratic in the rates, as sum over rate products of q-coefficients."""
-        import sympy as sp
-
-        from usmc.models.symbolic import simplify, sx_to_sympy, tree_size
-
-        raw = sx_to_sympy(sx, self.symbols)[0, 0]
-        result = simplify(raw, self.kinematic, self.definitions, ca.n_nodes(sx))
-        if result.status == "too large":
-            return expression_typst(result.expr, self.names, result.status)
-        rates = set(self.rates)
-        groups: dict = {}
-        for term in sp.Add.make_args(sp.expand(result.expr)):
-            mono = sp.Mul(*[f for f in sp.Mul.make_args(term) if f.free_symbols & rates and f.free_symbols <= rates])
-            groups.setdefault(mono, []).append(term / mono)
-        parts = []
-        for mono, coeffs in groups.items():
-            coeff = sp.Add(*coeffs)
-            if coeff == 0:
-                continue
-            collected = simplify(coeff, self.coordinates).expr
-            parts.append(sp.Mul(collected, mono, evaluate=False) if mono != 1 else collected)
-        grouped = sp.Add(*parts, evaluate=False) if len(parts) > 1 else (parts[0] if parts else sp.Integer(0))
-        return expression_typst(grouped, self.names, "simplified", size=tree_size(grouped))
+        result = self.sympy.rate_grouped(sx)
+        return expression_typst(result.expr, self.names, result.status)
 
     def matrix(self, name: str, sx) -> MatrixData:
         rows, cols = sx.shape
@@ -168,7 +129,7 @@ def _compute(model, key: str) -> ReadableDynamics:
         Equation(
             symbol_typst(sym.name), r.entry(model.symbols.definitions[sym.name], fold=False), "holonomic", sym.name
         )
-        for sym, _ in r.definitions
+        for sym, _ in r.sympy.definitions
     )
     constraints = tuple(
         Equation(symbol_typst(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint", c + "_dot")

@@ -8,8 +8,6 @@ sit above the axes and notes below them, never over the data.
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
 from usmc.reports.formatting import scientific
@@ -28,38 +26,6 @@ def _axes(ax, size=(5.0, 3.0)):
         fig = Figure(figsize=size, layout="constrained")
         ax = fig.add_subplot()
     return ax
-
-
-GREEK = (
-    "alpha beta gamma delta epsilon zeta eta theta iota kappa lambda mu nu xi pi rho sigma tau upsilon phi chi "
-    "psi omega Gamma Delta Theta Lambda Xi Pi Sigma Upsilon Phi Psi Omega"
-).split()
-
-
-def symbol_mathtext(name: str) -> str:
-    """A model name as matplotlib mathtext for axis labels: ``psi_r_dot`` -> ``\\dot{\\psi}_{r}``,
-    ``I1`` -> ``I_{1}``, ``m_p`` -> ``m_{p}`` (without dollar signs)."""
-    accent = ""
-    for suffix, acc in (("_ddot", r"\ddot"), ("_dot", r"\dot")):
-        if name.endswith(suffix) and len(name) > len(suffix):
-            name, accent = name[: -len(suffix)], acc
-            break
-    if "_" in name.strip("_"):
-        head, sub = name.split("_", 1)
-    else:
-        m = re.fullmatch(r"([A-Za-z]+?)(\d+)", name)
-        head, sub = (m.group(1), m.group(2)) if m else (name, "")
-    out = "\\" + head if head in GREEK else head
-    if accent:
-        out = f"{accent}{{{out}}}"
-    if sub:
-        parts = [
-            "\\" + p if p in GREEK else (r"\mathrm{" + p + "}" if len(p) > 1 and p.isalpha() else p)
-            for p in sub.split("_")
-            if p
-        ]
-        out += "_{" + ",".join(parts) + "}"
-    return out
 
 
 def key_above(ax, ncol: int | None = None, fontsize: float = 7.0) -> None:
@@ -138,6 +104,16 @@ def plot_checks(checks, ax=None):
     return ax.figure
 
 
+def _points(ax, z, marker: str, color: str, label: str, size: float | None = None, width: float | None = None):
+    """Complex numbers as markers above the grid: ``x`` and ``+`` drawn in ``color``, other
+    markers hollow with a ``color`` edge."""
+    if marker in "x+":
+        style = dict(c=color, s=size or 40, linewidths=width or 1.4)
+    else:
+        style = dict(facecolors="none", edgecolors=color, s=size or 44, linewidths=width or 1.3)
+    ax.scatter(z.real, z.imag, marker=marker, label=label, zorder=3, **style)
+
+
 def plot_eigenvalues(sets: dict, ax=None):
     """Eigenvalues in the complex plane, one marker style per set.
 
@@ -158,21 +134,7 @@ def plot_eigenvalues(sets: dict, ax=None):
         if z.size == 0:
             continue
         z = np.where(np.abs(z.imag) <= 1e-9 * np.maximum(1.0, np.abs(z)), z.real + 0j, z)  # rounding noise
-        marker, color = markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)]
-        if marker in "x+":
-            ax.scatter(z.real, z.imag, marker=marker, s=40, c=color, linewidths=1.4, label=label, zorder=3)
-        else:
-            ax.scatter(
-                z.real,
-                z.imag,
-                marker=marker,
-                s=44,
-                facecolors="none",
-                edgecolors=color,
-                linewidths=1.3,
-                label=label,
-                zorder=3,
-            )
+        _points(ax, z, markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)], label)
     ax.axvline(0.0, color="0.5", linewidth=0.8)
     ax.axhline(0.0, color="0.5", linewidth=0.8)
     ax.set_xlabel(r"Re $\lambda$ (1/s)")
@@ -204,28 +166,9 @@ def plot_sampled_eigenvalues(rate: float, values, ax=None):
     w = np.linspace(0.0, 2.0 * np.pi, 361)
     ax.plot(np.cos(w), np.sin(w), color="0.35", linewidth=0.9, label="unit circle")
     inside = np.abs(z) < 1.0
-    ax.scatter(
-        z.real[inside],
-        z.imag[inside],
-        marker="o",
-        s=40,
-        facecolors="none",
-        edgecolors=SERIES_COLORS[0],
-        linewidths=1.3,
-        label=f"inside (stable) at {rate:g} Hz",
-        zorder=3,
-    )
+    _points(ax, z[inside], "o", SERIES_COLORS[0], f"inside (stable) at {rate:g} Hz", size=40)
     if np.any(~inside):
-        ax.scatter(
-            z.real[~inside],
-            z.imag[~inside],
-            marker="x",
-            s=44,
-            c=FAIL_COLOR,
-            linewidths=1.5,
-            label="on or outside (unstable)",
-            zorder=3,
-        )
+        _points(ax, z[~inside], "x", FAIL_COLOR, "on or outside (unstable)", size=44, width=1.5)
     ax.axhline(0.0, color="0.6", linewidth=0.6)
     ax.axvline(0.0, color="0.6", linewidth=0.6)
     r = max(1.1, float(np.max(np.abs(z), initial=0.0)) * 1.1)
@@ -301,20 +244,31 @@ FIT_FACTOR = 3.0
 
 def _fit_first(ax, runs, desired) -> None:
     """Fit the y-axis to the first run (and the command) when another run, a diverging baseline,
-    would flatten it; a note in the axes says so."""
-    if len(runs) < 2:
-        return
-    first = [np.asarray(runs[0][2], float)] + ([np.asarray(desired[1], float)] if desired is not None else [])
-    values = np.concatenate([v[np.isfinite(v)] for v in first])
-    others = np.concatenate([np.asarray(v, float)[np.isfinite(np.asarray(v, float))] for _, _, v in runs[1:]])
-    if values.size == 0 or others.size == 0:
-        return
-    lo, hi = float(values.min()), float(values.max())
-    span = max(hi - lo, 1e-9, 0.05 * max(abs(lo), abs(hi)))
-    if others.min() >= lo - FIT_FACTOR * span and others.max() <= hi + FIT_FACTOR * span:
-        return
-    ax.set_ylim(lo - 0.15 * span, hi + 0.15 * span)
-    note_below(ax, f"axis fitted to {runs[0][0]}; other runs leave it")
+    would flatten it; a note under the axes says so."""
+    if len(runs) > 1:
+        first = [np.asarray(runs[0][2], float)] + ([np.asarray(desired[1], float)] if desired is not None else [])
+        others = [np.asarray(v, float) for _, _, v in runs[1:]]
+        if _fit(ax, [v[:, None] for v in first], [v[:, None] for v in others], 0.15):
+            note_below(ax, f"axis fitted to {runs[0][0]}; other runs leave it")
+
+
+def _fit(ax, first, others, pad: float) -> bool:
+    """Limit the axes to the points ``first`` (arrays (N, k): k = 1 the y-axis, k = 2 x and y),
+    padded by ``pad`` of their span, when ``others`` leave them by more than
+    :data:`FIT_FACTOR` spans; whether it did."""
+    pts, rest = (np.vstack(a) for a in (first, others))
+    pts, rest = (a[np.all(np.isfinite(a), axis=1)] for a in (pts, rest))
+    if pts.size == 0 or rest.size == 0:
+        return False
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    span = np.maximum(hi - lo, np.maximum(1e-9, 0.05 * np.maximum(abs(lo), abs(hi))))
+    if np.all(rest.min(axis=0) >= lo - FIT_FACTOR * span) and np.all(rest.max(axis=0) <= hi + FIT_FACTOR * span):
+        return False
+    limits = [(a - pad * s, b + pad * s) for a, b, s in zip(lo, hi, span)]
+    if len(limits) == 2:
+        ax.set_xlim(*limits[0])
+    ax.set_ylim(*limits[-1])
+    return True
 
 
 def transient_limits(t, values, fraction: float = 0.05):
@@ -397,26 +351,12 @@ def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
     if desired is not None and np.size(desired):
         d = np.asarray(desired)
         ax.plot(d[:, 0], d[:, 1], color="black", linestyle="--", linewidth=0.9, label=desired_label)
-    fitted = False
     if runs:
         _, X, Y = runs[0]
         ax.plot(X[:1], Y[:1], marker="o", color="black", linestyle="none", markersize=3.5, label="start")
-    if len(runs) > 1:
-        ref = [np.column_stack([runs[0][1], runs[0][2]])] + (
-            [np.asarray(desired)] if desired is not None and np.size(desired) else []
-        )
-        pts = np.vstack([p[np.all(np.isfinite(p), axis=1)] for p in ref])
-        others = np.vstack([np.column_stack([x, y]) for _, x, y in runs[1:]])
-        others = others[np.all(np.isfinite(others), axis=1)]
-        if pts.size and others.size:
-            lo, hi = pts.min(axis=0), pts.max(axis=0)
-            span = np.maximum(hi - lo, 1e-6)
-            if np.any(others.min(axis=0) < lo - FIT_FACTOR * span) or np.any(
-                others.max(axis=0) > hi + FIT_FACTOR * span
-            ):
-                ax.set_xlim(lo[0] - 0.1 * span[0], hi[0] + 0.1 * span[0])
-                ax.set_ylim(lo[1] - 0.1 * span[1], hi[1] + 0.1 * span[1])
-                fitted = True
+    has_desired = desired is not None and np.size(desired)
+    first = [np.column_stack([runs[0][1], runs[0][2]])] + ([np.asarray(desired)] if has_desired else [])
+    fitted = len(runs) > 1 and _fit(ax, first, [np.column_stack([x, y]) for _, x, y in runs[1:]], 0.1)
     ax.set_xlabel("X (m)")
     if fitted:
         note_below(ax, f"axes fitted to {runs[0][0]}; other runs leave them")

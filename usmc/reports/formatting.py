@@ -63,6 +63,13 @@ def complex_number(re: float, im: float, digits: int = DIGITS) -> str:
     return f"{number(re, digits)} {sign} {number(abs(im), digits)}j"
 
 
+def eigenvalues_text(values) -> str:
+    """Complex numbers (or [re, im] pairs) sorted by real, then imaginary part, each by
+    :func:`complex_number`, joined by commas."""
+    z = [complex(*v) if isinstance(v, (list, tuple)) else complex(v) for v in values]
+    return ", ".join(complex_number(c.real, c.imag) for c in sorted(z, key=lambda c: (c.real, c.imag)))
+
+
 def seconds(value) -> str:
     """A time in s: ``"0.5 s"``, ``"-"`` for None."""
     return "-" if value is None else f"{number(value, 3)} s"

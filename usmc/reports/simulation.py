@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from usmc.reports import figures
-from usmc.reports.figures import symbol_mathtext
 from usmc.reports.formatting import number
 from usmc.reports.markup import bullets, esc, heading, note, panels, paragraph, sym, table, unit
 from usmc.reports.render import Figures
+from usmc.reports.typstmath import symbol_mathtext
 
 
 def integration_text(data) -> str:
@@ -191,12 +191,11 @@ def simulation_section(data, figs: Figures) -> str:
         out.append(paragraph("The USMC law was not simulated."))
     else:
         init = ", ".join(f"{sym(data, k)} = {esc(number(v))}" for k, v in s.initial.items()) or "all zero"
-        verdict = s.verdict if s.t_diverged is None else f"{s.verdict} at t = {number(s.t_diverged)} s ({s.reason})"
         others = [k for k in data.series if k != "usmc"]
         out.append(
             paragraph(
                 f"USMC law in closed loop with the plant for {esc(number(s.t[-1]))} s, "
-                f"{esc(integration_text(data))}; initial state: {init}. *Verdict: {esc(verdict)}.* "
+                f"{esc(integration_text(data))}; initial state: {init}. *Verdict: {esc(s.outcome)}.* "
                 f"Compared with: {esc(', '.join(others) or 'none')}, same reference and initial state."
             )
         )

@@ -46,29 +46,49 @@ def _word(text: str, upright: bool) -> str:
     return f'"{text}"' if upright else f'italic("{text}")'
 
 
-def symbol_typst(name: str) -> str:
-    """Typst math for a model name (coordinate, rate, parameter, input): see the module docstring.
-
-    ``<q>_dot`` -> ``dot(<q>)``, ``<q>_ddot`` -> ``dot.double(<q>)``; the first underscore
-    starts the subscript, or trailing digits do (``I1`` -> ``I_1``).
-    """
+def split_name(name: str) -> tuple[str, str, list[str]]:
+    """A model name as (accent, head, subscripts): ``psi_r_dot`` -> ``("dot", "psi", ["r"])``,
+    ``theta_ddot`` -> ``("ddot", "theta", [])``, ``I1`` -> ``("", "I", ["1"])``.  A ``_dot`` or
+    ``_ddot`` suffix is the accent; the first underscore starts the subscripts, or trailing
+    digits do."""
     accent = ""
-    for suffix, acc in (("_ddot", "dot.double"), ("_dot", "dot")):
+    for suffix in ("_ddot", "_dot"):
         if name.endswith(suffix) and len(name) > len(suffix):
-            name, accent = name[: -len(suffix)], acc
+            name, accent = name[: -len(suffix)], suffix[1:]
             break
     if "_" in name.strip("_"):
         head, sub = name.split("_", 1)
     else:
         m = re.fullmatch(r"([A-Za-z]+?)(\d+)", name)
         head, sub = (m.group(1), m.group(2)) if m else (name, "")
+    return accent, head, [s for s in sub.split("_") if s]
+
+
+def symbol_typst(name: str) -> str:
+    """Typst math for a model name (coordinate, rate, parameter, input): see the module docstring.
+
+    ``<q>_dot`` -> ``dot(<q>)``, ``<q>_ddot`` -> ``dot.double(<q>)`` (:func:`split_name`).
+    """
+    accent, head, subs = split_name(name)
     out = _word(head, upright=False) if re.fullmatch(r"[A-Za-z]+", head) else f'"{head}"'
     if accent:
-        out = f"{accent}({out})"
-    if sub:
-        parts = [_word(s, upright=True) if s.isalpha() else s for s in sub.split("_") if s]
-        joined = ",".join(parts)
-        out += f"_{joined}" if len(parts) == 1 and re.fullmatch(r"[A-Za-z0-9]+", joined) else f"_({joined})"
+        out = f"{'dot.double' if accent == 'ddot' else 'dot'}({out})"
+    if subs:
+        joined = ",".join(_word(s, upright=True) if s.isalpha() else s for s in subs)
+        out += f"_{joined}" if len(subs) == 1 and re.fullmatch(r"[A-Za-z0-9]+", joined) else f"_({joined})"
+    return out
+
+
+def symbol_mathtext(name: str) -> str:
+    """A model name as matplotlib mathtext for axis labels: ``psi_r_dot`` -> ``\\dot{\\psi}_{r}``,
+    ``I1`` -> ``I_{1}``, ``m_p`` -> ``m_{p}`` (without dollar signs; :func:`split_name`)."""
+    accent, head, subs = split_name(name)
+    out = "\\" + head if head in GREEK else head
+    if accent:
+        out = f"\\{accent}{{{out}}}"
+    if subs:
+        parts = ["\\" + p if p in GREEK else (r"\mathrm{" + p + "}" if len(p) > 1 and p.isalpha() else p) for p in subs]
+        out += "_{" + ",".join(parts) + "}"
     return out
 
 
