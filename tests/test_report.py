@@ -113,9 +113,9 @@ def test_run_holds_every_stage(segbot):
     header, rows = comparison_table(data)
     assert header == ["figure", "usmc", "linear"]
     assert rows[0][1] == "ok"
-    from usmc.reports.simulation import _comparison_labels
-
-    assert len(_comparison_labels(data)) == len(rows)
+    labels, marked = comparison_table(data, markup=True)
+    assert len(marked) == len(rows) and [len(r) for r in marked] == [len(r) for r in rows]
+    assert [r[1:] for r in rows] == [[c.replace("\\", "") for c in r[1:]] for r in marked]
 
 
 @pytest.mark.slow

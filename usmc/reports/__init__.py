@@ -4,15 +4,7 @@
 >>> from usmc.reports import report
 >>> report(run("segbot"), "segbot.pdf")                # A4, atomic; dynamics.json beside it
 
-Modules: :mod:`~usmc.reports.data` (the Run as plain report data),
-:mod:`~usmc.reports.dynamics` (readable M, C, G, B, cached per model; the dynamics.json
-appendix), :mod:`~usmc.models.symbolic` (SX -> sympy, bounded simplification),
-:mod:`~usmc.reports.typstmath` (names and expressions as Typst math),
-:mod:`~usmc.reports.formatting` (numbers), :mod:`~usmc.reports.markup` (Typst markup),
-:mod:`~usmc.reports.figures` (plots that take an ``ax``), :mod:`~usmc.reports.render`
-(figures as cached SVG), :mod:`~usmc.reports.summary`, :mod:`~usmc.reports.document` and
-:mod:`~usmc.reports.simulation` (the sections), :mod:`~usmc.reports.pdf` (the Typst document
-compiled to PDF); ``template.typ`` is the Typst template.
+The modules, from the Run's data to the PDF, are listed in docs/architecture.md.
 """
 
 __all__ = ["ReportData", "collect", "report", "report_files"]

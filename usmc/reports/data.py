@@ -91,6 +91,9 @@ class SeriesData:
         Desired planar position: the navigation path, or the reference's own path (the
         rolling constraints integrated along the desired coordinates); see ``path_label``.
     verdict, t_diverged, reason
+    metrics : dict
+        The run's figures (:mod:`usmc.synth.sim.metrics`): ``max_abs``, ``rms_error``,
+        ``peak_input`` (name -> value), ``V_final``, ``mean_position_error``; JSON-plain.
     initial : dict
         The initial state the design names (others are 0).
     """
@@ -109,6 +112,7 @@ class SeriesData:
     verdict: str
     t_diverged: float | None
     reason: str = ""
+    metrics: dict = field(default_factory=dict)
     initial: dict = field(default_factory=dict)
     duty: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -151,42 +155,6 @@ class VerdictRow:
 
 
 @dataclass(frozen=True)
-class SweepData:
-    """A parameter sweep read with the Run (``usmc report --sweep DIR``).
-
-    Attributes
-    ----------
-    folder : str
-    summary : dict
-        ``summary.json``, JSON-plain.
-    columns : tuple of str
-    rows : tuple of dict
-        ``runs.csv``: column -> float or text.
-    """
-
-    folder: str
-    summary: dict
-    columns: tuple
-    rows: tuple
-
-
-@dataclass(frozen=True)
-class ComparisonRow:
-    """Figures of one controller's run, or why it was not run (``skipped``)."""
-
-    controller: str
-    verdict: str
-    t_diverged: float | None = None
-    reason: str = ""
-    max_abs: dict = field(default_factory=dict)
-    rms_error: dict = field(default_factory=dict)
-    peak_input: dict = field(default_factory=dict)
-    V_final: float | None = None
-    mean_position_error: float | None = None
-    skipped: str = ""
-
-
-@dataclass(frozen=True)
 class ReportData:
     """Everything a report shows (plain data; see the module docstring).
 
@@ -222,10 +190,12 @@ class ReportData:
         The USMC run.
     series : dict controller -> SeriesData
         Every run (usmc, the baselines that apply, adaptive).
-    comparison : tuple of ComparisonRow
+    skipped : dict controller -> str
+        The comparison controllers that were not run, and why.
     verdicts : tuple of VerdictRow
         Stable? At the rate? Tracks?  (first page)
-    sweep : SweepData or None
+    sweep : usmc.synth.run.SweepResults or None
+        A sweep read with the Run (``usmc report --sweep DIR``): ``summary.json`` and ``runs.csv``.
     free_desired_given : bool
         Whether the design gives the free coordinates a reference (else none is plotted).
     version : str
@@ -273,11 +243,11 @@ class ReportData:
     gains_origin: str
     match_target: str
     simulation: SeriesData | None
-    comparison: tuple
+    skipped: dict
     coriolis: MatrixData | None = None
     series: dict = field(default_factory=dict)
     verdicts: tuple = ()
-    sweep: SweepData | None = None
+    sweep: object = None
     free_desired_given: bool = True
     version: str = ""
     appendix: dict = field(default_factory=dict)
@@ -329,25 +299,11 @@ def _series(model, result, initial) -> SeriesData:
         verdict=result.verdict,
         t_diverged=result.t_diverged,
         reason=result.reason,
+        metrics=_plain(result.metrics),
         initial={k: float(v) for k, v in initial.items()},
         duty=np.asarray(result.duty, float),
         heading=heading,
         heading_desired=planar.path_heading(t, path) if heading.size else np.zeros(0),
-    )
-
-
-def _row(design, result) -> ComparisonRow:
-    m = result.metrics
-    return ComparisonRow(
-        controller=result.controller,
-        verdict=result.verdict,
-        t_diverged=result.t_diverged,
-        reason=result.reason,
-        max_abs={c: m.get("max_abs", {}).get(c) for c in design.free},
-        rms_error=dict(m.get("rms_error", {})),
-        peak_input=dict(m.get("peak_input", {})),
-        V_final=m.get("V_final"),
-        mean_position_error=m.get("mean_position_error"),
     )
 
 
@@ -400,13 +356,6 @@ def verdict_rows(run, checks, series) -> tuple:
     return tuple(rows)
 
 
-def _sweep(run) -> SweepData | None:
-    sw = getattr(run, "sweep", None)
-    if sw is None:
-        return None
-    return SweepData(sw.folder, _plain(sw.summary), tuple(sw.columns), tuple(dict(r) for r in sw.rows))
-
-
 def _parameters(model, ctrl_model) -> tuple:
     ctrl_values = dict(zip(ctrl_model.parameters, ctrl_model.p_vector()))
     return tuple(
@@ -451,13 +400,6 @@ def collect(run, version: str = "") -> ReportData:
     )
     initial = dict(getattr(design.simulation, "initial", {}) or {})
     series = {name: _series(model, res, initial) for name, res in run.simulations.items()}
-    rows = {name: _row(design, res) for name, res in run.simulations.items()}
-    rows.update(
-        {
-            name: ComparisonRow(controller=name, verdict="not applicable", skipped=why)
-            for name, why in run.skipped.items()
-        }
-    )
     readable = readable_dynamics(model)
     names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
     names += list(model.inputs) + list(model.parameters) + list(model.symbols.definitions)
@@ -489,11 +431,11 @@ def collect(run, version: str = "") -> ReportData:
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),
         simulation=series.get("usmc"),
-        comparison=tuple(rows[n] for n in run.controllers),
+        skipped=dict(run.skipped),
         coriolis=readable.coriolis,
         series=series,
         verdicts=verdict_rows(run, checks, series),
-        sweep=_sweep(run),
+        sweep=run.sweep,
         free_desired_given=_free_desired_given(design),
         version=version,
         appendix=appendix_json(model, readable),

@@ -12,6 +12,7 @@ from usmc.reports import figures
 from usmc.reports.formatting import eigenvalues_text, number, scientific
 from usmc.reports.markup import (
     bullets,
+    equation,
     esc,
     figure,
     heading,
@@ -21,6 +22,7 @@ from usmc.reports.markup import (
     panels,
     paragraph,
     pretty_unit,
+    prose,
     sym,
     syms,
     table,
@@ -99,222 +101,186 @@ def _point_text(data) -> str:
     return f"at {named} (other states and inputs 0)"
 
 
+#: The choice of C the model's derivation made (:mod:`usmc.models.dynamics`), as the report states it.
+C_CHOICE = {
+    "christoffel": "C from the Christoffel symbols of the first kind, so that Ṁ - 2C is skew-symmetric.",
+    "christoffel+skew": "C = C_Christoffel + S, S skew-symmetric and linear in the rates with S q̇ the "
+    "residual Coriolis vector of the eliminated constraints; Ṁ - 2C is skew-symmetric.",
+    "non-skew": "the residual Coriolis vector is not power-neutral: no skew-symmetric C exists; "
+    "C reproduces the equations only.",
+}
+
+
+def _equations(eqs) -> list[str]:
+    return [equation(f"{eq.lhs} = {' '.join(_lines(eq.rhs))}") for eq in eqs]
+
+
 def model_section(data) -> str:
-    out = [heading(1, "Model", "sec-model")]
     ref = f" Reference: {data.model_reference}." if data.model_reference else ""
-    out.append(paragraph(esc(f"Model '{data.model}': {data.model_description}.{ref}")))
-    q = ", ".join(data.symbols.get(c, c) for c in data.coordinates)
-    u = ", ".join(data.symbols.get(c, c) for c in data.inputs)
-    out.append(f"$ q = ({q}), quad u = ({u}) $\n\n")
-    units = ", ".join(f"{sym(data, c)} in {esc(unit(data, c))}" for c in data.coordinates)
-    iunits = ", ".join(f"{sym(data, c)} in {esc(unit(data, c))}" for c in data.inputs)
-    out.append(note(f"Coordinates: {units}; inputs: {iunits}."))
+    q, u = (", ".join(data.symbols.get(c, c) for c in names) for names in (data.coordinates, data.inputs))
+    units = "; inputs: ".join(
+        ", ".join(f"{sym(data, c)} in {esc(unit(data, c))}" for c in names) for names in (data.coordinates, data.inputs)
+    )
+    out = [
+        heading(1, "Model", "sec-model"),
+        prose(f"Model '{data.model}': {data.model_description}.{ref}"),
+        equation(f"q = ({q}), quad u = ({u})"),
+        note(f"Coordinates: {units}."),
+    ]
     if data.definitions:
         out.append(paragraph("Holonomic substitutions (expanded everywhere; written back as their symbol below):"))
-        out += [f"$ {eq.lhs} = {' '.join(_lines(eq.rhs))} $\n\n" for eq in data.definitions]
+        out += _equations(data.definitions)
     if data.eliminated:
-        out.append(
-            paragraph(
-                f"Eliminated by rolling constraints (reconstructed by integrating their rates): "
-                f"{syms(data, data.eliminated)}."
-            )
-        )
-        out += [f"$ {eq.lhs} = {' '.join(_lines(eq.rhs))} $\n\n" for eq in data.constraints]
-    out.append(heading(2, "Parameters"))
+        text = "Eliminated by rolling constraints (reconstructed by integrating their rates)"
+        out += [paragraph(f"{text}: {syms(data, data.eliminated)}."), *_equations(data.constraints)]
     has_ctrl = any(p.controller_value is not None for p in data.parameters)
+    rows = [
+        [esc(p.name), m(p.symbol), esc(number(p.value, 6)), esc(pretty_unit(p.unit) or "-")]
+        + ([esc(number(p.controller_value, 6)) if p.controller_value is not None else "same"] if has_ctrl else [])
+        for p in data.parameters
+    ]
     header = ["name", "symbol", "value", "unit"] + (["controller believes"] if has_ctrl else [])
-    rows = []
-    for p in data.parameters:
-        row = [esc(p.name), m(p.symbol), esc(number(p.value, 6)), esc(pretty_unit(p.unit) or "-")]
-        if has_ctrl:
-            row.append(esc(number(p.controller_value, 6)) if p.controller_value is not None else "same")
-        rows.append(row)
-    out.append(table(header, rows, align="lcrl" + ("r" if has_ctrl else "")))
-    out.append(heading(2, "Equations of motion"))
     cd = " + C_d dot(q)" if "Cd" in data.matrices else ""
-    out.append(f"$ M(q) dot.double(q) + C(q, dot(q)) dot(q) + G(q){cd} = B(q) u $\n\n")
-    choice = {
-        "christoffel": "C from the Christoffel symbols of the first kind, so that Ṁ - 2C is skew-symmetric.",
-        "christoffel+skew": "C = C_Christoffel + S, S skew-symmetric and linear in the rates with S q̇ the "
-        "residual Coriolis vector of the eliminated constraints; Ṁ - 2C is skew-symmetric.",
-        "non-skew": "the residual Coriolis vector is not power-neutral: no skew-symmetric C exists; "
-        "C reproduces the equations only.",
-    }.get(data.c_choice, data.c_choice)
-    out.append(
+    choice = C_CHOICE.get(data.c_choice, data.c_choice)
+    out += [
+        heading(2, "Parameters"),
+        table(header, rows, align="lcrl" + ("r" if has_ctrl else "")),
+        heading(2, "Equations of motion"),
+        equation(f"M(q) dot.double(q) + C(q, dot(q)) dot(q) + G(q){cd} = B(q) u"),
         note(
             esc(
                 f"Choice of C: {choice} Parameters are kept symbolic; entries are simplified with sympy "
                 "(expand, trigsimp, factor, grouped by rates and trigonometric terms)."
             )
-        )
-    )
+        ),
+    ]
     appendix = data.appendix_name or "the dynamics.json appendix"
     for key, title in (("M", "M"), ("C", "C"), ("G", "G"), ("B", "B"), ("Cd", "C_d")):
         if key in data.matrices:
             out.append(matrix_math(title, data.matrices[key], appendix))
         if key == "C" and data.coriolis is not None:
-            out.append(
-                note(
-                    "The Coriolis and centrifugal vector $C dot(q)$, grouped by products of rates (the same for "
-                    "every admissible choice of C):"
-                )
-            )
+            text = "The Coriolis and centrifugal vector $C dot(q)$, grouped by products of rates"
+            out.append(note(f"{text} (the same for every admissible choice of C):"))
             out.append(matrix_math("(C dot(q))", data.coriolis, appendix))
-    out.append(
-        note(esc(f"Every entry above, in plain sympy syntax, LaTeX and Typst, is in {appendix} next to this PDF."))
-    )
-    return "".join(out)
+    text = f"Every entry above, in plain sympy syntax, LaTeX and Typst, is in {appendix} next to this PDF."
+    return "".join(out + [note(esc(text))])
 
 
 def verification_section(data, figs: Figures) -> str:
-    out = [heading(1, "Verification", "sec-verification")]
-    out.append(
-        paragraph(
-            esc(
-                "Numerical checks of the derived dynamics at seeded random states (usmc.models.verify); each value "
-                f"is compared with its tolerance. The command {data.verify_command} prints the same figures."
-            )
-        )
-    )
     rows = [
-        [
-            esc(c.name),
-            esc(scientific(c.value)),
-            esc(scientific(c.tolerance)),
-            "pass" if c.passed else "FAIL",
-            esc(c.detail),
-        ]
+        [esc(c.name), esc(scientific(c.value)), esc(scientific(c.tolerance)), "pass" if c.passed else "FAIL"]
+        + [esc(c.detail)]
         for c in data.checks
     ]
-    out.append(
-        table(
-            ["check", "value", "tolerance", "result", "what is measured"],
-            rows,
-            align="lrrcl",
-            widths=["auto", "auto", "auto", "auto", "1fr"],
-            highlight=lambda i, j, c: ("good" if c == "pass" else "bad") if j == 3 else None,
-        )
-    )
     path = figs.add(figures.plot_checks, list(data.checks), size=(FULL, 0.35 * len(data.checks) + 1.0))
-    out.append(
-        figure(
-            path,
-            "Value of each check (bar) against its tolerance (tick); mass_matrix_pd must exceed its tolerance, "
-            "the others must not.",
-        )
+    return "".join(
+        [
+            heading(1, "Verification", "sec-verification"),
+            prose(
+                "Numerical checks of the derived dynamics at seeded random states (usmc.models.verify); each value "
+                f"is compared with its tolerance. The command {data.verify_command} prints the same figures."
+            ),
+            table(
+                ["check", "value", "tolerance", "result", "what is measured"],
+                rows,
+                align="lrrcl",
+                widths=["auto", "auto", "auto", "auto", "1fr"],
+                highlight=lambda i, j, c: ("good" if c == "pass" else "bad") if j == 3 else None,
+            ),
+            figure(
+                path,
+                "Value of each check (bar) against its tolerance (tick); mass_matrix_pd must exceed its tolerance, "
+                "the others must not.",
+            ),
+            paragraph(f"#{'good' if data.all_checks_passed else 'bad'}[{summary_lines(data)[3]}]"),
+        ]
     )
-    line = summary_lines(data)[3]
-    out.append(paragraph(f"#{'good' if data.all_checks_passed else 'bad'}[{line}]"))
-    return "".join(out)
+
+
+def _mode_text(mode: dict) -> str:
+    """An uncontrollable mode (:mod:`usmc.models.controllability`): eigenvalue, multiplicity,
+    left eigenvector by state name."""
+    vector = ", ".join(
+        f"{k}: {v if isinstance(v, list) else number(v)}" for k, v in mode.get("left_eigenvector", {}).items()
+    )
+    return (
+        f"eigenvalue {mode.get('eigenvalue')} (multiplicity {mode.get('multiplicity', 1)}), left eigenvector {vector}"
+    )
 
 
 def linearisation_section(data) -> str:
     lin, aud = data.linear.linearisation, data.linear.audit
-    out = [heading(1, "Linearisation and controllability", "sec-linearisation")]
-    kind = (
-        "an equilibrium"
-        if lin.acceleration_residual < 1e-9
-        else f"not an equilibrium (max {m('abs(dot.double(q))')} = {esc(scientific(lin.acceleration_residual))})"
-    )
-    out.append(paragraph(f"$dot(x) = A (x - x^*) + B (u - u^*)$ {_point_text(data)}; the point is {kind}."))
+    kind = "an equilibrium"
+    if lin.acceleration_residual >= 1e-9:
+        kind = f"not an equilibrium (max {m('abs(dot.double(q))')} = {esc(scientific(lin.acceleration_residual))})"
     labels = [sym(data, s) for s in lin.state]
-    out.append(
-        table(
-            ["A"] + labels,
-            matrix_rows(lin.A, labels),
-            caption="$A = partial f / partial x$ (rows: state rates, columns: states)",
-        )
-    )
-    out.append(
-        table(
-            ["B"] + [sym(data, u) for u in lin.inputs],
-            matrix_rows(lin.B, labels),
-            caption="$B = partial f / partial u$",
-        )
-    )
-    eig = eigenvalues_text(data.linear.open_loop_eigenvalues)
-    out.append(paragraph(f"Open-loop eigenvalues of A: {esc(eig)} (1/s)."))
-    out.append(heading(2, "Controllability"))
-    N = len(aud.state) or len(lin.state)
-    modes = "none"
-    if lin.uncontrollable_modes:
-        modes = "; ".join(
-            f"eigenvalue {md.get('eigenvalue')} (multiplicity {md.get('multiplicity', 1)}), left eigenvector "
-            + ", ".join(
-                f"{k}: {number(v) if not isinstance(v, list) else v}" for k, v in md.get("left_eigenvector", {}).items()
-            )
-            for md in lin.uncontrollable_modes
-        )
-    out.append(
-        bullets(
-            [
-                esc(
-                    f"Linear: controllable subspace of dimension {lin.controllability_rank} of {len(lin.state)} "
-                    "(orthogonal staircase reduction)."
-                ),
-                esc(f"Uncontrollable modes (PBH): {modes}."),
-                esc(
-                    f"Nonlinear: accessibility rank {aud.accessibility_rank} of {N} at the point with Lie brackets of "
-                    f"depth up to {aud.depth}; generic rank nearby {aud.generic_rank}."
-                ),
-                esc("Spanning brackets (Philip Hall words; f the drift, g_i the input fields): ")
-                + ", ".join(f"`{b}`" for b in aud.brackets)
-                + ".",
-            ]
-        )
-    )
-    out.append(paragraph(f"*Verdict:* {esc(aud.verdict)}."))
-    return "".join(out)
-
-
-def _law() -> str:
-    return (
-        "$ dot(q)_r = dot(q)_d - Lambda (q - q_d), quad s = dot(q) - dot(q)_r, quad "
-        "tau = M dot.double(q)_r + C dot(q)_r + G - K_d s, quad u = (B^T B)^(-1) B^T tau $\n\n"
+    modes = "; ".join(_mode_text(md) for md in lin.uncontrollable_modes) or "none"
+    brackets = ", ".join(f"`{b}`" for b in aud.brackets)
+    return "".join(
+        [
+            heading(1, "Linearisation and controllability", "sec-linearisation"),
+            paragraph(f"$dot(x) = A (x - x^*) + B (u - u^*)$ {_point_text(data)}; the point is {kind}."),
+            table(
+                ["A"] + labels,
+                matrix_rows(lin.A, labels),
+                caption="$A = partial f / partial x$ (rows: state rates, columns: states)",
+            ),
+            table(
+                ["B"] + [sym(data, u) for u in lin.inputs],
+                matrix_rows(lin.B, labels),
+                caption="$B = partial f / partial u$",
+            ),
+            prose(f"Open-loop eigenvalues of A: {eigenvalues_text(data.linear.open_loop_eigenvalues)} (1/s)."),
+            heading(2, "Controllability"),
+            bullets(
+                [
+                    esc(
+                        f"Linear: controllable subspace of dimension {lin.controllability_rank} of {len(lin.state)} "
+                        "(orthogonal staircase reduction)."
+                    ),
+                    esc(f"Uncontrollable modes (PBH): {modes}."),
+                    esc(
+                        f"Nonlinear: accessibility rank {aud.accessibility_rank} of {len(aud.state) or len(lin.state)}"
+                        f" at the point with Lie brackets of depth up to {aud.depth}; generic rank nearby "
+                        f"{aud.generic_rank}."
+                    ),
+                    esc("Spanning brackets (Philip Hall words; f the drift, g_i the input fields): ") + brackets + ".",
+                ]
+            ),
+            paragraph(f"*Verdict:* {esc(aud.verdict)}."),
+        ]
     )
 
 
-def _with_unit(text: str, u: str) -> str:
-    return f"{text} ({esc(pretty_unit(u))})" if u else text
+#: The USMC law (thesis eq 7-9, 37) in Typst math.
+LAW = (
+    "dot(q)_r = dot(q)_d - Lambda (q - q_d), quad s = dot(q) - dot(q)_r, quad "
+    "tau = M dot.double(q)_r + C dot(q)_r + G - K_d s, quad u = (B^T B)^(-1) B^T tau"
+)
 
 
-def synthesis_section(data, figs: Figures) -> str:
-    g = data.gains
-    out = [heading(1, "Synthesis", "sec-synthesis")]
-    out.append(paragraph("The USMC law (thesis eq 7-9, 37):"))
-    out.append(_law())
-    out.append(heading(2, "Underactuation solve"))
-    und = g.get("underactuation", {})
-    out.append(
+def _underactuation(data) -> list[str]:
+    """The rows N^T tau = 0 solved for the free coordinates: the level of each, the denominator,
+    the singular states."""
+    und = data.gains.get("underactuation", {})
+    out = [
+        heading(2, "Underactuation solve"),
         paragraph(
             "$tau$ must lie in the range of $B$: with $N^T B = 0$ the rows $N^T tau = 0$ are solved for the free "
             "coordinates' desired motion."
-        )
-    )
-    out.append(bullets([f"solved row: {esc(r)}" for r in und.get("rows", [])] or ["none (fully actuated)"]))
-    levels = und.get("levels", {})
-    if levels:
-        rows = [
-            [
-                sym(data, c),
-                esc(
-                    f"{lvl} level"
-                    + (" (desired position integrated as a controller state)" if lvl == "velocity" else "")
-                ),
-                esc(data.free_reference),
-            ]
-            for c, lvl in levels.items()
-        ]
+        ),
+        bullets([f"solved row: {esc(r)}" for r in und.get("rows", [])] or ["none (fully actuated)"]),
+    ]
+    integrated = " (desired position integrated as a controller state)"
+    rows = [
+        [sym(data, c), esc(f"{lvl} level" + (integrated if lvl == "velocity" else "")), esc(data.free_reference)]
+        for c, lvl in und.get("levels", {}).items()
+    ]
+    if rows:
         out.append(table(["free coordinate", "solved at", "reference"], rows, align="cll"))
     if "denominator_min_relative" in und:
-        out.append(
-            paragraph(
-                esc(
-                    "Denominator of the solve over 400 sampled states: min |den| / median |den| = "
-                    f"{number(und['denominator_min_relative'])}."
-                )
-            )
-        )
+        ratio = number(und["denominator_min_relative"])
+        out.append(prose(f"Denominator of the solve over 400 sampled states: min |den| / median |den| = {ratio}."))
     singular = und.get("singular_states", [])
     if singular:
         names = list(singular[0])
@@ -326,84 +292,76 @@ def synthesis_section(data, figs: Figures) -> str:
                 "opposite sign)",
             )
         )
-    out.append(heading(2, "Gains"))
-    coords = [sym(data, c) for c in data.coordinates]
-    out.append(
+    return out
+
+
+def _unit_text(units) -> str:
+    """The distinct units of a row or column of gains, joined by ``|``."""
+    return esc(pretty_unit(" | ".join(dict.fromkeys(units))))
+
+
+def _gain_tables(data) -> list[str]:
+    """Lambda, Kd (with the units of its rows), the eigenvalues of sym(Kd), the target K and K
+    linearised (with the units of their columns)."""
+    g, coords = data.gains, [sym(data, c) for c in data.coordinates]
+    kd_units, k_units = data.gain_units.get("Kd"), data.gain_units.get("K")
+    kd_rows = matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)])
+    if kd_units and len(kd_units) == len(kd_rows):
+        kd_rows = [r + [_unit_text(u)] for r, u in zip(kd_rows, kd_units)]
+    eig = g.get("sym_Kd_eigenvalues", [])
+    pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
+    states, inputs = [sym(data, s) for s in g.get("state", [])], [sym(data, u) for u in data.inputs]
+
+    def k_table(K, title: str, caption: str) -> str:
+        header = [title] + states
+        if k_units and len(k_units) == len(inputs) and len(k_units[0]) == len(states):
+            header = [title] + [f"{s} #linebreak() #text(7pt)[{_unit_text(c)}]" for s, c in zip(states, zip(*k_units))]
+        return table(header, matrix_rows(K, inputs), caption=caption)
+
+    out = [
+        heading(2, "Gains"),
         table(
             [""] + coords,
             [["$Lambda$ (diagonal, 1/s)"] + [esc(number(v)) for v in g["Lambda"]]],
             caption="$Lambda$: sliding surface $s = dot(q) - dot(q)_r$",
-        )
-    )
-    kd_units = data.gain_units.get("Kd")
-    kd_rows = matrix_rows(g["Kd"], [f"row {k + 1} ({c})" for k, c in enumerate(coords)])
-    if kd_units and len(kd_units) == len(kd_rows):
-        kd_rows = [r + [esc(pretty_unit(" | ".join(dict.fromkeys(u))))] for r, u in zip(kd_rows, kd_units)]
-    out.append(
+        ),
         table(
             ["$K_d$"] + [m(f"s_{k + 1}") for k in range(len(coords))] + (["unit"] if kd_units else []),
             kd_rows,
             align="l" + "r" * len(coords) + ("l" if kd_units else ""),
             caption="$K_d$: $tau = ... - K_d s$ ($K_d$ need not be symmetric); the unit of row i is the generalised "
             "force of $q_i$ per rate of $q_j$",
-        )
-    )
-    eig = g.get("sym_Kd_eigenvalues", [])
-    pd = "positive definite" if eig and min(eig) > 0 else "NOT positive definite"
-    out.append(
-        paragraph(
-            f'Eigenvalues of $op("sym")(K_d) = (K_d + K_d^T) / 2$: {esc(", ".join(number(v) for v in eig))} ({pd}).'
-        )
-    )
-    states = [sym(data, s) for s in g.get("state", [])]
-    inputs = [sym(data, u) for u in data.inputs]
-    k_units = data.gain_units.get("K")
-
-    def k_table(K, title: str, caption: str) -> str:
-        rows = matrix_rows(K, inputs)
-        header = [title] + states
-        if k_units and len(k_units) == len(rows) and len(k_units[0]) == len(states):
-            header = [title] + [
-                f"{s} #linebreak() #text(7pt)[{esc(pretty_unit(' | '.join(dict.fromkeys(col))))}]"
-                for s, col in zip(states, zip(*k_units))
-            ]
-        return table(header, rows, caption=caption)
-
+        ),
+        paragraph(f'Eigenvalues of $op("sym")(K_d) = (K_d + K_d^T) / 2$: {esc(", ".join(map(number, eig)))} ({pd}).'),
+    ]
     if g.get("K_lqr") is not None:
         out.append(k_table(g["K_lqr"], "K target", f"Target gains: the {esc(data.match_target)}; $u = -K (x - x_d)$"))
-    out.append(
-        k_table(
-            g["K_linearized"],
-            "K linearised",
-            "Linearisation of the USMC law at the operating point, $u = -K (x - x_d)$",
-        )
-    )
+    text = "Linearisation of the USMC law at the operating point, $u = -K (x - x_d)$"
+    out.append(k_table(g["K_linearized"], "K linearised", text))
     if data.gains_origin == "matched":
         matched = ", ".join(sym(data, c) for c in g.get("columns", []))
-        out.append(
-            paragraph(
-                f"Matched columns: {matched}. Residual {esc(scientific(g.get('residual')))}; exact: "
-                f"{'yes' if g.get('exact') else 'no'}. The target is the {esc(data.match_target)}."
-            )
-        )
+        exact = "yes" if g.get("exact") else "no"
+        text = f"Residual {esc(scientific(g.get('residual')))}; exact: {exact}"
+        out.append(paragraph(f"Matched columns: {matched}. {text}. The target is the {esc(data.match_target)}."))
     else:
         out.append(paragraph("Gains are explicit (no matching); K linearised is what they amount to near the point."))
-    out.append(_eigenvalues(data, figs))
-    warnings = g.get("warnings", [])
+    return out
+
+
+def synthesis_section(data, figs: Figures) -> str:
+    warnings = data.gains.get("warnings", [])
+    out = [heading(1, "Synthesis", "sec-synthesis"), paragraph("The USMC law (thesis eq 7-9, 37):"), equation(LAW)]
+    out += _underactuation(data) + _gain_tables(data) + [_eigenvalues(data, figs)]
     if warnings:
-        out.append(heading(2, "Warnings"))
-        out.append(bullets([esc(w) for w in warnings]))
+        out += [heading(2, "Warnings"), bullets([esc(w) for w in warnings])]
     return "".join(out)
 
 
 def _eigenvalues(data, figs: Figures) -> str:
     g = data.gains
     sets = {"open loop": [[z.real, z.imag] for z in data.linear.open_loop_eigenvalues]}
-    for k, v in g.get("closed_loop_eigenvalues", {}).items():
-        sets[k.replace("_", " ")] = v
-    rows = []
-    for k, v in sets.items():
-        rows.append([esc(k), esc(eigenvalues_text(figures.as_complex(v)) or "-")])
+    sets.update({k.replace("_", " "): v for k, v in g.get("closed_loop_eigenvalues", {}).items()})
+    rows = [[esc(k), esc(eigenvalues_text(figures.as_complex(v)) or "-")] for k, v in sets.items()]
     out = [heading(2, "Closed-loop eigenvalues", "sec-eigenvalues")]
     loop = g.get("closed_loop") or {}
     if loop:
@@ -411,31 +369,22 @@ def _eigenvalues(data, figs: Figures) -> str:
     out.append(table(["system", "eigenvalues (1/s)"], rows, align="ll", widths=["auto", "1fr"]))
     cont = figs.add(figures.plot_eigenvalues, sets, size=(HALF, 2.6))
     sampled = g.get("sampled") or {}
-    caption = "Eigenvalues of A (open loop) and of A - B K for the linearised USMC law" + (
-        " and the LQR target" if g.get("K_lqr") is not None else ""
+    lqr = " and the LQR target" if g.get("K_lqr") is not None else ""
+    caption = f"Eigenvalues of A (open loop) and of A - B K for the linearised USMC law{lqr}"
+    if not (sampled and sampled.get("eigenvalues")):
+        return "".join(out + [figure(cont, caption + ".", width="60%")])
+    rate = esc(number(sampled["rate"]))
+    scan = sampled.get("min_stable_rate")
+    out.append(
+        paragraph(
+            f"Sampled loop at {rate} Hz (zero-order hold, the plant and the law discretised "
+            f"together): *{esc(sampled.get('verdict', '-'))}*, spectral radius "
+            f"{esc(number(sampled.get('spectral_radius')))}; eigenvalues "
+            f"{esc(eigenvalues_text(figures.as_complex(sampled['eigenvalues'])))}."
+            + (f" Slowest stable rate (rate scan): {esc(number(scan))} Hz." if scan is not None else "")
+        )
     )
-    if sampled and sampled.get("eigenvalues"):
-        rate = float(sampled["rate"])
-        out.append(
-            paragraph(
-                f"Sampled loop at {esc(number(rate))} Hz (zero-order hold, the plant and the law discretised "
-                f"together): *{esc(sampled.get('verdict', '-'))}*, spectral radius "
-                f"{esc(number(sampled.get('spectral_radius')))}; eigenvalues "
-                f"{esc(eigenvalues_text(figures.as_complex(sampled['eigenvalues'])))}."
-                + (
-                    f" Slowest stable rate (rate scan): {esc(number(sampled['min_stable_rate']))} Hz."
-                    if sampled.get("min_stable_rate") is not None
-                    else ""
-                )
-            )
-        )
-        disc = figs.add(figures.plot_sampled_eigenvalues, rate, sampled["eigenvalues"], size=(HALF, 2.6))
-        out.append(
-            panels(
-                [(cont, "continuous loop, s-plane"), (disc, f"sampled loop at {esc(number(rate))} Hz, z-plane")],
-                caption + "; right: the sampled loop's eigenvalues against the unit circle (stable inside).",
-            )
-        )
-    else:
-        out.append(figure(cont, caption + ".", width="60%"))
-    return "".join(out)
+    disc = figs.add(figures.plot_sampled_eigenvalues, float(sampled["rate"]), sampled["eigenvalues"], size=(HALF, 2.6))
+    items = [(cont, "continuous loop, s-plane"), (disc, f"sampled loop at {rate} Hz, z-plane")]
+    text = "; right: the sampled loop's eigenvalues against the unit circle (stable inside)."
+    return "".join(out + [panels(items, caption + text)])

@@ -170,37 +170,23 @@ def model_key(model) -> str:
     )
 
 
-def _expression(data: dict) -> Expression:
-    return Expression(**{**data, "terms": tuple(data.get("terms", ()))})
-
-
-def _matrix(data: dict) -> MatrixData:
-    return MatrixData(
-        data["name"], tuple(tuple(_expression(e) for e in row) for row in data["entries"]), data["symmetric"]
-    )
-
-
-def _equation(data: dict) -> Equation:
-    return Equation(data["lhs"], _expression(data["rhs"]), data["note"], data.get("name", ""))
-
-
-def to_dict(readable: ReadableDynamics) -> dict:
-    """JSON-plain form (the cache file)."""
-    return {
-        "key": readable.key,
-        "matrices": {k: asdict(v) for k, v in readable.matrices.items()},
-        "coriolis": asdict(readable.coriolis),
-        "definitions": [asdict(e) for e in readable.definitions],
-        "constraints": [asdict(e) for e in readable.constraints],
-    }
-
-
 def from_dict(data: dict) -> ReadableDynamics:
+    """The inverse of ``dataclasses.asdict`` of a :class:`ReadableDynamics` (the cache file)."""
+
+    def expression(e: dict) -> Expression:
+        return Expression(**{**e, "terms": tuple(e.get("terms", ()))})
+
+    def matrix(m: dict) -> MatrixData:
+        return MatrixData(m["name"], tuple(tuple(map(expression, row)) for row in m["entries"]), m["symmetric"])
+
+    def equation(e: dict) -> Equation:
+        return Equation(e["lhs"], expression(e["rhs"]), e["note"], e.get("name", ""))
+
     return ReadableDynamics(
-        {k: _matrix(v) for k, v in data["matrices"].items()},
-        _matrix(data["coriolis"]),
-        tuple(_equation(e) for e in data["definitions"]),
-        tuple(_equation(e) for e in data["constraints"]),
+        {k: matrix(v) for k, v in data["matrices"].items()},
+        matrix(data["coriolis"]),
+        tuple(map(equation, data["definitions"])),
+        tuple(map(equation, data["constraints"])),
         data["key"],
     )
 
@@ -227,7 +213,7 @@ def readable_dynamics(model, use_cache: bool = True) -> ReadableDynamics:
                 pass  # a damaged entry: computed again and replaced
     readable = _compute(model, key)
     if use_cache:
-        cache.store("expressions", name, json.dumps(to_dict(readable)))
+        cache.store("expressions", name, json.dumps(asdict(readable)))
     return readable
 
 

@@ -28,6 +28,15 @@ def _axes(ax, size=(5.0, 3.0)):
     return ax
 
 
+def finish(ax, ncol: int | None = None, fontsize: float = 7.0, grid: str | None = "both"):
+    """The key above the axes (:func:`key_above`), a light grid (on ``grid``'s axes, none for
+    None); the figure."""
+    key_above(ax, ncol, fontsize)
+    if grid:
+        ax.grid(axis=grid, alpha=0.3)
+    return ax.figure
+
+
 def key_above(ax, ncol: int | None = None, fontsize: float = 7.0) -> None:
     """The legend above the axes, in one row when it fits (outside the data)."""
     handles, labels = ax.get_legend_handles_labels()
@@ -99,9 +108,7 @@ def plot_checks(checks, ax=None):
     ax.set_ylim(-0.6, len(checks) - 0.4)
     ax.set_xlim(lo, hi * 1e7)
     ax.set_xlabel("|value| and tolerance (log scale; units of each check, see table)")
-    key_above(ax, ncol=2)
-    ax.grid(axis="x", which="major", alpha=0.3)
-    return ax.figure
+    return finish(ax, ncol=2, grid="x")
 
 
 def _points(ax, z, marker: str, color: str, label: str, size: float | None = None, width: float | None = None):
@@ -146,9 +153,7 @@ def plot_eigenvalues(sets: dict, ax=None):
     ax.margins(x=0.06, y=0.12)
     if np.all(np.abs(all_z.imag) <= 1e-9 * np.maximum(1.0, np.abs(all_z))):
         ax.set_ylim(-1.0, 1.0)  # all real: a symmetric band instead of a zoom into rounding noise
-    key_above(ax)
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax)
 
 
 def plot_sampled_eigenvalues(rate: float, values, ax=None):
@@ -177,9 +182,7 @@ def plot_sampled_eigenvalues(rate: float, values, ax=None):
     ax.set_aspect("equal")
     ax.set_xlabel("Re z")
     ax.set_ylabel("Im z")
-    key_above(ax, ncol=1)
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax, ncol=1)
 
 
 def as_complex(values) -> np.ndarray:
@@ -233,9 +236,7 @@ def plot_compare(runs, ylabel: str, ax=None, desired=None, t_diverged=None, zero
     ax.set_xlabel("t (s)")
     _fit_first(ax, runs, desired)
     ax.set_ylabel(ylabel)
-    key_above(ax, fontsize=6.5)
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax, fontsize=6.5)
 
 
 #: Other runs may span this many times the first run's range before the axis is fitted to the first.
@@ -311,7 +312,7 @@ def plot_inputs_clipped(t, u, names_latex, units, ax=None, limits=None, controll
 
     Returns
     -------
-    (figure, peak) : the figure and the clipped peak (None when nothing is clipped)
+    matplotlib.figure.Figure
     """
     ax = _axes(ax)
     u = np.asarray(u).reshape(len(t), -1)
@@ -332,9 +333,7 @@ def plot_inputs_clipped(t, u, names_latex, units, ax=None, limits=None, controll
         note_below(ax, f"axis clipped: initial peak {peak:.4g}")
     same = len(set(units)) == 1
     ax.set_ylabel(f"{controller} input ({units[0]})" if same and units else f"{controller} input")
-    key_above(ax, fontsize=6.5)
-    ax.grid(alpha=0.3)
-    return ax.figure, peak
+    return finish(ax, fontsize=6.5)
 
 
 def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
@@ -362,9 +361,7 @@ def plot_paths(runs, desired=None, ax=None, desired_label="desired path"):
         note_below(ax, f"axes fitted to {runs[0][0]}; other runs leave them")
     ax.set_ylabel("Y (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    key_above(ax, fontsize=6.5)
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax, fontsize=6.5)
 
 
 def plot_sweep(values, label: str, ax=None):
@@ -376,8 +373,7 @@ def plot_sweep(values, label: str, ax=None):
         ax.hist(v, bins=min(30, max(5, int(np.sqrt(v.size)))), color=SERIES_COLORS[0], alpha=0.8)
     ax.set_xlabel(label)
     ax.set_ylabel("runs")
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax)
 
 
 def plot_survival_line(values, survived, name: str, nominal=None, bounds=(), ax=None, title: str = ""):
@@ -410,9 +406,7 @@ def plot_survival_line(values, survived, name: str, nominal=None, bounds=(), ax=
     ax.set_xlabel(name)
     if title:
         ax.set_title(title, fontsize=8, loc="left", pad=16)
-    key_above(ax, ncol=4, fontsize=6.5)
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax, ncol=4, fontsize=6.5)
 
 
 def plot_survival_map(xs, ys, grid, names, nominal=None, ax=None, title: str = ""):
@@ -441,8 +435,7 @@ def plot_survival_map(xs, ys, grid, names, nominal=None, ax=None, title: str = "
     ax.set_ylabel(names[1])
     if title:
         ax.set_title(title, fontsize=8, loc="left", pad=16)
-    key_above(ax, ncol=2, fontsize=6.5)
-    return ax.figure
+    return finish(ax, ncol=2, fontsize=6.5, grid=None)
 
 
 def plot_lyapunov(t, V, ax=None):
@@ -455,5 +448,4 @@ def plot_lyapunov(t, V, ax=None):
         ax.set_yscale("log")
     ax.set_xlabel("t (s)")
     ax.set_ylabel(r"$V = s^{T} M s\,/\,2$ (J)")
-    ax.grid(alpha=0.3)
-    return ax.figure
+    return finish(ax)

@@ -71,6 +71,16 @@ def paragraph(body: str) -> str:
     return body.strip() + "\n\n"
 
 
+def prose(text) -> str:
+    """A paragraph of plain text (escaped)."""
+    return paragraph(esc(text))
+
+
+def equation(math: str) -> str:
+    """A display equation."""
+    return f"$ {math} $\n\n"
+
+
 def note(body: str) -> str:
     return f"#note[{body}]\n\n"
 
@@ -80,11 +90,8 @@ def bullets(items: Sequence[str]) -> str:
 
 
 def cell(body: str, color: str | None = None) -> str:
-    if color == "good":
-        return f"[#good[{body}]]"
-    if color == "bad":
-        return f"[#bad[{body}]]"
-    return f"[{body}]"
+    """A table cell, set by the template's ``good`` or ``bad`` when ``color`` names one."""
+    return f"[#{color}[{body}]]" if color in ("good", "bad") else f"[{body}]"
 
 
 def table(

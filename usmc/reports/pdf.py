@@ -1,25 +1,12 @@
 """The PDF report of a Run: a Typst document compiled by the ``typst`` package.
 
-:func:`source` fills the template (``template.typ``, package data) with the sections made
-from :class:`~usmc.reports.data.ReportData`:
-
-1. first page: what was designed, the verdicts (each linked to its section), key numbers with
-   units, warnings, the contents;
-2. model: coordinates, inputs, rolling constraints, parameters with units, and M, C, G, B (Cd)
-   in math mode, C q_dot grouped by products of rates;
-3. verification: every check with value, tolerance and result, and a chart;
-4. linearisation and controllability: A, B, ranks, spanning Lie brackets, verdict;
-5. synthesis: the law, the underactuation solve, Lambda, Kd, K with units, the LQR target
-   (continuous, or discrete at its rate), closed-loop eigenvalues (s-plane, and the sampled
-   loop in the z-plane);
-6. simulation: how it was integrated, tracking errors, coordinates, inputs, V(t), XY paths,
-   the comparison of controllers, and a sweep read with the Run.
-
-Typst numbers the sections, writes the outline as PDF bookmarks, breaks tables across pages
-with their header repeated, and embeds its own fonts (system fonts are ignored, so the PDF
-does not depend on the machine).  The document has no date: the same Run gives the same bytes.
-Figures are SVG files (:mod:`usmc.reports.render`).  Every file goes through
-:mod:`usmc.writing`.
+:func:`source` fills the template (``template.typ``, package data) with the first page and
+sections 1-5 made from :class:`~usmc.reports.data.ReportData` (what each shows:
+docs/report.md).  Typst numbers the sections, writes the outline as PDF bookmarks, breaks
+tables across pages with their header repeated, and embeds its own fonts (system fonts are
+ignored, so the PDF does not depend on the machine).  The document has no date: the same Run
+gives the same bytes.  Figures are SVG files (:mod:`usmc.reports.render`).  Every file goes
+through :mod:`usmc.writing`.
 """
 
 from __future__ import annotations

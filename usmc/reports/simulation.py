@@ -23,9 +23,10 @@ def integration_text(data) -> str:
     return "continuous: the law and the plant integrated together by CVODES"
 
 
-def _label(data, name: str) -> str:
+def _label(data, name: str, what: str = "") -> str:
+    """An axis label: ``what`` and the mathtext symbol of ``name``, with its unit."""
     u = data.units.get(name, "")
-    return f"${symbol_mathtext(name)}$ ({u})" if u else f"${symbol_mathtext(name)}$"
+    return f"{what}${symbol_mathtext(name)}$" + (f" ({u})" if u else "")
 
 
 def _error_panels(data, figs: Figures) -> str:
@@ -46,10 +47,8 @@ def _error_panels(data, figs: Figures) -> str:
             flat.append(c)
             continue
         series = [(r.controller, r.t, r.q[:, i] - r.desired[:, i]) for r in runs]
-        label = f"error of ${symbol_mathtext(c)}$ ({data.units.get(c, '')})"
-        items.append(
-            (figs.add(figures.plot_compare, series, label, t_diverged=td, zero_line=True), f"error of {sym(data, c)}")
-        )
+        path = figs.add(figures.plot_compare, series, _label(data, c, "error of "), t_diverged=td, zero_line=True)
+        items.append((path, f"error of {sym(data, c)}"))
     caption = (
         "Tracking errors of every controller over time"
         + (
@@ -98,11 +97,11 @@ def _input_panels(data, figs: Figures) -> str:
     names = [symbol_mathtext(u) for u in data.inputs]
     items = []
     if s.duty.size:
-        duty = figs.add(
-            _inputs, s.t, s.duty, [f"D_{{{n}}}" for n in data.inputs], ["duty"] * len(names), limits=(-1.0, 1.0)
-        )
+        duty_names = [f"D_{{{n}}}" for n in data.inputs]
+        duty = figs.add(figures.plot_inputs_clipped, s.t, s.duty, duty_names, ["duty"] * len(names), limits=(-1.0, 1.0))
         items.append((duty, "duty cycles"))
-    items.append((figs.add(_inputs, s.t, s.u, names, [data.units.get(u, "") for u in data.inputs]), "inputs"))
+    units = [data.units.get(u, "") for u in data.inputs]
+    items.append((figs.add(figures.plot_inputs_clipped, s.t, s.u, names, units), "inputs"))
     if np.any(np.isfinite(s.V)):
         items.append((figs.add(figures.plot_lyapunov, s.t, s.V), "$V = s^T M s / 2$"))
     if data.planar and s.qe.shape[1] >= 2:
@@ -120,67 +119,55 @@ def _input_panels(data, figs: Figures) -> str:
     return panels(items, caption)
 
 
-def _inputs(t, u, names, units, ax=None, limits=None):
-    """:func:`usmc.reports.figures.plot_inputs_clipped`, its figure only."""
-    return figures.plot_inputs_clipped(t, u, names, units, ax, limits)[0]
+def comparison_table(data, markup: bool = False) -> tuple[list[str], list[list[str]]]:
+    """The comparison of controllers as (header, rows): one column per controller that ran, one
+    row per figure (verdict, time of divergence, max |free coordinate|, rms errors of the tracked
+    ones, peak inputs, V at the end, mean planar position error, why a run ended).  Plain text,
+    or with ``markup`` Typst markup with the symbols typeset."""
+    runs = list(data.series.values())
 
+    def label(plain: str, marked: str, name: str = "") -> str:
+        unit_text = f" ({unit(data, name)})" if name and unit(data, name) else ""
+        if not markup:
+            return plain.format(name) + unit_text
+        return marked.format(data.symbols.get(name, f'"{name}"')) + esc(unit_text)
 
-def comparison_table(data) -> tuple[list[str], list[list[str]]]:
-    """The comparison of controllers as (header, rows) of plain text: one column per controller
-    that ran, one row per figure (verdict, time of divergence, max |free coordinate|, rms errors
-    of the tracked ones, peak inputs, V at the end, mean planar position error)."""
-    ran = [r for r in data.comparison if not r.skipped]
-    header = ["figure"] + [r.controller for r in ran]
-    rows = [["verdict"] + [r.verdict for r in ran], ["t diverged (s)"] + [number(r.t_diverged) for r in ran]]
-    rows += [[f"max |{c}| ({unit(data, c)})"] + [number(r.max_abs.get(c)) for r in ran] for c in data.free]
-    rows += [[f"rms error {c} ({unit(data, c)})"] + [number(r.rms_error.get(c)) for r in ran] for c in data.tracked]
-    rows += [[f"peak |{u}| ({unit(data, u)})"] + [number(r.peak_input.get(u)) for r in ran] for u in data.inputs]
-    rows.append(["V final (J)"] + [number(r.V_final) for r in ran])
-    if any(r.mean_position_error is not None for r in ran):
-        rows.append(["mean |p - p_d| (m)"] + [number(r.mean_position_error) for r in ran])
-    if any(r.reason for r in ran):
-        rows.append(["why it ended"] + [r.reason or "-" for r in ran])
+    def values(key: str, name: str | None = None) -> list:
+        got = [r.metrics.get(key) for r in runs]
+        return [number(v.get(name) if name is not None and isinstance(v, dict) else v) for v in got]
+
+    rows = [["verdict"] + [r.verdict for r in runs], ["t diverged (s)"] + [number(r.t_diverged) for r in runs]]
+    rows += [[label("max |{}|", "max $abs({})$", c)] + values("max_abs", c) for c in data.free]
+    rows += [[label("rms error of {}", "rms error of ${}$", c)] + values("rms_error", c) for c in data.tracked]
+    rows += [[label("peak |{}|", "peak $abs({})$", u)] + values("peak_input", u) for u in data.inputs]
+    rows.append([label("V final (J)", "$V$ final (J)")] + values("V_final"))
+    if any(r.metrics.get("mean_position_error") is not None for r in runs):
+        rows.append([label("mean |p - p_d| (m)", "mean $abs(p - p_d)$ (m)")] + values("mean_position_error"))
+    if any(r.reason for r in runs):
+        rows.append(["why it ended"] + [r.reason or "-" for r in runs])
+    header = ["figure"] + [r.controller for r in runs]
+    if markup:
+        return [esc(h) for h in header], [[row[0]] + [esc(c) for c in row[1:]] for row in rows]
     return header, rows
-
-
-def _comparison_labels(data) -> list[str]:
-    """The row labels of :func:`comparison_table` with their symbols typeset (the same rows)."""
-    ran = [r for r in data.comparison if not r.skipped]
-
-    def u(name: str) -> str:
-        return f" ({esc(unit(data, name))})" if unit(data, name) else ""
-
-    labels = ["verdict", "t diverged (s)"]
-    labels += [f"max $abs({data.symbols.get(c, c)})${u(c)}" for c in data.free]
-    labels += [f"rms error of {sym(data, c)}{u(c)}" for c in data.tracked]
-    labels += [f"peak $abs({data.symbols.get(c, c)})${u(c)}" for c in data.inputs]
-    labels.append("$V$ final (J)")
-    if any(r.mean_position_error is not None for r in ran):
-        labels.append("mean $abs(p - p_d)$ (m)")
-    if any(r.reason for r in ran):
-        labels.append("why it ended")
-    return labels
 
 
 def _comparison(data) -> str:
     out = [heading(2, "Comparison of controllers", "sec-comparison")]
-    header, rows = comparison_table(data)
-    labels = _comparison_labels(data)
+    header, rows = comparison_table(data, markup=True)
     if len(header) > 1:
         out.append(
             table(
-                [esc(h) for h in header],
-                [[label] + [esc(c) for c in row[1:]] for label, row in zip(labels, rows)],
+                header,
+                rows,
                 highlight=lambda i, j, c: ("good" if c == "ok" else "bad") if i == 0 and j > 0 else None,
                 caption="Same design, reference and initial state for every controller. A run ends as 'diverged' at "
                 "an integration failure, at $|theta| > pi/2$, or (baselines) when a coordinate exceeds ten times the "
-                "largest value of the USMC run.",
+                "largest value of the USMC run; as 'unstable' when its loop is unstable at its sample rate.",
             )
         )
-    skipped = [r for r in data.comparison if r.skipped]
-    if skipped:
+    if data.skipped:
         out.append(paragraph("Not applicable to this model:"))
-        out.append(bullets([esc(f"{r.controller}: {r.skipped}") for r in skipped]))
+        out.append(bullets([esc(f"{name}: {why}") for name, why in data.skipped.items()]))
     return "".join(out)
 
 
@@ -218,26 +205,6 @@ def simulation_section(data, figs: Figures) -> str:
 # --------------------------------------------------------------------------- sweep
 
 
-def _grid_axes(summary: dict) -> list[tuple[str, float, float, int]]:
-    out = []
-    for text in (summary.get("sweep") or {}).get("grid", []):
-        name, rng = str(text).split("=", 1)
-        lo, hi, n = rng.split(":")
-        out.append((name, float(lo), float(hi), int(n)))
-    return out
-
-
-def _survival(rows, controller: str, names: list[str]):
-    """Grid points of one controller's runs and the fraction of the runs at each that survived."""
-    mine = [r for r in rows if r.get("controller") == controller]
-    points: dict = {}
-    for r in mine:
-        key = tuple(float(r[n]) for n in names)
-        points.setdefault(key, []).append(r.get("verdict") == "ok")
-    keys = sorted(points)
-    return keys, [float(np.mean(points[k])) for k in keys]
-
-
 def _bounds(entry: dict | None) -> list[float]:
     if not isinstance(entry, dict):
         return []
@@ -250,7 +217,7 @@ def sweep_section(data, figs: Figures) -> str:
     not an estimate with an uncertainty)."""
     sw = data.sweep
     summary = sw.summary
-    grid = _grid_axes(summary)
+    grid = sw.grid()
     spec = summary.get("sweep") or {}
     kind = "Initial state sweep" if grid and not spec.get("vary") else ("Parameter sweep" if not grid else "Sweep")
     out = [heading(2, kind, "sec-sweep")]
@@ -300,7 +267,7 @@ def sweep_section(data, figs: Figures) -> str:
     for c in controllers:
         bounds = summary["controllers"][c].get("boundaries") or {}
         if len(grid) >= 2:
-            keys, frac = _survival(sw.rows, c, names[:2])
+            keys, frac = sw.survival(c, names[:2])
             xs = sorted({k[0] for k in keys})
             ys = sorted({k[1] for k in keys})
             g = np.full((len(ys), len(xs)), np.nan)
@@ -313,7 +280,7 @@ def sweep_section(data, figs: Figures) -> str:
             )
             items.append((path, esc(c)))
         elif grid:
-            keys, frac = _survival(sw.rows, c, names[:1])
+            keys, frac = sw.survival(c, names[:1])
             entry = bounds.get(names[0])
             mid = entry.get("centre") if isinstance(entry, dict) else None
             path = figs.add(

@@ -88,16 +88,19 @@ def key_numbers(data) -> list[list[str]]:
         )
         if sampled.get("min_stable_rate") is not None:
             rows.append(["slowest stable rate (rate scan)", esc(f"{number(sampled['min_stable_rate'])} Hz")])
-    row = next((r for r in data.comparison if r.controller == "usmc" and not r.skipped), None)
-    if row is not None:
-        for c, v in row.rms_error.items():
+    s = data.simulation
+    if s is not None:
+        m = s.metrics
+        for c, v in (m.get("rms_error") or {}).items():
             rows.append([f"rms error of {sym(data, c)} (usmc)", esc(f"{number(v)} {unit(data, c)}")])
-        for c, v in row.max_abs.items():
-            rows.append([f"max {_abs(data, c)} (usmc)", esc(f"{number(v)} {unit(data, c)}")])
-        for u, v in row.peak_input.items():
+        for c in data.free:
+            rows.append(
+                [f"max {_abs(data, c)} (usmc)", esc(f"{number((m.get('max_abs') or {}).get(c))} {unit(data, c)}")]
+            )
+        for u, v in (m.get("peak_input") or {}).items():
             rows.append([f"peak {_abs(data, u)} (usmc)", esc(f"{number(v)} {unit(data, u)}")])
-        if row.mean_position_error is not None:
-            rows.append(["mean $|p - p_d|$ (usmc)", esc(f"{number(row.mean_position_error)} m")])
+        if m.get("mean_position_error") is not None:
+            rows.append(["mean $|p - p_d|$ (usmc)", esc(f"{number(m['mean_position_error'])} m")])
     return rows
 
 

@@ -58,6 +58,25 @@ class SweepResults:
         """A numeric column of ``runs.csv`` (nan where a cell is not a number)."""
         return np.array([r.get(name) if isinstance(r.get(name), float) else math.nan for r in self.rows], float)
 
+    def grid(self) -> list[tuple[str, float, float, int]]:
+        """The grid axes of the sweep, (name, lo, hi, n) from ``NAME=LO:HI:N`` in ``summary.json``."""
+        out = []
+        for text in (self.summary.get("sweep") or {}).get("grid", []):
+            name, rng = str(text).split("=", 1)
+            lo, hi, n = rng.split(":")
+            out.append((name, float(lo), float(hi), int(n)))
+        return out
+
+    def survival(self, controller: str, names) -> tuple[list[tuple], list[float]]:
+        """The grid points (values of ``names``, sorted) of one controller's runs and the fraction
+        of the runs at each point that survived (verdict ``ok``)."""
+        points: dict = {}
+        for r in self.rows:
+            if r.get("controller") == controller:
+                points.setdefault(tuple(float(r[n]) for n in names), []).append(r.get("verdict") == "ok")
+        keys = sorted(points)
+        return keys, [float(np.mean(points[k])) for k in keys]
+
 
 @dataclass(frozen=True)
 class Run:
