@@ -301,6 +301,54 @@ def test_sweep_results_are_rendered(segbot, tmp_path):
         read_sweep(tmp_path)
 
 
+def test_a_grid_sweep_shows_the_survival_of_each_controller(segbot, tmp_path):
+    """A 2-D initial state sweep: the map of each controller is the share of its runs that
+    survived at each grid point (counted here from the rows), one panel per controller."""
+    from usmc.reports.simulation import sweep_section
+
+    r, data, _ = segbot
+    folder = tmp_path / "grid"
+    folder.mkdir()
+    entry = {"runs": 4, "successes": 3, "success_fraction": 0.75, "boundaries": {"theta": {"lower": -0.1}}}
+    summary = {"runs": 8, "sweep": {"grid": ["theta=-0.2:0.2:2", "psi_r=0:1:2"], "t_end": 2.0}}
+    summary["controllers"] = {"usmc": entry, "linear": dict(entry, successes=1, success_fraction=0.25)}
+    (folder / "summary.json").write_text(json.dumps(summary))
+    verdicts = {"usmc": ["ok", "ok", "ok", "diverged"], "linear": ["ok", "diverged", "unstable", "diverged"]}
+    points = [(-0.2, 0.0), (0.2, 0.0), (-0.2, 1.0), (0.2, 1.0)]
+    lines = ["run,controller,theta,psi_r,verdict"]
+    lines += [f"{k},{c},{x},{y},{v[k]}" for c, v in verdicts.items() for k, (x, y) in enumerate(points)]
+    (folder / "runs.csv").write_text("\n".join(lines) + "\n")
+    sweep = read_sweep(folder)
+    assert sweep.grid() == [("theta", -0.2, 0.2, 2), ("psi_r", 0.0, 1.0, 2)]
+    xs, ys, grid = sweep.survival_map("linear", ["theta", "psi_r"])
+    assert xs == [-0.2, 0.2] and ys == [0.0, 1.0]
+    np.testing.assert_array_equal(grid, [[1.0, 0.0], [0.0, 0.0]])  # only (-0.2, 0) survived
+    figs = Figures(use_cache=False)
+    markup = sweep_section(replace(data, sweep=sweep), figs)
+    assert "Initial state sweep" in markup and figs.drawn == 2
+    assert "3 of 4" in markup and "1 of 4" in markup and "\\-0.1 \\/ \\-" in markup
+
+
+def test_an_unstable_run_says_why(segbot):
+    """The verdict "unstable" (a bounded run of a loop unstable at its rate): no time of
+    divergence, the reason on the first page and in the simulation section."""
+    from usmc.reports.data import verdict_rows
+    from usmc.reports.pdf import files_of
+
+    r, data, _ = segbot
+    why = "the sampled loop is unstable at 20 Hz (spectral radius 1.31)"
+    s = replace(data.series["usmc"], verdict="unstable", t_diverged=None, reason=why)
+    series = {**data.series, "usmc": s}
+    assert s.outcome == f"unstable: {why}"
+    rows = verdict_rows(r, data.checks, series)
+    tracks = rows[-1]
+    assert tracks.question.startswith("tracks") and tracks.answer == "no" and not tracks.good
+    assert tracks.detail == f"unstable: {why}"
+    unstable = replace(data, simulation=s, series=series, verdicts=rows)
+    text = " ".join(" ".join(_pdf_pages(files_of(unstable)["report.pdf"])).split())
+    assert text.count("unstable: the sampled loop is unstable at 20 Hz") >= 2  # verdicts and section 5
+
+
 def test_survival_figures_of_a_grid_sweep(tmp_path):
     """A 2-D grid: the map's colours are the survival of each point; a 1-D grid: a verdict per value."""
     from matplotlib.figure import Figure

@@ -42,17 +42,6 @@ class ParameterRow:
 
 
 @dataclass(frozen=True)
-class CheckRow:
-    """One verification check (see :mod:`usmc.models.verify`)."""
-
-    name: str
-    passed: bool
-    value: float
-    tolerance: float
-    detail: str = ""
-
-
-@dataclass(frozen=True)
 class LinearData:
     """Linearisation and controllability audit at the operating point, as the Run holds them.
 
@@ -177,7 +166,8 @@ class ReportData:
         ``M``, ``C``, ``G``, ``B`` and, when the model has damping, ``Cd``.
     coriolis : MatrixData
         C(q, q_dot) q_dot grouped by products of rates.
-    checks : tuple of CheckRow
+    checks : tuple of usmc.models.verify.Check
+        The Run's checks (name, passed, value, tolerance, detail), numbers as Python floats.
     linear : LinearData
     gains : dict
         The ``gains.json`` data (keys in docs/design-file.md), JSON-plain.
@@ -205,13 +195,9 @@ class ReportData:
         File name of the appendix as the PDF names it ('' until :func:`usmc.reports.pdf.report` sets it).
     verify_command : str
         The ``usmc verify`` command that prints the same check figures.
-    timings : dict step -> seconds
-        Informative; not printed (the report is the same on every run).
     sample_rate : float or None
         The rate [Hz] of the simulated loop (sampled with a zero-order hold), None when the
         simulation integrates the continuous law (CVODES).
-    match_rate : float or None
-        The rate [Hz] of the discrete LQR target (``[match] rate``), None for the continuous LQR.
     gain_units : dict
         Units of the gains' entries, as the CLI prints them: ``Kd`` (n x n: generalised force
         per rate), ``K`` (m x 2n: input per state; for K_lqr and K_linearized).
@@ -253,9 +239,7 @@ class ReportData:
     appendix: dict = field(default_factory=dict)
     appendix_name: str = ""
     verify_command: str = ""
-    timings: dict = field(default_factory=dict)
     sample_rate: float | None = None
-    match_rate: float | None = None
     gain_units: dict = field(default_factory=dict)
 
     @property
@@ -396,7 +380,8 @@ def collect(run, version: str = "") -> ReportData:
     design = run.design
     model = design.model
     checks = tuple(
-        CheckRow(c.name, bool(c.passed), float(c.value), float(c.tolerance), c.detail) for c in run.verification.checks
+        replace(c, passed=bool(c.passed), value=float(c.value), tolerance=float(c.tolerance))
+        for c in run.verification.checks
     )
     initial = dict(getattr(design.simulation, "initial", {}) or {})
     series = {name: _series(model, res, initial) for name, res in run.simulations.items()}
@@ -440,15 +425,9 @@ def collect(run, version: str = "") -> ReportData:
         version=version,
         appendix=appendix_json(model, readable),
         verify_command=_text(_verify_command(design.model_ref or model.name, getattr(run, "parameter_overrides", {}))),
-        timings=dict(run.timings),
-        sample_rate=_rate(getattr(design.simulation, "rate", None)),
-        match_rate=_rate(getattr(design.match, "rate", None)),
+        sample_rate=None if getattr(design.simulation, "rate", None) is None else float(design.simulation.rate),
         gain_units=gain_units(model, gains.get("state", [])),
     )
-
-
-def _rate(value) -> float | None:
-    return None if value is None else float(value)
 
 
 def appendix_path(pdf_path) -> Path:

@@ -65,7 +65,7 @@ def plot_checks(checks, ax=None):
     Parameters
     ----------
     checks : sequence of objects with ``name, passed, value, tolerance``
-        :class:`usmc.reports.data.CheckRow` or :class:`usmc.models.verify.Check`.
+        :class:`usmc.models.verify.Check`.
     ax : matplotlib Axes, optional
 
     Returns

@@ -205,10 +205,22 @@ def simulation_section(data, figs: Figures) -> str:
 # --------------------------------------------------------------------------- sweep
 
 
-def _bounds(entry: dict | None) -> list[float]:
-    if not isinstance(entry, dict):
-        return []
-    return [float(entry[k]) for k in ("lower", "upper") if isinstance(entry.get(k), (int, float))]
+def _survival_figure(sw, controller: str, names: list, relative: bool, figs: Figures) -> str:
+    """One controller's survival over the grid: a map over the first two axes with the nominal
+    point, or the verdict against the one axis with the nominal value and the boundaries found."""
+    bounds = sw.summary["controllers"][controller].get("boundaries") or {}
+    if len(names) >= 2:
+        xs, ys, grid = sw.survival_map(controller, names[:2])
+        centre = tuple((bounds.get(n) or {}).get("centre", 0.0 if relative else np.nan) for n in names[:2])
+        nominal = centre if all(isinstance(v, (int, float)) and np.isfinite(v) for v in centre) else None
+        return figs.add(figures.plot_survival_map, xs, ys, grid, tuple(names[:2]), nominal=nominal, title=controller)
+    keys, frac = sw.survival(controller, names[:1])
+    entry = bounds.get(names[0]) if isinstance(bounds.get(names[0]), dict) else {}
+    mid = entry.get("centre")
+    ends = [float(entry[k]) for k in ("lower", "upper") if isinstance(entry.get(k), (int, float))]
+    nominal = float(mid) if isinstance(mid, (int, float)) else None
+    values = [k[0] for k in keys]
+    return figs.add(figures.plot_survival_line, values, frac, names[0], nominal=nominal, bounds=ends, title=controller)
 
 
 def sweep_section(data, figs: Figures) -> str:
@@ -239,21 +251,17 @@ def sweep_section(data, figs: Figures) -> str:
             )
         )
     )
-    controllers = list((summary.get("controllers") or {}).keys())
-    rows = []
-    for c in controllers:
-        e = summary["controllers"][c]
-        rows.append(
-            [esc(c), esc(f"{e.get('successes')} of {e.get('runs')}"), esc(number(e.get("success_fraction")))]
-            + [
-                esc(
-                    f"{number((e.get('boundaries') or {}).get(n, {}).get('lower'))} / "
-                    f"{number((e.get('boundaries') or {}).get(n, {}).get('upper'))}"
-                )
-                for n, *_ in grid
-            ]
-        )
-    header = ["controller", "runs survived", "share"] + [f"boundary of {esc(n)} (lower / upper)" for n, *_ in grid]
+    names = [n for n, *_ in grid]
+
+    def bound(entry: dict, name: str, side: str) -> str:
+        return number(((entry.get("boundaries") or {}).get(name) or {}).get(side))
+
+    rows = [
+        [esc(c), esc(f"{e.get('successes')} of {e.get('runs')}"), esc(number(e.get("success_fraction")))]
+        + [esc(f"{bound(e, n, 'lower')} / {bound(e, n, 'upper')}") for n in names]
+        for c, e in (summary.get("controllers") or {}).items()
+    ]
+    header = ["controller", "runs survived", "share"] + [f"boundary of {esc(n)} (lower / upper)" for n in names]
     out.append(
         table(
             header,
@@ -262,37 +270,8 @@ def sweep_section(data, figs: Figures) -> str:
             "bisection (- where the grid's edge survives or the nominal run fails).",
         )
     )
-    items = []
-    names = [n for n, *_ in grid]
-    for c in controllers:
-        bounds = summary["controllers"][c].get("boundaries") or {}
-        if len(grid) >= 2:
-            keys, frac = sw.survival(c, names[:2])
-            xs = sorted({k[0] for k in keys})
-            ys = sorted({k[1] for k in keys})
-            g = np.full((len(ys), len(xs)), np.nan)
-            for k, f in zip(keys, frac):
-                g[ys.index(k[1]), xs.index(k[0])] = f
-            centre = tuple((bounds.get(n) or {}).get("centre", 0.0 if relative else np.nan) for n in names[:2])
-            ok_centre = all(isinstance(v, (int, float)) and np.isfinite(v) for v in centre)
-            path = figs.add(
-                figures.plot_survival_map, xs, ys, g, tuple(names[:2]), nominal=centre if ok_centre else None, title=c
-            )
-            items.append((path, esc(c)))
-        elif grid:
-            keys, frac = sw.survival(c, names[:1])
-            entry = bounds.get(names[0])
-            mid = entry.get("centre") if isinstance(entry, dict) else None
-            path = figs.add(
-                figures.plot_survival_line,
-                [k[0] for k in keys],
-                frac,
-                names[0],
-                nominal=float(mid) if isinstance(mid, (int, float)) else None,
-                bounds=_bounds(entry),
-                title=c,
-            )
-            items.append((path, esc(c)))
+    controllers = list(summary.get("controllers") or {})
+    items = [(_survival_figure(sw, c, names, relative, figs), esc(c)) for c in controllers] if grid else []
     if items:
         caption = "Survival over the grid, one panel per controller: " + (
             "green survived, red diverged; the black line is the boundary between them, the star the nominal point."

@@ -77,6 +77,16 @@ class SweepResults:
         keys = sorted(points)
         return keys, [float(np.mean(points[k])) for k in keys]
 
+    def survival_map(self, controller: str, names) -> tuple[list[float], list[float], np.ndarray]:
+        """One controller's survival over two grid axes: the values of each (sorted) and the
+        (ny, nx) fraction of the runs at each point that survived (nan where none ran)."""
+        keys, frac = self.survival(controller, names)
+        xs, ys = sorted({k[0] for k in keys}), sorted({k[1] for k in keys})
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for k, f in zip(keys, frac):
+            grid[ys.index(k[1]), xs.index(k[0])] = f
+        return xs, ys, grid
+
 
 @dataclass(frozen=True)
 class Run:
