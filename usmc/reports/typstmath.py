@@ -135,12 +135,16 @@ class _Printer:
         return f'"{sp.sstr(e)}"'
 
     def add(self, e) -> str:
-        out = []
-        for k, term in enumerate(e.as_ordered_terms()):
-            neg = term.could_extract_minus_sign()
-            body = self(-term if neg else term)
-            out.append(("- " if neg else "+ ") + body if k else ("-" if neg else "") + body)
-        return " ".join(out)
+        return " ".join(self.term(k, t) for k, t in enumerate(e.as_ordered_terms()))
+
+    def term(self, k: int, term, limit: int | None = None) -> str:
+        """Term ``k`` of a sum with its sign (``+ a``, ``- b``; the first only ``-``); a term
+        longer than ``limit`` characters becomes a placeholder naming its size."""
+        neg = term.could_extract_minus_sign()
+        body = self(-term if neg else term)
+        if limit is not None and len(body) > limit:
+            body = _placeholder(term)
+        return ("- " if neg else "+ ") + body if k else ("-" if neg else "") + body
 
     def factor(self, e) -> str:
         import sympy as sp
@@ -299,11 +303,5 @@ def expression_typst(
     if rest is not None:
         prefix = "-(" if rest == -1 else printer.factor(rest) + " ("
         suffix = ")"
-    pieces = []
-    for k, term in enumerate(terms[:MAX_TERMS]):
-        neg = term.could_extract_minus_sign()
-        piece = printer(-term if neg else term)
-        if len(piece) > MAX_ATOM_CHARS:
-            piece = _placeholder(term)
-        pieces.append(("- " if neg else "+ ") + piece if k else ("-" if neg else "") + piece)
+    pieces = [printer.term(k, term, MAX_ATOM_CHARS) for k, term in enumerate(terms[:MAX_TERMS])]
     return Expression(whole, tuple(pieces), prefix, suffix, omitted, text, latex, status, size)
