@@ -18,18 +18,6 @@ from typing import Iterable, Optional, Sequence
 
 import typer
 
-from usmc.models.units import (  # noqa: F401 - the unit rules, used by the commands from here
-    ENERGY,
-    SECOND,
-    UNIT_DIMS,
-    Dims,
-    dims,
-    entry_units,
-    generalised_force,
-    per,
-    rate_unit,
-)
-
 #: Help of ``--param`` on the commands that take a design.
 PARAM_HELP_DESIGN = (
     "Plant parameter overrides: name=value,... The controller follows them, except for the "
@@ -103,6 +91,19 @@ def with_parameters(design, text: Optional[str]):
 
 
 # --------------------------------------------------------------------------- units
+
+
+#: The unit rules of the tables (:mod:`usmc.models.units`), importable from here; loaded on first
+#: use, since ``usmc.models`` loads CasADi and ``usmc --help`` loads no numerical library.
+UNIT_RULES = ("Dims", "dims", "entry_units", "generalised_force", "per", "rate_unit", "ENERGY", "SECOND", "UNIT_DIMS")
+
+
+def __getattr__(name: str):
+    if name in UNIT_RULES:
+        from usmc.models import units
+
+        return getattr(units, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # --------------------------------------------------------------------------- tables

@@ -13,8 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
-import numpy as np
-
 #: Coordinate names that are lengths (every other coordinate is an angle).
 LENGTH_COORDINATES = frozenset({"x", "y", "z", "X", "Y", "Z"})
 
@@ -33,6 +31,8 @@ def input_unit(model, name: str) -> str:
     units = getattr(model, "units", None) or {}
     if name in units:
         return str(units[name])
+    import numpy as np  # here: the CLI's tables import these rules before any numerical library
+
     try:
         f = model.dynamics.functions["B"]
         B = np.array(f(q=np.zeros(model.n), p=model.p_vector())["B"], dtype=float).reshape(model.n, model.m)
