@@ -14,11 +14,12 @@ import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
-from usmc.models.units import units_of
+from usmc.models import planar
+from usmc.models.units import gain_units, units_of
 from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
+from usmc.reports.formatting import number
 from usmc.reports.typstmath import symbol_typst
 
 __all__ = ["Equation", "MatrixData", "ReportData", "collect"]
@@ -41,52 +42,26 @@ class ParameterRow:
 
 
 @dataclass(frozen=True)
-class CheckRow:
-    """One verification check (see :mod:`usmc.models.verify`)."""
-
-    name: str
-    passed: bool
-    value: float
-    tolerance: float
-    detail: str = ""
-
-
-@dataclass(frozen=True)
 class LinearData:
-    """Linearisation and controllability audit at the operating point.
+    """Linearisation and controllability audit at the operating point, as the Run holds them.
 
     Attributes
     ----------
-    state, inputs : tuple of str
+    linearisation : usmc.models.linearise.Linearization
+        A, B (x_dot = A (x - x*) + B (u - u*)), max |q_ddot| at the point (0 at an equilibrium),
+        the staircase rank, the PBH uncontrollable modes.
+    audit : usmc.models.accessibility.AuditResult
+        Accessibility rank at the point, generic rank, bracket depth, the Hall words spanning
+        the accessibility distribution, the verdict.
     operating_point : dict name -> float
         The named values of the point (others are 0).
-    A : (2n, 2n) array;  B : (2n, m) array
     open_loop_eigenvalues : (2n,) complex array
-    acceleration_residual : float
-        max |q_ddot| at the point (0 at an equilibrium).
-    controllability_rank : int
-    uncontrollable_modes : tuple of dict
-    accessibility_rank, generic_rank, depth : int
-    brackets : tuple of str
-        Hall words spanning the accessibility distribution at the point.
-    verdict : str
     """
 
-    state: tuple
-    inputs: tuple
+    linearisation: object
+    audit: object
     operating_point: dict
-    A: np.ndarray
-    B: np.ndarray
     open_loop_eigenvalues: np.ndarray
-    acceleration_residual: float
-    controllability_rank: int
-    uncontrollable_modes: tuple
-    accessibility_rank: int
-    generic_rank: int
-    depth: int
-    brackets: tuple
-    verdict: str
-    audit_state: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -105,6 +80,9 @@ class SeriesData:
         Desired planar position: the navigation path, or the reference's own path (the
         rolling constraints integrated along the desired coordinates); see ``path_label``.
     verdict, t_diverged, reason
+    metrics : dict
+        The run's figures (:mod:`usmc.synth.sim.metrics`): ``max_abs``, ``rms_error``,
+        ``peak_input`` (name -> value), ``V_final``, ``mean_position_error``; JSON-plain.
     initial : dict
         The initial state the design names (others are 0).
     """
@@ -123,6 +101,7 @@ class SeriesData:
     verdict: str
     t_diverged: float | None
     reason: str = ""
+    metrics: dict = field(default_factory=dict)
     initial: dict = field(default_factory=dict)
     duty: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -135,6 +114,16 @@ class SeriesData:
             return np.zeros(0)
         ix, iy = self.qe_names.index("X"), self.qe_names.index("Y")
         return np.hypot(self.qe[:, ix] - self.path[:, 0], self.qe[:, iy] - self.path[:, 1])
+
+    @property
+    def outcome(self) -> str:
+        """The verdict with when and why the run ended: ``ok``, ``diverged at t = 1.2 s (why)``,
+        ``unstable: why`` (a bounded run of a loop unstable at its rate has no time of divergence)."""
+        if self.verdict == "ok":
+            return "ok"
+        if self.t_diverged is None:
+            return f"{self.verdict}: {self.reason}" if self.reason else self.verdict
+        return f"{self.verdict} at t = {number(self.t_diverged)} s" + (f" ({self.reason})" if self.reason else "")
 
     @property
     def heading_error(self) -> np.ndarray:
@@ -152,42 +141,6 @@ class VerdictRow:
     answer: str
     good: bool
     detail: str = ""
-
-
-@dataclass(frozen=True)
-class SweepData:
-    """A parameter sweep read with the Run (``usmc report --sweep DIR``).
-
-    Attributes
-    ----------
-    folder : str
-    summary : dict
-        ``summary.json``, JSON-plain.
-    columns : tuple of str
-    rows : tuple of dict
-        ``runs.csv``: column -> float or text.
-    """
-
-    folder: str
-    summary: dict
-    columns: tuple
-    rows: tuple
-
-
-@dataclass(frozen=True)
-class ComparisonRow:
-    """Figures of one controller's run, or why it was not run (``skipped``)."""
-
-    controller: str
-    verdict: str
-    t_diverged: float | None = None
-    reason: str = ""
-    max_abs: dict = field(default_factory=dict)
-    rms_error: dict = field(default_factory=dict)
-    peak_input: dict = field(default_factory=dict)
-    V_final: float | None = None
-    mean_position_error: float | None = None
-    skipped: str = ""
 
 
 @dataclass(frozen=True)
@@ -213,7 +166,8 @@ class ReportData:
         ``M``, ``C``, ``G``, ``B`` and, when the model has damping, ``Cd``.
     coriolis : MatrixData
         C(q, q_dot) q_dot grouped by products of rates.
-    checks : tuple of CheckRow
+    checks : tuple of usmc.models.verify.Check
+        The Run's checks (name, passed, value, tolerance, detail), numbers as Python floats.
     linear : LinearData
     gains : dict
         The ``gains.json`` data (keys in docs/design-file.md), JSON-plain.
@@ -226,10 +180,12 @@ class ReportData:
         The USMC run.
     series : dict controller -> SeriesData
         Every run (usmc, the baselines that apply, adaptive).
-    comparison : tuple of ComparisonRow
+    skipped : dict controller -> str
+        The comparison controllers that were not run, and why.
     verdicts : tuple of VerdictRow
         Stable? At the rate? Tracks?  (first page)
-    sweep : SweepData or None
+    sweep : usmc.synth.run.SweepResults or None
+        A sweep read with the Run (``usmc report --sweep DIR``): ``summary.json`` and ``runs.csv``.
     free_desired_given : bool
         Whether the design gives the free coordinates a reference (else none is plotted).
     version : str
@@ -239,13 +195,9 @@ class ReportData:
         File name of the appendix as the PDF names it ('' until :func:`usmc.reports.pdf.report` sets it).
     verify_command : str
         The ``usmc verify`` command that prints the same check figures.
-    timings : dict step -> seconds
-        Informative; not printed (the report is the same on every run).
     sample_rate : float or None
         The rate [Hz] of the simulated loop (sampled with a zero-order hold), None when the
         simulation integrates the continuous law (CVODES).
-    match_rate : float or None
-        The rate [Hz] of the discrete LQR target (``[match] rate``), None for the continuous LQR.
     gain_units : dict
         Units of the gains' entries, as the CLI prints them: ``Kd`` (n x n: generalised force
         per rate), ``K`` (m x 2n: input per state; for K_lqr and K_linearized).
@@ -277,19 +229,17 @@ class ReportData:
     gains_origin: str
     match_target: str
     simulation: SeriesData | None
-    comparison: tuple
+    skipped: dict
     coriolis: MatrixData | None = None
     series: dict = field(default_factory=dict)
     verdicts: tuple = ()
-    sweep: SweepData | None = None
+    sweep: object = None
     free_desired_given: bool = True
     version: str = ""
     appendix: dict = field(default_factory=dict)
     appendix_name: str = ""
     verify_command: str = ""
-    timings: dict = field(default_factory=dict)
     sample_rate: float | None = None
-    match_rate: float | None = None
     gain_units: dict = field(default_factory=dict)
 
     @property
@@ -310,120 +260,40 @@ def _plain(value):
     return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def _reference_path(model, result) -> np.ndarray:
-    """The planar path the desired coordinates trace: qe_dot(q_d, q_d_dot) integrated (trapezoid)."""
-    t, qd = result.t, result.desired
-    if len(t) < 2 or not {"X", "Y"} <= set(model.eliminated):
-        return np.zeros((len(t), 0))
-    vd = np.gradient(qd, t, axis=0)
-    rates = model.dynamics.functions["qe_dot"].map(len(t))
-    r = np.array(rates(qd.T, vd.T, np.tile(model.p_vector()[:, None], (1, len(t))))).T
-    ix, iy = model.eliminated.index("X"), model.eliminated.index("Y")
-    steps = 0.5 * (r[1:] + r[:-1]) * np.diff(t)[:, None]
-    start = result.qe[0]
-    path = np.vstack([start, start + np.cumsum(steps, axis=0)])
-    return path[:, [ix, iy]]
-
-
-def _heading(model, q: np.ndarray) -> np.ndarray:
-    """The heading phi along q(t): a coordinate, or the model's holonomic definition of phi."""
-    if "phi" in model.coordinates:
-        return q[:, model.coordinates.index("phi")]
-    ex = model.symbols.definitions.get("phi")
-    if ex is None or ca.depends_on(ex, ca.vertcat(model.symbols.q_dot, model.symbols.u)):
-        return np.zeros(0)
-    fn = ca.Function("phi", [model.symbols.q, model.symbols.p], [ex]).map(len(q))
-    return np.array(fn(q.T, np.tile(model.p_vector()[:, None], (1, len(q))))).ravel()
-
-
-#: Speed along the desired path [m/s] below which its tangent (the desired heading) is held.
-HEADING_MIN_SPEED = 1e-6
-
-
-def _path_heading(t: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """The direction of the desired path's tangent, atan2(dY_d, dX_d), held where the path stops."""
-    if path.size == 0 or len(t) < 2:
-        return np.zeros(0)
-    v = np.gradient(path, t, axis=0)
-    angle = np.arctan2(v[:, 1], v[:, 0])
-    moving = np.hypot(v[:, 0], v[:, 1]) > HEADING_MIN_SPEED
-    if not moving.any():
-        return np.zeros(len(t))
-    idx = np.where(moving, np.arange(len(t)), 0)
-    idx = np.maximum.accumulate(idx)
-    first = int(np.argmax(moving))
-    idx[:first] = first
-    return angle[idx]
-
-
 def _series(model, result, initial) -> SeriesData:
     n = model.n
-    path = getattr(result, "path", np.zeros((len(result.t), 0)))
-    label = "desired path"
-    if path is None or np.size(path) == 0:
-        path = _reference_path(model, result)
+    t, path, label = np.asarray(result.t, float), np.asarray(result.path, float), "desired path"
+    if path.size == 0:
+        path = planar.reference_path(model, t, np.asarray(result.desired, float), np.asarray(result.qe[0], float))
         label = "path of the reference (constraints integrated along q_d)"
     q = np.asarray(result.x[:, :n], float)
-    desired = np.asarray(result.desired, float)
-    heading = _heading(model, q) if {"X", "Y"} <= set(model.eliminated) else np.zeros(0)
+    heading = planar.heading(model, q) if {"X", "Y"} <= set(model.eliminated) else np.zeros(0)
     return SeriesData(
         controller=result.controller,
-        t=np.asarray(result.t, float),
+        t=t,
         q=q,
         q_dot=np.asarray(result.x[:, n:], float),
-        desired=desired,
+        desired=np.asarray(result.desired, float),
         u=np.asarray(result.u, float),
         V=np.asarray(result.V, float),
         qe=np.asarray(result.qe, float),
         qe_names=tuple(model.eliminated),
-        path=np.asarray(path, float),
+        path=path,
         path_label=label,
         verdict=result.verdict,
         t_diverged=result.t_diverged,
-        reason=getattr(result, "reason", ""),
+        reason=result.reason,
+        metrics=_plain(result.metrics),
         initial={k: float(v) for k, v in initial.items()},
-        duty=np.asarray(getattr(result, "duty", np.zeros((0, 0))), float),
+        duty=np.asarray(result.duty, float),
         heading=heading,
-        heading_desired=_path_heading(np.asarray(result.t, float), np.asarray(path, float))
-        if heading.size
-        else np.zeros(0),
-    )
-
-
-def _row(design, result) -> ComparisonRow:
-    m = result.metrics
-    return ComparisonRow(
-        controller=result.controller,
-        verdict=result.verdict,
-        t_diverged=result.t_diverged,
-        reason=getattr(result, "reason", ""),
-        max_abs={c: m.get("max_abs", {}).get(c) for c in design.free},
-        rms_error=dict(m.get("rms_error", {})),
-        peak_input=dict(m.get("peak_input", {})),
-        V_final=m.get("V_final"),
-        mean_position_error=m.get("mean_position_error"),
+        heading_desired=planar.path_heading(t, path) if heading.size else np.zeros(0),
     )
 
 
 def _linear(run) -> LinearData:
-    lin, aud = run.linearisation, run.audit
-    return LinearData(
-        state=tuple(lin.state),
-        inputs=tuple(lin.inputs),
-        operating_point=dict(run.operating_point),
-        A=np.array(lin.A, float),
-        B=np.array(lin.B, float),
-        open_loop_eigenvalues=np.linalg.eigvals(lin.A),
-        acceleration_residual=float(lin.acceleration_residual),
-        controllability_rank=int(lin.controllability_rank),
-        uncontrollable_modes=tuple(_plain(lin.uncontrollable_modes)),
-        accessibility_rank=int(aud.accessibility_rank),
-        generic_rank=int(aud.generic_rank),
-        depth=int(aud.depth),
-        brackets=tuple(aud.brackets),
-        verdict=str(aud.verdict),
-        audit_state=tuple(aud.state),
-    )
+    lin = run.linearisation
+    return LinearData(lin, run.audit, dict(run.operating_point), np.linalg.eigvals(lin.A))
 
 
 def _match_target(match) -> str:
@@ -465,21 +335,9 @@ def verdict_rows(run, checks, series) -> tuple:
     s = series.get("usmc")
     if s is not None:
         ok = s.verdict == "ok"
-        if ok:
-            detail = f"{s.t[-1]:.4g} s simulated"
-        elif s.t_diverged is None:
-            detail = f"{s.verdict}: {s.reason}"
-        else:
-            detail = f"diverged at t = {s.t_diverged:.4g} s ({s.reason})"
+        detail = f"{number(s.t[-1])} s simulated" if ok else s.outcome
         rows.append(VerdictRow("tracks (nonlinear simulation)?", "yes" if ok else "no", ok, detail))
     return tuple(rows)
-
-
-def _sweep(run) -> SweepData | None:
-    sw = getattr(run, "sweep", None)
-    if sw is None:
-        return None
-    return SweepData(sw.folder, _plain(sw.summary), tuple(sw.columns), tuple(dict(r) for r in sw.rows))
 
 
 def _parameters(model, ctrl_model) -> tuple:
@@ -522,17 +380,11 @@ def collect(run, version: str = "") -> ReportData:
     design = run.design
     model = design.model
     checks = tuple(
-        CheckRow(c.name, bool(c.passed), float(c.value), float(c.tolerance), c.detail) for c in run.verification.checks
+        replace(c, passed=bool(c.passed), value=float(c.value), tolerance=float(c.tolerance))
+        for c in run.verification.checks
     )
     initial = dict(getattr(design.simulation, "initial", {}) or {})
     series = {name: _series(model, res, initial) for name, res in run.simulations.items()}
-    rows = {name: _row(design, res) for name, res in run.simulations.items()}
-    rows.update(
-        {
-            name: ComparisonRow(controller=name, verdict="not applicable", skipped=why)
-            for name, why in run.skipped.items()
-        }
-    )
     readable = readable_dynamics(model)
     names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
     names += list(model.inputs) + list(model.parameters) + list(model.symbols.definitions)
@@ -564,37 +416,18 @@ def collect(run, version: str = "") -> ReportData:
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),
         simulation=series.get("usmc"),
-        comparison=tuple(rows[n] for n in run.controllers),
+        skipped=dict(run.skipped),
         coriolis=readable.coriolis,
         series=series,
         verdicts=verdict_rows(run, checks, series),
-        sweep=_sweep(run),
+        sweep=run.sweep,
         free_desired_given=_free_desired_given(design),
         version=version,
         appendix=appendix_json(model, readable),
         verify_command=_text(_verify_command(design.model_ref or model.name, getattr(run, "parameter_overrides", {}))),
-        timings=dict(run.timings),
-        sample_rate=_rate(getattr(design.simulation, "rate", None)),
-        match_rate=_rate(getattr(design.match, "rate", None)),
-        gain_units=_gain_units(model, gains),
+        sample_rate=None if getattr(design.simulation, "rate", None) is None else float(design.simulation.rate),
+        gain_units=gain_units(model, gains.get("state", [])),
     )
-
-
-def _gain_units(model, gains: dict) -> dict:
-    """Units of Kd and K entries (the rules of the CLI's tables, :mod:`usmc.commands.human`)."""
-    from usmc.commands.human import Dims, dims, entry_units, generalised_force, per
-    from usmc.models.units import units_of
-
-    units = units_of(model)
-    q = [dims(units.get(n)) for n in model.coordinates]
-    kd = entry_units([generalised_force(x) for x in q], q, Dims(s=1))
-    state = list(gains.get("state", []))
-    K = [[per(units.get(u, ""), units.get(c, "")) for c in state] for u in model.inputs]
-    return {"Kd": kd, "K": K}
-
-
-def _rate(value) -> float | None:
-    return None if value is None else float(value)
 
 
 def appendix_path(pdf_path) -> Path:

@@ -89,61 +89,22 @@ class ReadableDynamics:
 
 
 class _Readable:
-    """Converts and simplifies the SX entries of one model."""
+    """Typesets the simplified entries of one model (:class:`usmc.models.symbolic.ModelExpressions`)."""
 
     def __init__(self, model):
-        import sympy as sp
+        from usmc.models.symbolic import ModelExpressions
 
-        from usmc.models.symbolic import sx_to_sympy
-
-        s = model.symbols
-        names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
-        names += list(model.parameters) + list(model.inputs) + list(s.definitions)
-        self.symbols = {n: sp.Symbol(n, real=True) for n in names}
-        self.coordinates = [self.symbols[n] for n in model.coordinates] + [self.symbols[n] for n in s.definitions]
-        self.rates = [self.symbols[n + "_dot"] for n in model.coordinates]
-        self.kinematic = self.coordinates + self.rates
-        self.names = {sym: symbol_typst(n) for n, sym in self.symbols.items()}
-        self.definitions = []
-        for name, ex in s.definitions.items():
-            if not ca.depends_on(ex, ca.vertcat(s.q_dot, s.u)):
-                self.definitions.append((self.symbols[name], sx_to_sympy(ex, self.symbols)[0, 0]))
-        self._cache: dict = {}
+        self.sympy = ModelExpressions(model)
+        self.names = {sym: symbol_typst(n) for n, sym in self.sympy.symbols.items()}
 
     def entry(self, sx, fold: bool = True) -> Expression:
-        from usmc.models.symbolic import simplify, sx_to_sympy
-
-        raw = sx_to_sympy(sx, self.symbols)[0, 0]
-        key = (raw, fold)
-        if key not in self._cache:
-            result = simplify(raw, self.kinematic, self.definitions if fold else (), ca.n_nodes(sx))
-            self._cache[key] = expression_typst(result.expr, self.names, result.status)
-        return self._cache[key]
+        result = self.sympy.simplified(sx, fold)
+        return expression_typst(result.expr, self.names, result.status)
 
     def velocity_grouped(self, sx) -> Expression:
         """An entry linear or quadratic in the rates, as sum over rate products of q-coefficients."""
-        import sympy as sp
-
-        from usmc.models.symbolic import simplify, sx_to_sympy, tree_size
-
-        raw = sx_to_sympy(sx, self.symbols)[0, 0]
-        result = simplify(raw, self.kinematic, self.definitions, ca.n_nodes(sx))
-        if result.status == "too large":
-            return expression_typst(result.expr, self.names, result.status)
-        rates = set(self.rates)
-        groups: dict = {}
-        for term in sp.Add.make_args(sp.expand(result.expr)):
-            mono = sp.Mul(*[f for f in sp.Mul.make_args(term) if f.free_symbols & rates and f.free_symbols <= rates])
-            groups.setdefault(mono, []).append(term / mono)
-        parts = []
-        for mono, coeffs in groups.items():
-            coeff = sp.Add(*coeffs)
-            if coeff == 0:
-                continue
-            collected = simplify(coeff, self.coordinates).expr
-            parts.append(sp.Mul(collected, mono, evaluate=False) if mono != 1 else collected)
-        grouped = sp.Add(*parts, evaluate=False) if len(parts) > 1 else (parts[0] if parts else sp.Integer(0))
-        return expression_typst(grouped, self.names, "simplified", size=tree_size(grouped))
+        result = self.sympy.rate_grouped(sx)
+        return expression_typst(result.expr, self.names, result.status)
 
     def matrix(self, name: str, sx) -> MatrixData:
         rows, cols = sx.shape
@@ -168,7 +129,7 @@ def _compute(model, key: str) -> ReadableDynamics:
         Equation(
             symbol_typst(sym.name), r.entry(model.symbols.definitions[sym.name], fold=False), "holonomic", sym.name
         )
-        for sym, _ in r.definitions
+        for sym, _ in r.sympy.definitions
     )
     constraints = tuple(
         Equation(symbol_typst(c + "_dot"), r.entry(model.eliminated_rates[k]), "rolling constraint", c + "_dot")
@@ -209,37 +170,23 @@ def model_key(model) -> str:
     )
 
 
-def _expression(data: dict) -> Expression:
-    return Expression(**{**data, "terms": tuple(data.get("terms", ()))})
-
-
-def _matrix(data: dict) -> MatrixData:
-    return MatrixData(
-        data["name"], tuple(tuple(_expression(e) for e in row) for row in data["entries"]), data["symmetric"]
-    )
-
-
-def _equation(data: dict) -> Equation:
-    return Equation(data["lhs"], _expression(data["rhs"]), data["note"], data.get("name", ""))
-
-
-def to_dict(readable: ReadableDynamics) -> dict:
-    """JSON-plain form (the cache file)."""
-    return {
-        "key": readable.key,
-        "matrices": {k: asdict(v) for k, v in readable.matrices.items()},
-        "coriolis": asdict(readable.coriolis),
-        "definitions": [asdict(e) for e in readable.definitions],
-        "constraints": [asdict(e) for e in readable.constraints],
-    }
-
-
 def from_dict(data: dict) -> ReadableDynamics:
+    """The inverse of ``dataclasses.asdict`` of a :class:`ReadableDynamics` (the cache file)."""
+
+    def expression(e: dict) -> Expression:
+        return Expression(**{**e, "terms": tuple(e.get("terms", ()))})
+
+    def matrix(m: dict) -> MatrixData:
+        return MatrixData(m["name"], tuple(tuple(map(expression, row)) for row in m["entries"]), m["symmetric"])
+
+    def equation(e: dict) -> Equation:
+        return Equation(e["lhs"], expression(e["rhs"]), e["note"], e.get("name", ""))
+
     return ReadableDynamics(
-        {k: _matrix(v) for k, v in data["matrices"].items()},
-        _matrix(data["coriolis"]),
-        tuple(_equation(e) for e in data["definitions"]),
-        tuple(_equation(e) for e in data["constraints"]),
+        {k: matrix(v) for k, v in data["matrices"].items()},
+        matrix(data["coriolis"]),
+        tuple(map(equation, data["definitions"])),
+        tuple(map(equation, data["constraints"])),
         data["key"],
     )
 
@@ -266,7 +213,7 @@ def readable_dynamics(model, use_cache: bool = True) -> ReadableDynamics:
                 pass  # a damaged entry: computed again and replaced
     readable = _compute(model, key)
     if use_cache:
-        cache.store("expressions", name, json.dumps(to_dict(readable)))
+        cache.store("expressions", name, json.dumps(asdict(readable)))
     return readable
 
 

@@ -46,29 +46,49 @@ def _word(text: str, upright: bool) -> str:
     return f'"{text}"' if upright else f'italic("{text}")'
 
 
-def symbol_typst(name: str) -> str:
-    """Typst math for a model name (coordinate, rate, parameter, input): see the module docstring.
-
-    ``<q>_dot`` -> ``dot(<q>)``, ``<q>_ddot`` -> ``dot.double(<q>)``; the first underscore
-    starts the subscript, or trailing digits do (``I1`` -> ``I_1``).
-    """
+def split_name(name: str) -> tuple[str, str, list[str]]:
+    """A model name as (accent, head, subscripts): ``psi_r_dot`` -> ``("dot", "psi", ["r"])``,
+    ``theta_ddot`` -> ``("ddot", "theta", [])``, ``I1`` -> ``("", "I", ["1"])``.  A ``_dot`` or
+    ``_ddot`` suffix is the accent; the first underscore starts the subscripts, or trailing
+    digits do."""
     accent = ""
-    for suffix, acc in (("_ddot", "dot.double"), ("_dot", "dot")):
+    for suffix in ("_ddot", "_dot"):
         if name.endswith(suffix) and len(name) > len(suffix):
-            name, accent = name[: -len(suffix)], acc
+            name, accent = name[: -len(suffix)], suffix[1:]
             break
     if "_" in name.strip("_"):
         head, sub = name.split("_", 1)
     else:
         m = re.fullmatch(r"([A-Za-z]+?)(\d+)", name)
         head, sub = (m.group(1), m.group(2)) if m else (name, "")
+    return accent, head, [s for s in sub.split("_") if s]
+
+
+def symbol_typst(name: str) -> str:
+    """Typst math for a model name (coordinate, rate, parameter, input): see the module docstring.
+
+    ``<q>_dot`` -> ``dot(<q>)``, ``<q>_ddot`` -> ``dot.double(<q>)`` (:func:`split_name`).
+    """
+    accent, head, subs = split_name(name)
     out = _word(head, upright=False) if re.fullmatch(r"[A-Za-z]+", head) else f'"{head}"'
     if accent:
-        out = f"{accent}({out})"
-    if sub:
-        parts = [_word(s, upright=True) if s.isalpha() else s for s in sub.split("_") if s]
-        joined = ",".join(parts)
-        out += f"_{joined}" if len(parts) == 1 and re.fullmatch(r"[A-Za-z0-9]+", joined) else f"_({joined})"
+        out = f"{'dot.double' if accent == 'ddot' else 'dot'}({out})"
+    if subs:
+        joined = ",".join(_word(s, upright=True) if s.isalpha() else s for s in subs)
+        out += f"_{joined}" if len(subs) == 1 and re.fullmatch(r"[A-Za-z0-9]+", joined) else f"_({joined})"
+    return out
+
+
+def symbol_mathtext(name: str) -> str:
+    """A model name as matplotlib mathtext for axis labels: ``psi_r_dot`` -> ``\\dot{\\psi}_{r}``,
+    ``I1`` -> ``I_{1}``, ``m_p`` -> ``m_{p}`` (without dollar signs; :func:`split_name`)."""
+    accent, head, subs = split_name(name)
+    out = "\\" + head if head in GREEK else head
+    if accent:
+        out = f"\\{accent}{{{out}}}"
+    if subs:
+        parts = ["\\" + p if p in GREEK else (r"\mathrm{" + p + "}" if len(p) > 1 and p.isalpha() else p) for p in subs]
+        out += "_{" + ",".join(parts) + "}"
     return out
 
 
@@ -115,12 +135,16 @@ class _Printer:
         return f'"{sp.sstr(e)}"'
 
     def add(self, e) -> str:
-        out = []
-        for k, term in enumerate(e.as_ordered_terms()):
-            neg = term.could_extract_minus_sign()
-            body = self(-term if neg else term)
-            out.append(("- " if neg else "+ ") + body if k else ("-" if neg else "") + body)
-        return " ".join(out)
+        return " ".join(self.term(k, t) for k, t in enumerate(e.as_ordered_terms()))
+
+    def term(self, k: int, term, limit: int | None = None) -> str:
+        """Term ``k`` of a sum with its sign (``+ a``, ``- b``; the first only ``-``); a term
+        longer than ``limit`` characters becomes a placeholder naming its size."""
+        neg = term.could_extract_minus_sign()
+        body = self(-term if neg else term)
+        if limit is not None and len(body) > limit:
+            body = _placeholder(term)
+        return ("- " if neg else "+ ") + body if k else ("-" if neg else "") + body
 
     def factor(self, e) -> str:
         import sympy as sp
@@ -279,11 +303,5 @@ def expression_typst(
     if rest is not None:
         prefix = "-(" if rest == -1 else printer.factor(rest) + " ("
         suffix = ")"
-    pieces = []
-    for k, term in enumerate(terms[:MAX_TERMS]):
-        neg = term.could_extract_minus_sign()
-        piece = printer(-term if neg else term)
-        if len(piece) > MAX_ATOM_CHARS:
-            piece = _placeholder(term)
-        pieces.append(("- " if neg else "+ ") + piece if k else ("-" if neg else "") + piece)
+    pieces = [printer.term(k, term, MAX_ATOM_CHARS) for k, term in enumerate(terms[:MAX_TERMS])]
     return Expression(whole, tuple(pieces), prefix, suffix, omitted, text, latex, status, size)

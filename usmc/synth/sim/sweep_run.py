@@ -17,6 +17,7 @@ from typing import Any, Callable
 from usmc.errors import InputError
 from usmc.synth.sim.sweep import CHUNK_RUNS, SweepSpec, columns, csv_lines, plan, read_runs, run_chunk, validate
 from usmc.synth.sim.sweep_summary import nominal_metric_names, write_results
+from usmc.writing import append_file, write_file
 
 #: Sweeps of at most this many runs (to do) run in this process unless workers or a scheduler
 #: are given: starting a local cluster and building the loop on each worker costs seconds
@@ -84,18 +85,13 @@ def execute(
     if path.exists():
         if not resume:
             raise InputError(f"{path}: exists (expected a new folder, or resume)")
+        append_file(path, "")  # a row torn by an interrupted run is cut before the rows are read
         header, old = read_runs(path)
         done = {int(r["run"]) for r in old}
         cols = header
-        from usmc.writing import write_file
-
-        # Only whole rows are kept (a killed process may have cut its last append short).
-        write_file(path, csv_lines(cols, [dict(zip(cols, cols)), *old]))
     else:
         cols = columns(spec, nominal_metric_names(spec))
         folder.mkdir(parents=True, exist_ok=True)
-        from usmc.writing import write_file
-
         write_file(path, csv_lines(cols, [dict(zip(cols, cols))]))
     todo = [r for r in runs if r["run"] not in done]
     if workers is None and not scheduler and len(todo) <= IN_PROCESS_RUNS:
@@ -106,8 +102,7 @@ def execute(
     computed = 0
     with _Progress(len(runs), len(done), progress) as bar:
         for n_written, rows in enumerate(_results(spec, chunks, workers, scheduler), start=1):
-            with open(path, "a", newline="") as fh:
-                fh.write(csv_lines(cols, rows))
+            append_file(path, csv_lines(cols, rows))
             computed += len(rows)
             bar.advance(len(rows))
             if on_chunk is not None:
