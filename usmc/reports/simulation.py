@@ -215,12 +215,13 @@ def _survival_figure(sw, controller: str, names: list, relative: bool, figs: Fig
         nominal = centre if all(isinstance(v, (int, float)) and np.isfinite(v) for v in centre) else None
         return figs.add(figures.plot_survival_map, xs, ys, grid, tuple(names[:2]), nominal=nominal, title=controller)
     keys, frac = sw.survival(controller, names[:1])
-    entry: dict = bounds.get(names[0]) if isinstance(bounds.get(names[0]), dict) else {}
+    got = bounds.get(names[0])
+    entry: dict = got if isinstance(got, dict) else {}
     mid = entry.get("centre")
     ends = [float(entry[k]) for k in ("lower", "upper") if isinstance(entry.get(k), (int, float))]
-    centre = float(mid) if isinstance(mid, (int, float)) else None
+    at = float(mid) if isinstance(mid, (int, float)) else None
     values = [k[0] for k in keys]
-    return figs.add(figures.plot_survival_line, values, frac, names[0], nominal=centre, bounds=ends, title=controller)
+    return figs.add(figures.plot_survival_line, values, frac, names[0], nominal=at, bounds=ends, title=controller)
 
 
 def sweep_section(data, figs: Figures) -> str:
