@@ -86,8 +86,15 @@ def test_sampled_simulate_interrupted(tmp_path):
 @pytest.mark.slow
 @pytest.mark.skipif(not LINUX, reason="polls /proc")
 def test_synthesize_interrupted_inside_ipopt_writes_nothing(tmp_path):
-    out = tmp_path / "segbot"
-    _interrupt(["synthesize", "segbot-matched", "--out", str(out)], "libcasadi_nlpsol_ipopt", signal.SIGINT, [out], 0.0)
+    out = tmp_path / "fig8"
+    # its nearest exact match breaks sym(Kd) > 0 at first: the bounded projection runs IPOPT
+    _interrupt(
+        ["synthesize", "segbot-hw-figure8-sampled", "--out", str(out)],
+        "libcasadi_nlpsol_ipopt",
+        signal.SIGINT,
+        [out],
+        0.0,
+    )
 
 
 @pytest.mark.slow

@@ -120,14 +120,15 @@ def test_run_holds_every_stage(segbot):
 
 @pytest.mark.slow
 def test_synthesize_report_matches_once_and_prints_gains_json(tmp_path, monkeypatch, cache_home):
-    """``synthesize --report`` solves the IPOPT match as often as ``synthesize`` alone (once per start),
-    and the PDF prints the numbers of gains.json."""
+    """``synthesize --report`` solves the gain match as often as ``synthesize`` alone (once), and
+    the PDF prints the numbers of gains.json."""
     from usmc.cli import app
     from usmc.synth.design.loader import load_design
+    from usmc.synth.gains import match
     from usmc.synth.pipeline import synthesize
 
     created = {"n": 0}
-    original = ca.nlpsol
+    original = match.match_gains
 
     def counting(*args, **kwargs):
         created["n"] += 1
@@ -141,10 +142,10 @@ def test_synthesize_report_matches_once_and_prints_gains_json(tmp_path, monkeypa
         text = text.replace("[control]\n", "[control]\naccept_unstable = true\n", 1)
     design = tmp_path / "segbot-matched.toml"
     design.write_text(text)
-    monkeypatch.setattr(ca, "nlpsol", counting)
+    monkeypatch.setattr(match, "match_gains", counting)
     synthesize(load_design(str(design)))
     alone = created["n"]
-    assert alone >= 1
+    assert alone == 1
     created["n"] = 0
     out = tmp_path / "seg"
     result = CliRunner().invoke(app, ["synthesize", str(design), "--out", str(out), "--report"])

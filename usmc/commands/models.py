@@ -157,7 +157,9 @@ def models_cmd(
 ):
     """List the built-in models, or describe one: coordinates, inputs, parameters, conventions.
 
-    Example: usmc models cart-pole; usmc models robot.urdf --toml > robot.toml
+    Example: usmc models cart-pole
+
+    Example: usmc models examples/urdf/furuta.urdf --toml
     """
     from usmc.models import builtin_names, get_model, load_model
 
