@@ -30,8 +30,8 @@ from usmc.synth.export.cortex import COMMON_FLAGS
 from usmc.synth.export.hardware import hardware_step
 from usmc.synth.law.controller import step_function
 from usmc.synth.sim.result import SimulationResult
-from usmc.synth.sim.runner import compiled_loop, held_sample
-from usmc.synth.sim.setup import LOOP_ARGS, finish, loop_parameters, prepare
+from usmc.synth.sim.runner import compiled_loop, held_loop
+from usmc.synth.sim.setup import finish, prepare
 
 
 @dataclass(frozen=True)
@@ -96,36 +96,18 @@ class SingleStep:
 
 
 def _run(setup, F, step, act) -> tuple[SimulationResult, list[np.ndarray], list[np.ndarray]]:
-    """The sampled loop with ``step(t, x, qe, z, p) -> (command, z_next, status)``."""
-    model = setup.model
-    n, m, ne = model.n, model.m, len(model.eliminated)
-    pars = loop_parameters(setup)
-    grid, noise, state = setup.time_grid(), setup.noise(), setup.w0()
-    ws, holds, states = [state], [], []
-    verdict, t_div, reason = "ok", None, ""
-    for k, t_now in enumerate(grid[:-1]):
-        xm = state[: 2 * n] + noise[k]
-        qe, z = state[2 * n : 2 * n + ne], state[2 * n + ne :]
-        states.append(np.r_[t_now, xm, qe, z])
-        cmd, z_next, status = step(t_now, xm, qe, z, setup.p_ctrl)
-        if status != 0:
-            verdict, t_div, reason = "diverged", float(t_now), f"controller status {status}"
-            break
-        hold = np.array(act.held(cmd)).ravel() if act is not None else cmd
-        state = np.r_[state[: 2 * n + ne], z_next]
-        p = np.r_[t_now, hold, *(pars[key] for key in LOOP_ARGS[3:])]
-        new, end = held_sample(setup, F, state, p, t_now, grid[k + 1])
-        if new is not None:
-            holds.append(hold)
-            ws.append(new)
-            state = new
-        if end:
-            verdict, (t_div, reason) = "diverged", end
-            break
-    holds.append(holds[-1] if holds else np.zeros(m))
-    W = np.array(ws)
-    res = finish(setup, grid[: len(W)], W, np.array(holds), verdict, t_div, reason)
-    return res, states, holds
+    """The sampled loop with ``step(t, x, qe, z, p) -> (command, z_next, status)``, the command
+    held through the actuator map; also the controller's inputs at each sample."""
+    states: list[np.ndarray] = []
+
+    def held(t, xm, qe, z, p):
+        cmd, z_next, status = step(t, xm, qe, z, p)
+        return (np.array(act.held(cmd)).ravel() if act is not None else cmd), z_next, status
+
+    T, W, holds, verdict, t_div, reason = held_loop(
+        setup, F, held, lambda t, x, qe, z: states.append(np.r_[t, x, qe, z])
+    )
+    return finish(setup, T, W, holds, verdict, t_div, reason), states, list(holds)
 
 
 def tracking_metrics(res: SimulationResult) -> dict[str, float]:

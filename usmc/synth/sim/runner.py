@@ -232,30 +232,46 @@ def _p(setup: RunSetup, t0: float, hold) -> np.ndarray:
 
 def _sampled(setup: RunSetup, loop: CompiledLoop) -> SimulationResult:
     """The sampled loop with CVODES between samples (the reference of the compiled runner)."""
-    model, n, m = setup.model, setup.model.n, setup.model.m
-    ne = len(model.eliminated)
     F = cvodes("zoh", loop.dae, [setup.dt])
-    step = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law, controller=setup.ctrl)
+    fn = step_function(setup.syn, setup.dt, setup.kind, setup.navigation, setup.adaptive_law, controller=setup.ctrl)
     act = setup.act_ctrl
-    grid = setup.time_grid()
-    noise = setup.noise()
-    state = setup.w0()
+
+    def step(t, xm, qe, z, p):
+        out = fn(t=t, x=xm, qe=qe, z=z, p=p)
+        u = out["u"].full().ravel()
+        if act is not None:
+            u = np.array(act.duty_cycle(u, act.speed(xm))).ravel()
+        return u, out["z_next"].full().ravel(), int(out["status"])
+
+    T, W, holds, verdict, t_div, reason = held_loop(setup, F, step)
+    return _finish(setup, loop, T, W, holds, verdict, t_div, reason)
+
+
+def held_loop(setup: RunSetup, F: ca.Function, step, record=None):
+    """The sampled loop: at each sample ``step(t, x_measured, qe, z, p) -> (held input, z_next,
+    status)``, then CVODES (``F``) to the next sample with the input held.
+
+    ``record(t, x_measured, qe, z)`` sees each sample's controller inputs.  Returns (T, W, holds,
+    verdict, t_diverged, reason): a status other than 0 or :func:`held_sample`'s end stops the run.
+    """
+    model = setup.model
+    n, m, ne = model.n, model.m, len(model.eliminated)
+    grid, noise, state = setup.time_grid(), setup.noise(), setup.w0()
     ws, holds = [state], []
     verdict, t_div, reason = "ok", None, ""
     for k, t_now in enumerate(grid[:-1]):
         xm = state[: 2 * n] + noise[k]
-        out = step(t=t_now, x=xm, qe=state[2 * n : 2 * n + ne], z=state[2 * n + ne :], p=setup.p_ctrl)
-        u_k = out["u"].full().ravel()
-        if act is not None:
-            u_k = np.array(act.duty_cycle(u_k, act.speed(xm))).ravel()
-        status = int(out["status"])
+        qe, z = state[2 * n : 2 * n + ne], state[2 * n + ne :]
+        if record is not None:
+            record(t_now, xm, qe, z)
+        hold, z_next, status = step(t_now, xm, qe, z, setup.p_ctrl)
         if status != 0:
             verdict, t_div, reason = "diverged", float(t_now), f"controller status {status}"
             break
-        state = np.r_[state[: 2 * n + ne], out["z_next"].full().ravel()]
-        new, end = held_sample(setup, F, state, _p(setup, t_now, u_k), t_now, grid[k + 1])
+        state = np.r_[state[: 2 * n + ne], z_next]
+        new, end = held_sample(setup, F, state, _p(setup, t_now, hold), t_now, grid[k + 1])
         if new is not None:
-            holds.append(u_k)
+            holds.append(hold)
             ws.append(new)
             state = new
         if end:
@@ -263,7 +279,7 @@ def _sampled(setup: RunSetup, loop: CompiledLoop) -> SimulationResult:
             break
     holds.append(holds[-1] if holds else np.zeros(m))
     W = np.array(ws)
-    return _finish(setup, loop, grid[: len(W)], W, np.array(holds), verdict, t_div, reason)
+    return grid[: len(W)], W, np.array(holds), verdict, t_div, reason
 
 
 def _finish(setup: RunSetup, loop: CompiledLoop, T, W, holds, verdict, t_div, reason) -> SimulationResult:
