@@ -4,7 +4,8 @@ The examples are extracted from the text (code-block lines and inline code that 
 ``usmc`` and name a subcommand and an argument, and the ``Example:`` paragraphs of each
 command's help), skipping synopses with placeholders (``DESIGN``, ``[--rate HZ]``).  Each runs
 in a fresh folder holding a copy of examples/, so relative paths (examples/..., build/...)
-resolve as they do in a checkout and outputs stay under the test's tmp folder.
+resolve as they do in a checkout and outputs stay under the test's tmp folder.  An example
+``usmc A ... && usmc B ...`` runs its commands in turn (B uses what A wrote).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ COMMANDS = documented_commands()
 
 
 def test_every_command_has_an_example_and_the_extraction_finds_them():
-    names = {cmd.split()[1] for cmd in COMMANDS}
+    names = {part.split()[1] for cmd in COMMANDS for part in cmd.split(" && ")}
     assert names == set(_subcommands())
     assert "usmc synthesize examples/designs/cart-pole-lqr.toml --out build/cart-pole" in COMMANDS
     assert all(not PLACEHOLDER.search(cmd[5:]) for cmd in COMMANDS)
@@ -112,7 +113,10 @@ def test_every_command_has_an_example_and_the_extraction_finds_them():
 def test_documented_command_exits_0(command, tmp_path):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "USMC_PROGRESS": "0"}
-    args = [sys.executable, "-m", "usmc", *shlex.split(command)[1:]]
-    proc = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
     where = ", ".join(COMMANDS[command])
-    assert proc.returncode == 0, f"{command} ({where}) exited {proc.returncode}:\n{proc.stderr[-2000:]}"
+    for part in command.split(" && "):
+        words = shlex.split(part)
+        assert words[0] == "usmc", f"{command} ({where}): {part!r} is not a usmc command"
+        args = [sys.executable, "-m", "usmc", *words[1:]]
+        proc = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
+        assert proc.returncode == 0, f"{part} ({where}) exited {proc.returncode}:\n{proc.stderr[-2000:]}"

@@ -58,8 +58,7 @@ def identify_cmd(
     replay diverges, a parameter is at its bound, or the residual is far above the noise); the
     results are still written.
 
-    Example: usmc identify dc-motor --data examples/data/motor_step.csv --fit J
-    --model-output psi_right=psi,psi_left=psi
+    Example: usmc identify cart-pole --data examples/data/cart_pole_balancing.csv --fit m_p,J
     """
     from pathlib import Path
 
