@@ -40,7 +40,7 @@ lint: $(VENV)/.installed
 	$(BIN)/mypy
 
 test: lint cross-tools
-	$(BIN)/python -m pytest -q -n 2   # two worker processes (pytest-xdist): the suite takes about 6 min on 2 cores
+	$(BIN)/python -m pytest -q -n 2   # two worker processes (pytest-xdist): the suite takes about 8 min on 2 cores
 
 test-fast: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -m "not slow" -x
