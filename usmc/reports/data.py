@@ -365,18 +365,8 @@ def _verify_command(model: str, overrides: dict) -> str:
 
 
 def collect(run, version: str = "") -> ReportData:
-    """The report's data of a Run (see the module docstring); runs nothing.
-
-    Parameters
-    ----------
-    run : usmc.synth.run.Run
-    version : str
-        usmc's version, printed on the first page.
-
-    Returns
-    -------
-    ReportData
-    """
+    """The report's data of a Run (see the module docstring); runs nothing.  ``version`` (usmc's)
+    is printed on the first page."""
     design = run.design
     model = design.model
     checks = tuple(

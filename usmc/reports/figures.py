@@ -66,11 +66,6 @@ def plot_checks(checks, ax=None):
     ----------
     checks : sequence of objects with ``name, passed, value, tolerance``
         :class:`usmc.models.verify.Check`.
-    ax : matplotlib Axes, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
 
     Notes
     -----
@@ -88,16 +83,7 @@ def plot_checks(checks, ax=None):
     ax.set_xscale("log")
     tick_y = [yy for yy, t in zip(y, tols) if t > 0]
     tick_x = [t for t in tols if t > 0]
-    ax.plot(
-        tick_x,
-        tick_y,
-        linestyle="none",
-        marker="|",
-        markersize=16,
-        markeredgewidth=2.2,
-        color="black",
-        label="tolerance",
-    )
+    ax.plot(tick_x, tick_y, "|", markersize=16, markeredgewidth=2.2, color="black", label="tolerance")
     finite = [v for v in list(values) + tick_x if v > 0]
     lo = max(min(finite) / 100.0, LOG_FLOOR * 0.1)
     hi = max(finite)
@@ -128,11 +114,6 @@ def plot_eigenvalues(sets: dict, ax=None):
     ----------
     sets : dict label -> sequence of complex, or of [re, im] pairs
         E.g. ``{"open loop": eig(A), "usmc": eig(A - B K_lin), "lqr": eig(A - B K_lqr)}``.
-    ax : matplotlib Axes, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
     ax = _axes(ax)
     markers = ("x", "o", "s", "^", "D", "v")
@@ -309,10 +290,6 @@ def plot_inputs_clipped(t, u, names_latex, units, ax=None, limits=None, controll
     names_latex, units : sequences of str, one per input
     limits : (lo, hi), optional
         Input limits, drawn as grey lines (the duty cycle's +-1).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
     ax = _axes(ax)
     u = np.asarray(u).reshape(len(t), -1)

@@ -17,17 +17,7 @@ DIGITS = 4
 
 
 def number(value, digits: int = DIGITS) -> str:
-    """``value`` to ``digits`` significant digits (``%g``); ``None`` -> ``"-"``, bools as words.
-
-    Parameters
-    ----------
-    value : float, int, bool or None
-    digits : int
-
-    Returns
-    -------
-    str
-    """
+    """``value`` to ``digits`` significant digits (``%g``); ``None`` -> ``"-"``, bools as words."""
     if value is None:
         return "-"
     if isinstance(value, bool):
@@ -38,9 +28,7 @@ def number(value, digits: int = DIGITS) -> str:
     if math.isinf(value):
         return "inf" if value > 0 else "-inf"
     text = f"{value:.{digits}g}"
-    if float(text) == 0.0:
-        return "0"
-    return text
+    return "0" if float(text) == 0.0 else text
 
 
 def scientific(value, digits: int = 3) -> str:
