@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
-from pathlib import Path
+from importlib.metadata import version
 
 import casadi as ca
 
@@ -141,32 +141,14 @@ def _compute(model, key: str) -> ReadableDynamics:
 # --------------------------------------------------------------------------- cache
 
 
-def sympy_version() -> str:
-    """The installed sympy's version, read without importing sympy (which takes most of a
-    second and is not needed when the expressions are cached)."""
-    import importlib.util
-    import re
-
-    spec = importlib.util.find_spec("sympy")
-    if spec is not None and spec.origin:
-        try:
-            found = re.search(r'__version__\s*=\s*"([^"]+)"', (Path(spec.origin).parent / "release.py").read_text())
-        except OSError:
-            found = None
-        if found:
-            return found.group(1)
-    import sympy
-
-    return sympy.__version__
-
-
 def model_key(model) -> str:
-    """Hash of the model's serialised equations (M, C, G, B, Cd, constraints, definitions)."""
+    """Hash of the model's serialised equations (M, C, G, B, Cd, constraints, definitions) and
+    of sympy's version (read from its package metadata: a cached report imports no sympy)."""
     d = model.dynamics
     parts = [d.M, d.C, d.G, d.B, d.Cd, ca.SX(model.eliminated_rates), *model.symbols.definitions.values()]
     names = [*model.state, *model.eliminated, *model.parameters, *model.inputs, *model.symbols.definitions]
     return cache.key(
-        f"usmc-readable-{CACHE_VERSION}-sympy-{sympy_version()}", " ".join(names), *(str(ca.SX(p)) for p in parts)
+        f"usmc-readable-{CACHE_VERSION}-sympy-{version('sympy')}", " ".join(names), *(str(ca.SX(p)) for p in parts)
     )
 
 

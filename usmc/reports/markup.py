@@ -52,11 +52,6 @@ def pretty_unit(text: str) -> str:
     return re.sub(r"\^\{?(-?\d+)\}?", lambda g: g.group(1).translate(_SUPERSCRIPTS), text or "")
 
 
-def label(name: str) -> str:
-    """A Typst label name made of ``name`` (letters, digits and dashes)."""
-    return re.sub(r"[^A-Za-z0-9-]+", "-", name).strip("-").lower()
-
-
 def link(target: str, body: str) -> str:
     """A hyperlink to the label ``target``."""
     return f"#link(<{target}>)[{body}]"
@@ -101,7 +96,6 @@ def table(
     caption: str = "",
     widths: Sequence[str] | None = None,
     highlight: Callable[[int, int, str], str | None] | None = None,
-    name: str = "",
 ) -> str:
     """A table (markup cells) whose header repeats on every page it breaks onto.
 
@@ -121,24 +115,24 @@ def table(
     for i, row in enumerate(rows):
         cells = [cell(c, highlight(i, j, c) if highlight else None) for j, c in enumerate(row)]
         lines.append("  " + ", ".join(cells) + ",")
-    lines.append("))" + (f" <{name}>" if name else ""))
+    lines.append("))")
     return "\n".join(lines) + "\n\n"
 
 
-def matrix_rows(matrix, row_labels, fmt=number) -> list[list[str]]:
+def matrix_rows(matrix, row_labels) -> list[list[str]]:
     """Rows of a numeric matrix as escaped text cells, each led by its label."""
     import numpy as np
 
-    return [[lab] + [esc(fmt(v)) for v in row] for lab, row in zip(row_labels, np.asarray(matrix, float))]
+    return [[lab] + [esc(number(v)) for v in row] for lab, row in zip(row_labels, np.asarray(matrix, float))]
 
 
 def image(path: str, width: str = "100%") -> str:
     return f"image({string(path)}, width: {width})"
 
 
-def figure(path: str, caption: str, width: str = "100%", name: str = "") -> str:
+def figure(path: str, caption: str, width: str = "100%") -> str:
     """One figure with its caption."""
-    return f"#figure({image(path, width)}, caption: [{caption}])" + (f" <{name}>" if name else "") + "\n\n"
+    return f"#figure({image(path, width)}, caption: [{caption}])\n\n"
 
 
 def panels(items: Sequence[tuple[str, str]], caption: str) -> str:

@@ -49,7 +49,7 @@ def _digest(value, h) -> None:
         h.append("f:" + struct.pack("<d", value).hex())
     elif isinstance(value, complex):
         h.append("c:" + struct.pack("<dd", value.real, value.imag).hex())
-    elif isinstance(value, np.ndarray) or isinstance(value, np.generic):
+    elif isinstance(value, (np.ndarray, np.generic)):
         a = np.ascontiguousarray(value)
         h.append(f"a:{a.dtype.str}:{a.shape}")
         h.append(a.tobytes())

@@ -80,16 +80,12 @@ def _coordinate_panels(data, figs: Figures) -> str:
         items.append(
             (figs.add(figures.plot_compare, series, _label(data, c), desired=desired, t_diverged=td), sym(data, c))
         )
-    free_note = (
-        ""
-        if not data.free or data.free_desired_given
-        else " The free coordinates have no command (the design gives none): only their motion is drawn."
-    )
-    return panels(
-        items,
+    caption = (
         "Tracked coordinates against their commands (dashed black), then the free coordinates, for every controller."
-        + free_note,
     )
+    if data.free and not data.free_desired_given:
+        caption += " The free coordinates have no command (the design gives none): only their motion is drawn."
+    return panels(items, caption)
 
 
 def _input_panels(data, figs: Figures) -> str:
@@ -154,17 +150,14 @@ def comparison_table(data, markup: bool = False) -> tuple[list[str], list[list[s
 def _comparison(data) -> str:
     out = [heading(2, "Comparison of controllers", "sec-comparison")]
     header, rows = comparison_table(data, markup=True)
+    caption = (
+        "Same design, reference and initial state for every controller. A run ends as 'diverged' at an integration "
+        "failure, at $|theta| > pi/2$, or (baselines) when a coordinate exceeds ten times the largest value of the "
+        "USMC run; as 'unstable' when its loop is unstable at its sample rate."
+    )
     if len(header) > 1:
-        out.append(
-            table(
-                header,
-                rows,
-                highlight=lambda i, j, c: ("good" if c == "ok" else "bad") if i == 0 and j > 0 else None,
-                caption="Same design, reference and initial state for every controller. A run ends as 'diverged' at "
-                "an integration failure, at $|theta| > pi/2$, or (baselines) when a coordinate exceeds ten times the "
-                "largest value of the USMC run; as 'unstable' when its loop is unstable at its sample rate.",
-            )
-        )
+        verdicts = lambda i, j, c: ("good" if c == "ok" else "bad") if i == 0 and j > 0 else None
+        out.append(table(header, rows, highlight=verdicts, caption=caption))
     if data.skipped:
         out.append(paragraph("Not applicable to this model:"))
         out.append(bullets([esc(f"{name}: {why}") for name, why in data.skipped.items()]))
@@ -188,11 +181,8 @@ def simulation_section(data, figs: Figures) -> str:
         )
         rate_scan = (data.gains.get("sampled") or {}).get("min_stable_rate")
         if rate_scan is not None:
-            out.append(
-                paragraph(
-                    f"Slowest stable sample rate of the linearised loop (rate scan): {esc(number(rate_scan))} Hz."
-                )
-            )
+            text = f"Slowest stable sample rate of the linearised loop (rate scan): {esc(number(rate_scan))} Hz."
+            out.append(paragraph(text))
         out.append(_error_panels(data, figs))
         out.append(_coordinate_panels(data, figs))
         out.append(_input_panels(data, figs))

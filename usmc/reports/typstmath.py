@@ -39,9 +39,7 @@ _FUNCTIONS.update({"sinh": "sinh", "cosh": "cosh", "atan": "arctan", "asin": "ar
 
 
 def _word(text: str, upright: bool) -> str:
-    if text in GREEK:
-        return text
-    if len(text) == 1:
+    if text in GREEK or len(text) == 1:
         return text
     return f'"{text}"' if upright else f'italic("{text}")'
 
@@ -158,9 +156,7 @@ class _Printer:
         import sympy as sp
 
         coeff, factors = e.as_coeff_mul()
-        sign = ""
-        if coeff < 0:
-            sign, coeff = "-", -coeff
+        sign, coeff = ("-", -coeff) if coeff < 0 else ("", coeff)
         num, den = [], []
         if isinstance(coeff, sp.Rational):
             if coeff.p != 1:
@@ -175,9 +171,7 @@ class _Printer:
             else:
                 num.append(self.factor(f))
         top = " ".join(num) or "1"
-        if den:
-            return f"{sign}frac({top}, {' '.join(den)})"
-        return sign + top
+        return f"{sign}frac({top}, {' '.join(den)})" if den else sign + top
 
     def pow(self, e) -> str:
         import sympy as sp
@@ -199,9 +193,7 @@ class _Printer:
     def function(self, e) -> str:
         name = e.func.__name__
         args = ", ".join(self(a) for a in e.args)
-        if name in _FUNCTIONS:
-            return f"{_FUNCTIONS[name]}({args})"
-        return f'op("{name}")({args})'
+        return f"{_FUNCTIONS[name]}({args})" if name in _FUNCTIONS else f'op("{name}")({args})'
 
 
 def to_typst(expr: sp.Basic, names: dict | None = None) -> str:
