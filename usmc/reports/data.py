@@ -291,11 +291,6 @@ def _series(model, result, initial) -> SeriesData:
     )
 
 
-def _linear(run) -> LinearData:
-    lin = run.linearisation
-    return LinearData(lin, run.audit, dict(run.operating_point), np.linalg.eigvals(lin.A))
-
-
 def _match_target(match) -> str:
     if match is None:
         return ""
@@ -401,7 +396,9 @@ def collect(run, version: str = "") -> ReportData:
         constraints=readable.constraints,
         matrices=readable.matrices,
         checks=checks,
-        linear=_linear(run),
+        linear=LinearData(
+            run.linearisation, run.audit, dict(run.operating_point), np.linalg.eigvals(run.linearisation.A)
+        ),
         gains=gains,
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),

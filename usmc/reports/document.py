@@ -65,10 +65,8 @@ def _lines(expr) -> list[str]:
 def matrix_math(title: str, mat, appendix: str) -> str:
     """A symbolic matrix: ``title = mat(...)`` when short, else its nonzero entries one by one."""
     rows = mat.entries
-    short = all(e.complete for row in rows for e in row) and sum(_width(e.typst) for row in rows for e in row) <= (
-        MATRIX_CHARS
-    )
-    if short:
+    complete = all(e.complete for row in rows for e in row)
+    if complete and sum(_width(e.typst) for row in rows for e in row) <= MATRIX_CHARS:
         body = "; ".join(", ".join(e.typst for e in row) for row in rows)
         return f"$ {title} = mat({body}) $\n\n"
     out, zeros = [], 0

@@ -125,8 +125,7 @@ def plot_eigenvalues(sets: dict, ax=None):
         _points(ax, z, markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)], label)
     ax.axvline(0.0, color="0.5", linewidth=0.8)
     ax.axhline(0.0, color="0.5", linewidth=0.8)
-    ax.set_xlabel(r"Re $\lambda$ (1/s)")
-    ax.set_ylabel(r"Im $\lambda$ (1/s)")
+    ax.set(xlabel=r"Re $\lambda$ (1/s)", ylabel=r"Im $\lambda$ (1/s)")
     all_z = np.concatenate([as_complex(v) for v in sets.values()] + [np.zeros(1)])
     re = all_z.real
     if np.ptp(re) > 0 and np.max(np.abs(re)) / max(np.min(np.abs(re[np.abs(re) > 1e-9]), initial=1.0), 1e-9) > 50:
@@ -158,11 +157,7 @@ def plot_sampled_eigenvalues(rate: float, values, ax=None):
     ax.axhline(0.0, color="0.6", linewidth=0.6)
     ax.axvline(0.0, color="0.6", linewidth=0.6)
     r = max(1.1, float(np.max(np.abs(z), initial=0.0)) * 1.1)
-    ax.set_xlim(-r, r)
-    ax.set_ylim(-r, r)
-    ax.set_aspect("equal")
-    ax.set_xlabel("Re z")
-    ax.set_ylabel("Im z")
+    ax.set(xlim=(-r, r), ylim=(-r, r), aspect="equal", xlabel="Re z", ylabel="Im z")
     return finish(ax, ncol=1)
 
 
@@ -348,8 +343,7 @@ def plot_sweep(values, label: str, ax=None):
     v = v[np.isfinite(v)]
     if v.size:
         ax.hist(v, bins=min(30, max(5, int(np.sqrt(v.size)))), color=SERIES_COLORS[0], alpha=0.8)
-    ax.set_xlabel(label)
-    ax.set_ylabel("runs")
+    ax.set(xlabel=label, ylabel="runs")
     return finish(ax)
 
 
@@ -408,8 +402,7 @@ def plot_survival_map(xs, ys, grid, names, nominal=None, ax=None, title: str = "
         ax.plot([], [], color="black", linewidth=1.2, label="boundary")
     if nominal is not None:
         ax.plot([nominal[0]], [nominal[1]], marker="*", color="black", markersize=10, linestyle="none", label="nominal")
-    ax.set_xlabel(names[0])
-    ax.set_ylabel(names[1])
+    ax.set(xlabel=names[0], ylabel=names[1])
     if title:
         ax.set_title(title, fontsize=8, loc="left", pad=16)
     return finish(ax, ncol=2, fontsize=6.5, grid=None)
@@ -423,6 +416,5 @@ def plot_lyapunov(t, V, ax=None):
     ax.plot(np.asarray(t)[ok], V[ok], color=SERIES_COLORS[3], linewidth=1.2)
     if np.any(ok) and np.all(V[ok] > 0):
         ax.set_yscale("log")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$V = s^{T} M s\,/\,2$ (J)")
+    ax.set(xlabel="t (s)", ylabel=r"$V = s^{T} M s\,/\,2$ (J)")
     return finish(ax)

@@ -96,14 +96,9 @@ def report_files(run, pdf_name: str = "report.pdf", with_source: bool = False) -
 
 def report(run, out, with_source: bool = False) -> Path:
     """``usmc report DESIGN --out FILE.pdf``: write the PDF of a Run and its dynamics.json beside it
-    (and, with ``with_source``, FILE.typ and the folder FILE.figures of its figures).
+    (and, with ``with_source``, FILE.typ and the folder FILE.figures of its figures); the PDF's path.
 
     Each file is written atomically (:mod:`usmc.writing`): on any error nothing is half-written.
-
-    Returns
-    -------
-    Path
-        The PDF.
     """
     from usmc.writing import write_files
 

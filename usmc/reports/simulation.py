@@ -253,14 +253,11 @@ def sweep_section(data, figs: Figures) -> str:
         for c, e in (summary.get("controllers") or {}).items()
     ]
     header = ["controller", "runs survived", "share"] + [f"boundary of {esc(n)} (lower / upper)" for n in names]
-    out.append(
-        table(
-            header,
-            rows,
-            caption="Survival per controller; boundaries along each grid axis through the nominal point, refined by "
-            "bisection (- where the grid's edge survives or the nominal run fails).",
-        )
+    caption = (
+        "Survival per controller; boundaries along each grid axis through the nominal point, refined by bisection "
+        "(- where the grid's edge survives or the nominal run fails)."
     )
+    out.append(table(header, rows, caption=caption))
     controllers = list(summary.get("controllers") or {})
     items = [(_survival_figure(sw, c, names, relative, figs), esc(c)) for c in controllers] if grid else []
     if items:
@@ -275,7 +272,6 @@ def sweep_section(data, figs: Figures) -> str:
         metrics = [c for c in numeric if any(k in c for k in ("error", "max", "rms", "peak", "V"))][:4]
         hist = [(figs.add(figures.plot_sweep, [r[c] for r in sw.rows], c), esc(c)) for c in metrics]
         if hist:
-            out.append(
-                panels(hist, f"Distribution of each metric over the {len(sw.rows)} runs of the sweep (runs.csv).")
-            )
+            text = f"Distribution of each metric over the {len(sw.rows)} runs of the sweep (runs.csv)."
+            out.append(panels(hist, text))
     return "".join(out)

@@ -3,6 +3,8 @@ rests on), key numbers with units, warnings and the contents."""
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError, version
+
 from usmc.reports.formatting import complex_number, number, scientific
 from usmc.reports.markup import esc, link, note, paragraph, sym, syms, table, unit
 
@@ -83,9 +85,8 @@ def key_numbers(data) -> list[list[str]]:
         rows.append(["slowest closed-loop mode", esc(f"{complex_number(worst[0], worst[1])} 1/s")])
     sampled = g.get("sampled") or {}
     if sampled:
-        rows.append(
-            [f"spectral radius at {esc(number(sampled.get('rate')))} Hz", esc(number(sampled.get("spectral_radius")))]
-        )
+        rate = esc(number(sampled.get("rate")))
+        rows.append([f"spectral radius at {rate} Hz", esc(number(sampled.get("spectral_radius")))])
         if sampled.get("min_stable_rate") is not None:
             rows.append(["slowest stable rate (rate scan)", esc(f"{number(sampled['min_stable_rate'])} Hz")])
     s = data.simulation
@@ -93,10 +94,8 @@ def key_numbers(data) -> list[list[str]]:
         m = s.metrics
         for c, v in (m.get("rms_error") or {}).items():
             rows.append([f"rms error of {sym(data, c)} (usmc)", esc(f"{number(v)} {unit(data, c)}")])
-        for c in data.free:
-            rows.append(
-                [f"max {_abs(data, c)} (usmc)", esc(f"{number((m.get('max_abs') or {}).get(c))} {unit(data, c)}")]
-            )
+        max_abs = m.get("max_abs") or {}
+        rows += [[f"max {_abs(data, c)} (usmc)", esc(f"{number(max_abs.get(c))} {unit(data, c)}")] for c in data.free]
         for u, v in (m.get("peak_input") or {}).items():
             rows.append([f"peak {_abs(data, u)} (usmc)", esc(f"{number(v)} {unit(data, u)}")])
         if m.get("mean_position_error") is not None:
@@ -142,8 +141,6 @@ def title_page(data) -> str:
 
 def _version() -> str:
     try:
-        from importlib.metadata import version
-
         return version("usmc")
-    except Exception:  # noqa: BLE001 - not installed: no version to report
+    except PackageNotFoundError:  # not installed: no version to report
         return "(development)"

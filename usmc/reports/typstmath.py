@@ -120,8 +120,7 @@ class _Printer:
         if isinstance(e, sp.Symbol):
             return self.names.get(e) or symbol_typst(e.name)
         if isinstance(e, sp.Rational) and not isinstance(e, sp.Integer):
-            sign = "-" if e < 0 else ""
-            return f"{sign}{abs(e.p)}/{e.q}"
+            return f"{'-' if e < 0 else ''}{abs(e.p)}/{e.q}"
         if isinstance(e, sp.Number):
             return _number(e)
         if isinstance(e, sp.Abs):
