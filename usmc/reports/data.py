@@ -291,11 +291,6 @@ def _series(model, result, initial) -> SeriesData:
     )
 
 
-def _linear(run) -> LinearData:
-    lin = run.linearisation
-    return LinearData(lin, run.audit, dict(run.operating_point), np.linalg.eigvals(lin.A))
-
-
 def _match_target(match) -> str:
     if match is None:
         return ""
@@ -365,18 +360,8 @@ def _verify_command(model: str, overrides: dict) -> str:
 
 
 def collect(run, version: str = "") -> ReportData:
-    """The report's data of a Run (see the module docstring); runs nothing.
-
-    Parameters
-    ----------
-    run : usmc.synth.run.Run
-    version : str
-        usmc's version, printed on the first page.
-
-    Returns
-    -------
-    ReportData
-    """
+    """The report's data of a Run (see the module docstring); runs nothing.  ``version`` (usmc's)
+    is printed on the first page."""
     design = run.design
     model = design.model
     checks = tuple(
@@ -411,7 +396,9 @@ def collect(run, version: str = "") -> ReportData:
         constraints=readable.constraints,
         matrices=readable.matrices,
         checks=checks,
-        linear=_linear(run),
+        linear=LinearData(
+            run.linearisation, run.audit, dict(run.operating_point), np.linalg.eigvals(run.linearisation.A)
+        ),
         gains=gains,
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),

@@ -66,11 +66,6 @@ def plot_checks(checks, ax=None):
     ----------
     checks : sequence of objects with ``name, passed, value, tolerance``
         :class:`usmc.models.verify.Check`.
-    ax : matplotlib Axes, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
 
     Notes
     -----
@@ -88,16 +83,7 @@ def plot_checks(checks, ax=None):
     ax.set_xscale("log")
     tick_y = [yy for yy, t in zip(y, tols) if t > 0]
     tick_x = [t for t in tols if t > 0]
-    ax.plot(
-        tick_x,
-        tick_y,
-        linestyle="none",
-        marker="|",
-        markersize=16,
-        markeredgewidth=2.2,
-        color="black",
-        label="tolerance",
-    )
+    ax.plot(tick_x, tick_y, "|", markersize=16, markeredgewidth=2.2, color="black", label="tolerance")
     finite = [v for v in list(values) + tick_x if v > 0]
     lo = max(min(finite) / 100.0, LOG_FLOOR * 0.1)
     hi = max(finite)
@@ -128,11 +114,6 @@ def plot_eigenvalues(sets: dict, ax=None):
     ----------
     sets : dict label -> sequence of complex, or of [re, im] pairs
         E.g. ``{"open loop": eig(A), "usmc": eig(A - B K_lin), "lqr": eig(A - B K_lqr)}``.
-    ax : matplotlib Axes, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
     ax = _axes(ax)
     markers = ("x", "o", "s", "^", "D", "v")
@@ -144,8 +125,7 @@ def plot_eigenvalues(sets: dict, ax=None):
         _points(ax, z, markers[k % len(markers)], SERIES_COLORS[k % len(SERIES_COLORS)], label)
     ax.axvline(0.0, color="0.5", linewidth=0.8)
     ax.axhline(0.0, color="0.5", linewidth=0.8)
-    ax.set_xlabel(r"Re $\lambda$ (1/s)")
-    ax.set_ylabel(r"Im $\lambda$ (1/s)")
+    ax.set(xlabel=r"Re $\lambda$ (1/s)", ylabel=r"Im $\lambda$ (1/s)")
     all_z = np.concatenate([as_complex(v) for v in sets.values()] + [np.zeros(1)])
     re = all_z.real
     if np.ptp(re) > 0 and np.max(np.abs(re)) / max(np.min(np.abs(re[np.abs(re) > 1e-9]), initial=1.0), 1e-9) > 50:
@@ -177,11 +157,7 @@ def plot_sampled_eigenvalues(rate: float, values, ax=None):
     ax.axhline(0.0, color="0.6", linewidth=0.6)
     ax.axvline(0.0, color="0.6", linewidth=0.6)
     r = max(1.1, float(np.max(np.abs(z), initial=0.0)) * 1.1)
-    ax.set_xlim(-r, r)
-    ax.set_ylim(-r, r)
-    ax.set_aspect("equal")
-    ax.set_xlabel("Re z")
-    ax.set_ylabel("Im z")
+    ax.set(xlim=(-r, r), ylim=(-r, r), aspect="equal", xlabel="Re z", ylabel="Im z")
     return finish(ax, ncol=1)
 
 
@@ -309,10 +285,6 @@ def plot_inputs_clipped(t, u, names_latex, units, ax=None, limits=None, controll
     names_latex, units : sequences of str, one per input
     limits : (lo, hi), optional
         Input limits, drawn as grey lines (the duty cycle's +-1).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
     ax = _axes(ax)
     u = np.asarray(u).reshape(len(t), -1)
@@ -371,8 +343,7 @@ def plot_sweep(values, label: str, ax=None):
     v = v[np.isfinite(v)]
     if v.size:
         ax.hist(v, bins=min(30, max(5, int(np.sqrt(v.size)))), color=SERIES_COLORS[0], alpha=0.8)
-    ax.set_xlabel(label)
-    ax.set_ylabel("runs")
+    ax.set(xlabel=label, ylabel="runs")
     return finish(ax)
 
 
@@ -431,8 +402,7 @@ def plot_survival_map(xs, ys, grid, names, nominal=None, ax=None, title: str = "
         ax.plot([], [], color="black", linewidth=1.2, label="boundary")
     if nominal is not None:
         ax.plot([nominal[0]], [nominal[1]], marker="*", color="black", markersize=10, linestyle="none", label="nominal")
-    ax.set_xlabel(names[0])
-    ax.set_ylabel(names[1])
+    ax.set(xlabel=names[0], ylabel=names[1])
     if title:
         ax.set_title(title, fontsize=8, loc="left", pad=16)
     return finish(ax, ncol=2, fontsize=6.5, grid=None)
@@ -446,6 +416,5 @@ def plot_lyapunov(t, V, ax=None):
     ax.plot(np.asarray(t)[ok], V[ok], color=SERIES_COLORS[3], linewidth=1.2)
     if np.any(ok) and np.all(V[ok] > 0):
         ax.set_yscale("log")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$V = s^{T} M s\,/\,2$ (J)")
+    ax.set(xlabel="t (s)", ylabel=r"$V = s^{T} M s\,/\,2$ (J)")
     return finish(ax)
