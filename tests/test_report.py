@@ -345,7 +345,7 @@ def test_an_unstable_run_says_why(segbot):
     tracks = rows[-1]
     assert tracks.question.startswith("tracks") and tracks.answer == "no" and not tracks.good
     assert tracks.detail == f"unstable: {why}"
-    unstable = replace(data, simulation=s, series=series, verdicts=rows)
+    unstable = replace(data, series=series, verdicts=rows)
     text = " ".join(" ".join(_pdf_pages(files_of(unstable)["report.pdf"])).split())
     assert text.count("unstable: the sampled loop is unstable at 20 Hz") >= 2  # verdicts and section 5
 
@@ -491,7 +491,7 @@ def test_every_typeset_entry_compiles_and_reads_as_its_value(segbot):
     for mat in list(data.matrices.values()) + [data.coriolis]:
         for row in mat.entries:
             for e in row:
-                parts += [f"$ {e.typst} $" if e.typst else "", *(f"$ {t} $" for t in e.terms)]
+                parts.append(f"$ {e.typst} $")
     parts += [f"${v}$" for v in data.symbols.values()]
     pdf = compile_pdf("\n\n".join(p for p in parts if p), {})
     text = " ".join(_pdf_pages(pdf))
@@ -501,8 +501,9 @@ def test_every_typeset_entry_compiles_and_reads_as_its_value(segbot):
 def test_long_sums_are_truncated_with_a_count():
     xs = sp.symbols("a0:60", real=True)
     e = expression_typst(sp.Add(*xs))
-    assert e.omitted == 60 - len(e.terms) > 0
-    assert e.typst == ""  # not typeset whole
+    kept = sp.Add(*xs).as_ordered_terms()[: 60 - e.omitted]
+    assert e.omitted > 0 and e.typst == " + ".join(map(to_typst, kept)) + f' + dots.h "({e.omitted} more terms)"'
+    assert e.latex == ""  # not complete
 
 
 def test_expression_cache_is_keyed_by_the_model(cache_home, segbot):

@@ -65,72 +65,19 @@ class LinearData:
 
 
 @dataclass(frozen=True)
-class SeriesData:
-    """Time series of one closed-loop run.
+class PlanarRun:
+    """What a planar figure adds to one run (a :class:`~usmc.synth.sim.result.SimulationResult`).
 
-    Attributes
-    ----------
-    controller : str
-    t : (N,) array [s]
-    q, q_dot, desired : (N, n) arrays
-    u : (N, m) array
-    V : (N,) array (nan for baselines)
-    qe : (N, ne) array; qe_names : tuple of str
-    path : (N, 2) array or (N, 0)
-        Desired planar position: the navigation path, or the reference's own path (the
-        rolling constraints integrated along the desired coordinates); see ``path_label``.
-    verdict, t_diverged, reason
-    metrics : dict
-        The run's figures (:mod:`usmc.synth.sim.metrics`): ``max_abs``, ``rms_error``,
-        ``peak_input`` (name -> value), ``V_final``, ``mean_position_error``; JSON-plain.
-    initial : dict
-        The initial state the design names (others are 0).
+    ``path`` (N, 2) is the desired planar position: the navigation path, or the reference's own
+    path (the rolling constraints integrated along q_d), as ``label`` says; ``position_error``
+    is |p - p_d| (t) [m], ``heading_error`` phi - phi_d (t) wrapped to (-pi, pi] [rad], phi_d
+    the direction of the desired path's tangent.
     """
 
-    controller: str
-    t: np.ndarray
-    q: np.ndarray
-    q_dot: np.ndarray
-    desired: np.ndarray
-    u: np.ndarray
-    V: np.ndarray
-    qe: np.ndarray
-    qe_names: tuple
     path: np.ndarray
-    path_label: str
-    verdict: str
-    t_diverged: float | None
-    reason: str = ""
-    metrics: dict = field(default_factory=dict)
-    initial: dict = field(default_factory=dict)
-    duty: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    heading_desired: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-    @property
-    def position_error(self) -> np.ndarray:
-        """|p - p_d| (t) [m] of a planar run (empty when there is no planar path)."""
-        if self.path.size == 0 or "X" not in self.qe_names:
-            return np.zeros(0)
-        ix, iy = self.qe_names.index("X"), self.qe_names.index("Y")
-        return np.hypot(self.qe[:, ix] - self.path[:, 0], self.qe[:, iy] - self.path[:, 1])
-
-    @property
-    def outcome(self) -> str:
-        """The verdict with when and why the run ended: ``ok``, ``diverged at t = 1.2 s (why)``,
-        ``unstable: why`` (a bounded run of a loop unstable at its rate has no time of divergence)."""
-        if self.verdict == "ok":
-            return "ok"
-        if self.t_diverged is None:
-            return f"{self.verdict}: {self.reason}" if self.reason else self.verdict
-        return f"{self.verdict} at t = {number(self.t_diverged)} s" + (f" ({self.reason})" if self.reason else "")
-
-    @property
-    def heading_error(self) -> np.ndarray:
-        """phi - phi_d (t) wrapped to (-pi, pi] [rad] (empty when the model has no heading)."""
-        if self.heading.size == 0:
-            return np.zeros(0)
-        return np.angle(np.exp(1j * (self.heading - self.heading_desired)))
+    label: str
+    position_error: np.ndarray
+    heading_error: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -176,10 +123,12 @@ class ReportData:
     match_target : str
         What the gains were matched to: ``"LQR (Q, R)"``, ``"LQR (Bryson's rule)"``, ``"given K"``
         ('' for explicit gains).
-    simulation : SeriesData or None
-        The USMC run.
-    series : dict controller -> SeriesData
-        Every run (usmc, the baselines that apply, adaptive).
+    series : dict controller -> usmc.synth.sim.result.SimulationResult
+        Every run of the Run (usmc, the baselines that apply, adaptive).
+    planar_runs : dict controller -> PlanarRun
+        The planar path and errors of each run (empty unless :attr:`planar`).
+    initial : dict name -> float
+        The initial state the design names (others are 0).
     skipped : dict controller -> str
         The comparison controllers that were not run, and why.
     verdicts : tuple of VerdictRow
@@ -228,10 +177,11 @@ class ReportData:
     gains: dict
     gains_origin: str
     match_target: str
-    simulation: SeriesData | None
     skipped: dict
     coriolis: MatrixData | None = None
     series: dict = field(default_factory=dict)
+    planar_runs: dict = field(default_factory=dict)
+    initial: dict = field(default_factory=dict)
     verdicts: tuple = ()
     sweep: object = None
     free_desired_given: bool = True
@@ -241,6 +191,11 @@ class ReportData:
     verify_command: str = ""
     sample_rate: float | None = None
     gain_units: dict = field(default_factory=dict)
+
+    @property
+    def simulation(self):
+        """The USMC run, or None."""
+        return self.series.get("usmc")
 
     @property
     def all_checks_passed(self) -> bool:
@@ -260,35 +215,15 @@ def _plain(value):
     return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def _series(model, result, initial) -> SeriesData:
-    n = model.n
-    t, path, label = np.asarray(result.t, float), np.asarray(result.path, float), "desired path"
+def _planar_run(model, result) -> PlanarRun:
+    t, path, label = result.t, result.path, "desired path"
     if path.size == 0:
-        path = planar.reference_path(model, t, np.asarray(result.desired, float), np.asarray(result.qe[0], float))
+        path = planar.reference_path(model, t, result.desired, result.qe[0])
         label = "path of the reference (constraints integrated along q_d)"
-    q = np.asarray(result.x[:, :n], float)
-    heading = planar.heading(model, q) if {"X", "Y"} <= set(model.eliminated) else np.zeros(0)
-    return SeriesData(
-        controller=result.controller,
-        t=t,
-        q=q,
-        q_dot=np.asarray(result.x[:, n:], float),
-        desired=np.asarray(result.desired, float),
-        u=np.asarray(result.u, float),
-        V=np.asarray(result.V, float),
-        qe=np.asarray(result.qe, float),
-        qe_names=tuple(model.eliminated),
-        path=path,
-        path_label=label,
-        verdict=result.verdict,
-        t_diverged=result.t_diverged,
-        reason=result.reason,
-        metrics=_plain(result.metrics),
-        initial={k: float(v) for k, v in initial.items()},
-        duty=np.asarray(result.duty, float),
-        heading=heading,
-        heading_desired=planar.path_heading(t, path) if heading.size else np.zeros(0),
-    )
+    ix, iy = model.eliminated.index("X"), model.eliminated.index("Y")
+    error = np.hypot(result.qe[:, ix] - path[:, 0], result.qe[:, iy] - path[:, 1])
+    heading = planar.heading(model, result.q) - planar.path_heading(t, path)
+    return PlanarRun(path, label, error, np.angle(np.exp(1j * heading)))
 
 
 def _match_target(match) -> str:
@@ -368,8 +303,8 @@ def collect(run, version: str = "") -> ReportData:
         replace(c, passed=bool(c.passed), value=float(c.value), tolerance=float(c.tolerance))
         for c in run.verification.checks
     )
-    initial = dict(getattr(design.simulation, "initial", {}) or {})
-    series = {name: _series(model, res, initial) for name, res in run.simulations.items()}
+    series = dict(run.simulations)
+    planar_model = {"X", "Y"} <= set(model.eliminated)
     readable = readable_dynamics(model)
     names = list(model.state) + [c for e in model.eliminated for c in (e, e + "_dot")]
     names += list(model.inputs) + list(model.parameters) + list(model.symbols.definitions)
@@ -402,10 +337,11 @@ def collect(run, version: str = "") -> ReportData:
         gains=gains,
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),
-        simulation=series.get("usmc"),
         skipped=dict(run.skipped),
         coriolis=readable.coriolis,
         series=series,
+        planar_runs={k: _planar_run(model, r) for k, r in series.items() if planar_model},
+        initial={k: float(v) for k, v in (getattr(design.simulation, "initial", {}) or {}).items()},
         verdicts=verdict_rows(run, checks, series),
         sweep=run.sweep,
         free_desired_given=_free_desired_given(design),

@@ -2,7 +2,7 @@
 controllability, synthesis (:mod:`usmc.reports.simulation` writes section 5).
 
 Symbolic matrices are set in math mode: a matrix whose entries are short as one ``mat(...)``,
-any other entry by entry in an aligned equation whose long sums break between their terms
+any other entry by entry, each a displayed formula that Typst breaks between its terms
 (thesis eq 7-9 and 37 for the law).
 """
 
@@ -12,6 +12,7 @@ from usmc.reports import figures
 from usmc.reports.formatting import eigenvalues_text, number, scientific
 from usmc.reports.markup import (
     bullets,
+    entry,
     equation,
     esc,
     figure,
@@ -31,8 +32,8 @@ from usmc.reports.markup import (
 from usmc.reports.render import FULL, HALF, Figures
 from usmc.reports.summary import summary_lines
 
-#: Characters of Typst math above which a matrix is set entry by entry, and a line broken.
-MATRIX_CHARS, LINE_CHARS = 150, 95
+#: Characters of Typst math (:func:`_width`) above which a matrix is set entry by entry.
+MATRIX_CHARS = 150
 
 
 def _width(math: str) -> int:
@@ -42,53 +43,26 @@ def _width(math: str) -> int:
     return len(math.replace(" ", ""))
 
 
-def _lines(expr) -> list[str]:
-    """An entry as lines of at most :data:`LINE_CHARS` (breaks between top-level terms)."""
-    if expr.complete and _width(expr.typst) <= LINE_CHARS:
-        return [expr.typst]
-    terms = list(expr.terms)
-    if expr.omitted:
-        terms.append(f'+ dots.h "({expr.omitted} more terms)"')
-    if expr.prefix:
-        terms[0] = expr.prefix + terms[0]
-        terms[-1] = terms[-1] + expr.suffix
-    lines, current = [], ""
-    for t in terms:
-        if current and _width(current + t) > LINE_CHARS:
-            lines.append(current)
-            current = ""
-        current += (" " if current else "") + t
-    lines.append(current)
-    return lines
-
-
 def matrix_math(title: str, mat, appendix: str) -> str:
     """A symbolic matrix: ``title = mat(...)`` when short, else its nonzero entries one by one."""
     rows = mat.entries
-    complete = all(e.complete for row in rows for e in row)
-    if complete and sum(_width(e.typst) for row in rows for e in row) <= MATRIX_CHARS:
+    entries = [e for row in rows for e in row]
+    if not any(e.omitted for e in entries) and sum(_width(e.typst) for e in entries) <= MATRIX_CHARS:
         body = "; ".join(", ".join(e.typst for e in row) for row in rows)
         return f"$ {title} = mat({body}) $\n\n"
-    out, zeros = [], 0
     n_rows, n_cols = mat.shape
-    for i in range(n_rows):
-        for j in range(n_cols):
-            if mat.symmetric and j < i:
-                continue
-            e = rows[i][j]
-            if e.is_zero:
-                zeros += 1
-                continue
-            idx = f"{i + 1}" if n_cols == 1 else f"{i + 1}{j + 1}"
-            lines = _lines(e)
-            math = f"{title}_({idx}) &= " + " \\\n  &quad ".join(lines)
-            out.append(f"$ {math} $\n")
+    shown = [(i, j) for i in range(n_rows) for j in range(n_cols) if not (mat.symmetric and j < i)]
+    nonzero = [(i, j) for i, j in shown if not rows[i][j].is_zero]
     parts = ["symmetric: the entries on and above the diagonal" if mat.symmetric else "entry by entry"]
-    if zeros:
+    if len(nonzero) < len(shown):
         parts.append("the entries not listed are 0")
-    if any(e.omitted for row in rows for e in row):
+    if any(e.omitted for e in entries):
         parts.append(f"every term of the long ones is in {appendix}")
-    return note(esc(f"{title.split('_')[0]} ({n_rows} x {n_cols}), " + "; ".join(parts) + ":")) + "".join(out) + "\n"
+    out = [note(f"${title}$ " + esc(f"({n_rows} x {n_cols}), " + "; ".join(parts) + ":"))]
+    for i, j in nonzero:
+        idx = f"{i + 1}" if n_cols == 1 else f"{i + 1}{j + 1}"
+        out.append(entry(f"{title}_({idx}) = {rows[i][j].typst}"))
+    return "".join(out)
 
 
 def _point_text(data) -> str:
@@ -110,7 +84,7 @@ C_CHOICE = {
 
 
 def _equations(eqs) -> list[str]:
-    return [equation(f"{eq.lhs} = {' '.join(_lines(eq.rhs))}") for eq in eqs]
+    return [entry(f"{eq.lhs} = {eq.rhs.typst}") for eq in eqs]
 
 
 def model_section(data) -> str:

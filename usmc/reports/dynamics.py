@@ -24,7 +24,7 @@ from usmc import cache
 from usmc.reports.typstmath import Expression, expression_typst, symbol_typst
 
 #: Bumped whenever the simplification or the typesetting changes what is cached.
-CACHE_VERSION = 6
+CACHE_VERSION = 7
 
 
 @dataclass(frozen=True)
@@ -155,14 +155,11 @@ def model_key(model) -> str:
 def from_dict(data: dict) -> ReadableDynamics:
     """The inverse of ``dataclasses.asdict`` of a :class:`ReadableDynamics` (the cache file)."""
 
-    def expression(e: dict) -> Expression:
-        return Expression(**{**e, "terms": tuple(e.get("terms", ()))})
-
     def matrix(m: dict) -> MatrixData:
-        return MatrixData(m["name"], tuple(tuple(map(expression, row)) for row in m["entries"]), m["symmetric"])
+        return MatrixData(m["name"], tuple(tuple(Expression(**e) for e in row) for row in m["entries"]), m["symmetric"])
 
     def equation(e: dict) -> Equation:
-        return Equation(e["lhs"], expression(e["rhs"]), e["note"], e.get("name", ""))
+        return Equation(e["lhs"], Expression(**e["rhs"]), e["note"], e.get("name", ""))
 
     return ReadableDynamics(
         {k: matrix(v) for k, v in data["matrices"].items()},

@@ -76,6 +76,11 @@ def equation(math: str) -> str:
     return f"$ {math} $\n\n"
 
 
+def entry(math: str) -> str:
+    """A long formula in display style that Typst breaks between its terms (the template's ``entry``)."""
+    return f"#entry[$display({math})$]\n\n"
+
+
 def note(body: str) -> str:
     return f"#note[{body}]\n\n"
 

@@ -33,11 +33,10 @@ def _error_panels(data, figs: Figures) -> str:
     runs = list(data.series.values())
     td = {r.controller: r.t_diverged for r in runs}
     items = []
-    if data.planar and any(r.position_error.size for r in runs):
-        series = [(r.controller, r.t, r.position_error) for r in runs if r.position_error.size]
+    if data.planar_runs:
+        series = [(r.controller, r.t, data.planar_runs[r.controller].position_error) for r in runs]
         items.append((figs.add(figures.plot_compare, series, "|p - p_d| (m)", t_diverged=td), "planar position error"))
-    if any(r.heading_error.size for r in runs):
-        series = [(r.controller, r.t, r.heading_error) for r in runs if r.heading_error.size]
+        series = [(r.controller, r.t, data.planar_runs[r.controller].heading_error) for r in runs]
         path = figs.add(figures.plot_compare, series, r"$\phi - \phi_{d}$ (rad)", t_diverged=td, zero_line=True)
         items.append((path, "heading error"))
     flat = []
@@ -100,17 +99,18 @@ def _input_panels(data, figs: Figures) -> str:
     items.append((figs.add(figures.plot_inputs_clipped, s.t, s.u, names, units), "inputs"))
     if np.any(np.isfinite(s.V)):
         items.append((figs.add(figures.plot_lyapunov, s.t, s.V), "$V = s^T M s / 2$"))
-    if data.planar and s.qe.shape[1] >= 2:
-        ix, iy = s.qe_names.index("X"), s.qe_names.index("Y")
-        label = "reference path" if "reference" in s.path_label else s.path_label
+    planar = data.planar_runs.get("usmc")
+    if planar is not None:
+        ix, iy = data.eliminated.index("X"), data.eliminated.index("Y")
+        label = "reference path" if "reference" in planar.label else planar.label
         paths = [(r.controller, r.qe[:, ix], r.qe[:, iy]) for r in data.series.values()]
-        items.append((figs.add(figures.plot_paths, paths, s.path, desired_label=label), "planar paths"))
+        items.append((figs.add(figures.plot_paths, paths, planar.path, desired_label=label), "planar paths"))
     caption = (
         "Inputs of the USMC run"
         + (" (duty cycles with their limits ±1, dashed, and the motor torques)" if s.duty.size else "")
         + "; when the initial transient would hide the rest, the axis is clipped and its peak noted under it. "
         + ("$V = s^T M s / 2$ of the sliding vector. " if np.any(np.isfinite(s.V)) else "")
-        + (f"Planar paths of every controller against the {esc(s.path_label)} (dashed)." if data.planar else "")
+        + (f"Planar paths of every controller against the {esc(planar.label)} (dashed)." if planar else "")
     )
     return panels(items, caption)
 
@@ -170,7 +170,7 @@ def simulation_section(data, figs: Figures) -> str:
     if s is None:
         out.append(paragraph("The USMC law was not simulated."))
     else:
-        init = ", ".join(f"{sym(data, k)} = {esc(number(v))}" for k, v in s.initial.items()) or "all zero"
+        init = ", ".join(f"{sym(data, k)} = {esc(number(v))}" for k, v in data.initial.items()) or "all zero"
         others = [k for k in data.series if k != "usmc"]
         out.append(
             paragraph(

@@ -46,5 +46,10 @@
 #let bad(body) = text(fill: fail-color, weight: "bold", body)
 // A note under a table or figure.
 #let note(body) = block(above: 0.4em, below: 0.9em, text(8.5pt, fill: grey, body))
+// A long formula, indented, its continuation lines indented further.
+#let entry(body) = block(above: 0.8em, below: 0.8em, inset: (left: 1.5em), {
+  set text(top-edge: "bounds", bottom-edge: "bounds")
+  par(justify: false, leading: 0.5em, hanging-indent: 3em, body)
+})
 // Figures side by side, two per row, each with its own sub-caption.
 #let panels(..items) = grid(columns: (1fr, 1fr), column-gutter: 10pt, row-gutter: 8pt, ..items)

@@ -8,9 +8,8 @@ a subscript of several letters upright (``l_"cm"``).
 :func:`to_typst` prints a sympy expression by walking its tree through sympy's public
 interface (``args``, ``as_ordered_terms``, ``as_coeff_mul``): sums, products with their
 negative powers as fractions, powers (``sqrt`` for 1/2), and the functions of M, C, G, B and
-the laws (sin, cos, tan, exp, ln, tanh, atan2, sign, |x|).  :func:`expression_typst` keeps,
-besides the whole expression, its top-level terms, so that a long entry can be broken across
-lines of an aligned equation.
+the laws (sin, cos, tan, exp, ln, tanh, atan2, sign, |x|).  :func:`expression_typst` bounds a
+long entry; Typst breaks it across lines between its terms.
 """
 
 from __future__ import annotations
@@ -33,6 +32,8 @@ MAX_TERMS = 24
 MAX_TEXT_SIZE = 40000
 #: Characters of Typst above which a single (non-sum) term is replaced by a placeholder.
 MAX_ATOM_CHARS = 900
+#: Characters of Typst of the sum in ``c (a + b)`` above which its parentheses may break across lines.
+LONG_SUM_CHARS = 60
 
 _FUNCTIONS = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "ln", "tanh": "tanh"}
 _FUNCTIONS.update({"sinh": "sinh", "cosh": "cosh", "atan": "arctan", "asin": "arcsin", "acos": "arccos"})
@@ -211,32 +212,13 @@ def to_typst(expr: sp.Basic, names: dict | None = None) -> str:
 class Expression:
     """A readable expression: plain strings only (report data).
 
-    Attributes
-    ----------
-    typst : str
-        The whole expression as Typst math ('' when it is too long to typeset whole).
-    terms : tuple of str
-        Top-level terms, each but the first with its sign (``"+ a"``, ``"- b"``): the places
-        where a long entry may break a line.
-    prefix, suffix : str
-        Common factor around the sum of ``terms``: ``prefix (t1 + t2 ...) suffix`` ('' when
-        the expression is itself a sum or a single term).
-    omitted : int
-        Terms left out of ``terms`` (shown as "+ ..."): 0 when complete.
-    text : str
-        Plain sympy form (``sstr``), complete up to :data:`MAX_TEXT_SIZE` operations.
-    latex : str
-        sympy's LaTeX of the expression ('' when too long), for the dynamics.json appendix.
-    status : str
-        How it was simplified: ``simplified``, ``unchanged``, ``too large``.
-    size : int
-        Tree size of the expression shown (sympy nodes).
+    ``typst`` is its Typst math, ``omitted`` the terms left out of it (0: complete), ``text``
+    its ``sstr`` (complete up to :data:`MAX_TEXT_SIZE` nodes), ``latex`` sympy's LaTeX ('' when
+    not complete), ``status`` how it was simplified (``simplified``, ``unchanged``, ``too
+    large``) and ``size`` its tree size.
     """
 
     typst: str
-    terms: tuple = ()
-    prefix: str = ""
-    suffix: str = ""
     omitted: int = 0
     text: str = ""
     latex: str = ""
@@ -246,10 +228,6 @@ class Expression:
     @property
     def is_zero(self) -> bool:
         return self.text == "0"
-
-    @property
-    def complete(self) -> bool:
-        return self.omitted == 0 and bool(self.typst)
 
 
 def _placeholder(term) -> str:
@@ -261,12 +239,12 @@ def _placeholder(term) -> str:
 def expression_typst(
     expr: sp.Expr, names: dict | None = None, status: str = "unchanged", size: int | None = None
 ) -> Expression:
-    """Typeset a sympy expression as an :class:`Expression` (whole, and split into terms).
+    """Typeset a sympy expression as an :class:`Expression`.
 
-    A sum is split into its terms; a product with one sum factor, ``c (a + b)``, into the
-    prefix ``c (``, the terms of the sum and the suffix ``)``.  At most :data:`MAX_TERMS` terms
-    are kept; a term longer than :data:`MAX_ATOM_CHARS` characters is replaced by a
-    placeholder naming its size.
+    Its top-level sum (the expression, or the one sum factor of a product ``c (a + b)``) keeps
+    at most :data:`MAX_TERMS` terms, the rest counted; a term longer than :data:`MAX_ATOM_CHARS`
+    characters becomes a placeholder naming its size.  The parentheses of a long ``c (a + b)``
+    are plain glyphs, so that Typst may break the line between the terms inside.
     """
     import sympy as sp
 
@@ -276,23 +254,16 @@ def expression_typst(
     size = tree_size(expr) if size is None else size
     text = sp.sstr(expr) if size <= MAX_TEXT_SIZE else f"<expression of {size} nodes>"
     body, rest = expr, None
-    if isinstance(expr, sp.Mul):
-        sums = [f for f in expr.args if isinstance(f, sp.Add)]
-        if len(sums) == 1:
-            body = sums[0]
-            rest = sp.Mul(*[f for f in expr.args if f is not body])
-    terms = list(body.as_ordered_terms()) if isinstance(body, sp.Add) else [expr]
-    if not isinstance(body, sp.Add):
-        rest = None
+    sums = [f for f in expr.args if isinstance(f, sp.Add)] if isinstance(expr, sp.Mul) else []
+    if len(sums) == 1:
+        body, rest = sums[0], sp.Mul(*[f for f in expr.args if f is not sums[0]])
+    terms = list(body.as_ordered_terms()) if isinstance(body, sp.Add) else [body]
     omitted = max(0, len(terms) - MAX_TERMS)
-    whole = latex = ""
-    if omitted == 0 and size < 4000:
-        whole = printer(expr)
-        whole = whole if len(whole) <= 4 * MAX_ATOM_CHARS else ""
-        latex = sp.latex(expr) if whole else ""
-    prefix = suffix = ""
+    typst = " ".join(printer.term(k, term, MAX_ATOM_CHARS) for k, term in enumerate(terms[:MAX_TERMS]))
+    if omitted:
+        typst += f' + dots.h "({omitted} more terms)"'
     if rest is not None:
-        prefix = "-(" if rest == -1 else printer.factor(rest) + " ("
-        suffix = ")"
-    pieces = [printer.term(k, term, MAX_ATOM_CHARS) for k, term in enumerate(terms[:MAX_TERMS])]
-    return Expression(whole, tuple(pieces), prefix, suffix, omitted, text, latex, status, size)
+        parens = ("\\(", "\\)") if omitted or len(typst) > LONG_SUM_CHARS else ("(", ")")
+        typst = ("-" if rest == -1 else printer.factor(rest) + " ") + f"{parens[0]}{typst}{parens[1]}"
+    latex = sp.latex(expr) if omitted == 0 and size < 4000 else ""
+    return Expression(typst, omitted, text, latex, status, size)

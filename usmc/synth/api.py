@@ -99,11 +99,10 @@ def _label(name: str, units: dict) -> str:
 def simulation_rows(res) -> list[tuple[str, str]]:
     """(label, text) rows of a run: verdict and its key numbers."""
     m = res.metrics or {}
-    verdict = res.verdict + (f" at t = {res.t_diverged:.3g} s ({res.reason})" if res.t_diverged is not None else "")
     rows = [
         ("design", str(res.design)),
         ("controller", str(res.controller)),
-        ("verdict", verdict),
+        ("verdict", res.outcome),
         ("samples", f"{len(res.t)} over t = 0 .. {_g(res.t[-1] if len(res.t) else 0.0)} s"),
     ]
     for key in ("rms_error", "max_abs", "peak_input"):

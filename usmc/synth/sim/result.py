@@ -51,6 +51,21 @@ class SimulationResult:
     desired_rate: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     energy: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
+    @property
+    def q(self) -> np.ndarray:
+        """(N, n) coordinates: the first half of ``x``."""
+        return self.x[:, : self.x.shape[1] // 2]
+
+    @property
+    def outcome(self) -> str:
+        """The verdict with when and why the run ended: ``ok``, ``diverged at t = 1.234 s (why)``,
+        ``unstable: why`` (a bounded run of a loop unstable at its rate has no time of divergence)."""
+        if self.verdict == "ok":
+            return "ok"
+        if self.t_diverged is None:
+            return f"{self.verdict}: {self.reason}" if self.reason else self.verdict
+        return f"{self.verdict} at t = {self.t_diverged:.4g} s" + (f" ({self.reason})" if self.reason else "")
+
     def to_dict(self) -> dict:
         return {
             "design": self.design,
