@@ -415,10 +415,6 @@ def test_legends_sit_outside_the_data(segbot):
     assert legend.y0 >= ax.get_window_extent().y1 - 0.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="usmc/reports holds about 2,710 lines (data.py 430, figures.py 420, document.py 390): not yet 2,500",
-)
 def test_reports_package_is_at_most_2500_lines():
     lines = sum(len(p.read_text().splitlines()) for p in REPORTS.glob("*") if p.suffix in (".py", ".typ"))
     assert lines <= 2500, lines

@@ -7,16 +7,7 @@
 The modules, from the Run's data to the PDF, are listed in docs/architecture.md.
 """
 
+from usmc.reports.data import ReportData, collect
+from usmc.reports.pdf import report, report_files
+
 __all__ = ["ReportData", "collect", "report", "report_files"]
-
-
-def __getattr__(name):
-    if name in ("ReportData", "collect"):
-        from usmc.reports import data
-
-        return getattr(data, name)
-    if name in ("report", "report_files"):
-        from usmc.reports import pdf
-
-        return getattr(pdf, name)
-    raise AttributeError(name)

@@ -43,20 +43,10 @@ class ParameterRow:
 
 @dataclass(frozen=True)
 class LinearData:
-    """Linearisation and controllability audit at the operating point, as the Run holds them.
-
-    Attributes
-    ----------
-    linearisation : usmc.models.linearise.Linearization
-        A, B (x_dot = A (x - x*) + B (u - u*)), max |q_ddot| at the point (0 at an equilibrium),
-        the staircase rank, the PBH uncontrollable modes.
-    audit : usmc.models.accessibility.AuditResult
-        Accessibility rank at the point, generic rank, bracket depth, the Hall words spanning
-        the accessibility distribution, the verdict.
-    operating_point : dict name -> float
-        The named values of the point (others are 0).
-    open_loop_eigenvalues : (2n,) complex array
-    """
+    """The Run's linearisation (:class:`usmc.models.linearise.Linearization`: A, B, the
+    residual max |q_ddot| at the point, the staircase rank, the PBH modes) and accessibility
+    audit (:class:`usmc.models.accessibility.AuditResult`) at the operating point (name ->
+    value, others 0), and the open-loop eigenvalues of A."""
 
     linearisation: object
     audit: object
@@ -82,74 +72,34 @@ class PlanarRun:
 
 @dataclass(frozen=True)
 class VerdictRow:
-    """One verdict of the first page: the question, the answer, and what it rests on."""
+    """One verdict of the first page: the question, the answer, what it rests on and the label
+    of the section that shows it."""
 
     question: str
     answer: str
     good: bool
-    detail: str = ""
+    detail: str
+    section: str
 
 
 @dataclass(frozen=True)
 class ReportData:
     """Everything a report shows (plain data; see the module docstring).
 
-    Attributes
-    ----------
-    design, design_source, design_description, thesis : str
-    model, model_description, model_reference, c_choice : str
-    coordinates, inputs, eliminated, tracked, free : tuple of str
-    free_reference : str
-    units : dict name -> str
-        Units of coordinates, rates and inputs (parameters carry theirs in ``parameters``).
-    symbols : dict name -> str
-        Typst math symbol of every coordinate, rate, input, eliminated coordinate and parameter.
-    parameters : tuple of ParameterRow
-    definitions : tuple of Equation
-        Holonomic substitutions (the Segbot's phi).
-    constraints : tuple of Equation
-        Rates of the eliminated coordinates (rolling constraints).
-    matrices : dict name -> MatrixData
-        ``M``, ``C``, ``G``, ``B`` and, when the model has damping, ``Cd``.
-    coriolis : MatrixData
-        C(q, q_dot) q_dot grouped by products of rates.
-    checks : tuple of usmc.models.verify.Check
-        The Run's checks (name, passed, value, tolerance, detail), numbers as Python floats.
-    linear : LinearData
-    gains : dict
-        The ``gains.json`` data (keys in docs/design-file.md), JSON-plain.
-    gains_origin : str
-        ``"explicit"`` or ``"matched"``.
-    match_target : str
-        What the gains were matched to: ``"LQR (Q, R)"``, ``"LQR (Bryson's rule)"``, ``"given K"``
-        ('' for explicit gains).
-    series : dict controller -> usmc.synth.sim.result.SimulationResult
-        Every run of the Run (usmc, the baselines that apply, adaptive).
-    planar_runs : dict controller -> PlanarRun
-        The planar path and errors of each run (empty unless :attr:`planar`).
-    initial : dict name -> float
-        The initial state the design names (others are 0).
-    skipped : dict controller -> str
-        The comparison controllers that were not run, and why.
-    verdicts : tuple of VerdictRow
-        Stable? At the rate? Tracks?  (first page)
-    sweep : usmc.synth.run.SweepResults or None
-        A sweep read with the Run (``usmc report --sweep DIR``): ``summary.json`` and ``runs.csv``.
-    free_desired_given : bool
-        Whether the design gives the free coordinates a reference (else none is plotted).
-    version : str
-    appendix : dict
-        The ``dynamics.json`` data (:func:`usmc.reports.dynamics.appendix_json`).
-    appendix_name : str
-        File name of the appendix as the PDF names it ('' until :func:`usmc.reports.pdf.report` sets it).
-    verify_command : str
-        The ``usmc verify`` command that prints the same check figures.
-    sample_rate : float or None
-        The rate [Hz] of the simulated loop (sampled with a zero-order hold), None when the
-        simulation integrates the continuous law (CVODES).
-    gain_units : dict
-        Units of the gains' entries, as the CLI prints them: ``Kd`` (n x n: generalised force
-        per rate), ``K`` (m x 2n: input per state; for K_lqr and K_linearized).
+    Text of the design and model (``design`` ... ``free_reference``) is as written; ``units``
+    and ``symbols`` (Typst math) are by name of coordinate, rate, input and parameter.
+    ``matrices`` holds ``M``, ``C``, ``G``, ``B`` (``Cd`` with damping), ``coriolis`` the
+    vector C q_dot grouped by products of rates, ``definitions`` the holonomic substitutions
+    and ``constraints`` the rates of the eliminated coordinates.  ``checks`` are the Run's
+    (numbers as floats), ``gains`` its ``gains.json`` (docs/design-file.md), ``match_target``
+    what they were matched to ('' for explicit gains), ``gain_units`` the units of ``Kd``
+    (n x n) and ``K`` (m x 2n) as the CLI prints them.  ``series`` holds every run of the Run
+    by controller, ``planar_runs`` their planar paths and errors (empty unless
+    :attr:`planar`), ``initial`` the initial state the design names, ``skipped`` the
+    controllers not run and why, ``sample_rate`` the rate of the simulated loop [Hz] (None:
+    the continuous law integrated by CVODES).  ``sweep`` is a sweep read with the Run
+    (``report --sweep``), ``appendix`` the ``dynamics.json`` data and ``appendix_name`` its file
+    name beside the PDF.
     """
 
     design: str
@@ -240,7 +190,7 @@ def _match_target(match) -> str:
 
 def _loop_verdict(question: str, loop) -> VerdictRow:
     value = getattr(getattr(loop, "verdict", None), "value", "unknown")
-    return VerdictRow(question, value, value == "stable", loop.describe())
+    return VerdictRow(question, value, value == "stable", loop.describe(), "sec-eigenvalues")
 
 
 def verdict_rows(run, checks, series) -> tuple:
@@ -253,20 +203,24 @@ def verdict_rows(run, checks, series) -> tuple:
             "yes" if not failed else "no",
             not failed,
             f"{len(checks) - len(failed)} of {len(checks)} numerical checks passed",
+            "sec-verification",
         ),
-        VerdictRow("controllable?", str(run.audit.verdict).split(" (")[0], True, str(run.audit.verdict)),
+        VerdictRow(
+            "controllable?", str(run.audit.verdict).split(" (")[0], True, str(run.audit.verdict), "sec-linearisation"
+        ),
     ]
     if getattr(syn, "continuous", None) is not None:
         rows.append(_loop_verdict("closed loop stable (linearised)?", syn.continuous))
     if getattr(syn, "sampled", None) is not None:
         rows.append(_loop_verdict(f"stable at {syn.sampled.rate:g} Hz (sampled)?", syn.sampled))
     else:
-        rows.append(VerdictRow("stable at the rate?", "continuous control", True, "the design runs no sample rate"))
+        no_rate = "the design runs no sample rate"
+        rows.append(VerdictRow("stable at the rate?", "continuous control", True, no_rate, "sec-eigenvalues"))
     s = series.get("usmc")
     if s is not None:
         ok = s.verdict == "ok"
         detail = f"{number(s.t[-1])} s simulated" if ok else s.outcome
-        rows.append(VerdictRow("tracks (nonlinear simulation)?", "yes" if ok else "no", ok, detail))
+        rows.append(VerdictRow("tracks (nonlinear simulation)?", "yes" if ok else "no", ok, detail, "sec-simulation"))
     return tuple(rows)
 
 

@@ -29,17 +29,8 @@ CACHE_VERSION = 7
 
 @dataclass(frozen=True)
 class MatrixData:
-    """A readable symbolic matrix.
-
-    Attributes
-    ----------
-    name : str
-        ``"M"``, ``"C"``, ...
-    entries : tuple of tuple of Expression
-        Row-major.
-    symmetric : bool
-        Whether entry (i, j) reads the same as (j, i) for every pair.
-    """
+    """A readable symbolic matrix ``name`` (``"M"``, ``"C"``, ...): its entries row-major, and
+    whether entry (i, j) reads the same as (j, i) for every pair."""
 
     name: str
     entries: tuple
@@ -62,21 +53,9 @@ class Equation:
 
 @dataclass(frozen=True)
 class ReadableDynamics:
-    """Readable equations of motion of one model.
-
-    Attributes
-    ----------
-    matrices : dict name -> MatrixData
-        ``M``, ``C``, ``G``, ``B`` and, when the model has damping, ``Cd``.
-    coriolis : MatrixData
-        The vector C(q, q_dot) q_dot, each entry grouped by products of rates.
-    definitions : tuple of Equation
-        Holonomic substitutions (the Segbot's phi).
-    constraints : tuple of Equation
-        Rates of the eliminated coordinates (rolling constraints).
-    key : str
-        The cache key (hash of the model's serialised equations).
-    """
+    """Readable equations of motion of one model: ``M``, ``C``, ``G``, ``B`` (``Cd`` with
+    damping), the vector C q_dot grouped by products of rates, the holonomic substitutions,
+    the rates of the eliminated coordinates, and the cache key (:func:`model_key`)."""
 
     matrices: dict
     coriolis: MatrixData

@@ -56,8 +56,3 @@ def eigenvalues_text(values) -> str:
     :func:`complex_number`, joined by commas."""
     z = [complex(*v) if isinstance(v, (list, tuple)) else complex(v) for v in values]
     return ", ".join(complex_number(c.real, c.imag) for c in sorted(z, key=lambda c: (c.real, c.imag)))
-
-
-def seconds(value) -> str:
-    """A time in s: ``"0.5 s"``, ``"-"`` for None."""
-    return "-" if value is None else f"{number(value, 3)} s"

@@ -23,20 +23,6 @@ CITATION = (
     "Underactuated Dynamic Systems (cited in usmc's README); file formats and conventions are in usmc's docs/ folder."
 )
 
-#: The section each first-page question rests on.
-_VERDICT_SECTION = (
-    ("model verified", "sec-verification"),
-    ("controllable", "sec-linearisation"),
-    ("closed loop", "sec-eigenvalues"),
-    ("stable at", "sec-eigenvalues"),
-    ("tracks", "sec-simulation"),
-)
-
-
-def verdict_target(question: str) -> str:
-    """The label of the section a verdict rests on."""
-    return next((target for start, target in _VERDICT_SECTION if question.startswith(start)), "sec-synthesis")
-
 
 def summary_lines(data) -> list[str]:
     """What was synthesised, tracked/free, gains, checks: four lines of markup."""
@@ -117,7 +103,7 @@ def title_page(data) -> str:
     lines = summary_lines(data)
     out += [paragraph(line) for line in lines[:3]]
     out.append(paragraph(f"#{'good' if data.all_checks_passed else 'bad'}[{lines[3]}]"))
-    rows = [[link(verdict_target(v.question), esc(v.question)), esc(v.answer), esc(v.detail)] for v in data.verdicts]
+    rows = [[link(v.section, esc(v.question)), esc(v.answer), esc(v.detail)] for v in data.verdicts]
     out.append(
         table(
             ["question", "answer", "on what it rests"],
