@@ -32,10 +32,11 @@ from usmc.reports.data import ReportData, collect  # noqa: E402
 from usmc.reports.formatting import number, scientific  # noqa: E402
 from usmc.reports.pdf import comparison_table, compile_pdf, report, report_files  # noqa: E402
 from usmc.reports.render import Figures  # noqa: E402
-from usmc.reports.summary import SECTIONS  # noqa: E402
 from usmc.reports.typstmath import expression_typst, symbol_typst, to_typst  # noqa: E402
 from usmc.synth.run import read_sweep, run  # noqa: E402
 
+#: The report's numbered sections, in order.
+SECTIONS = ("Model", "Verification", "Linearisation and controllability", "Synthesis", "Simulation")
 REPORTS = Path(__file__).resolve().parents[1] / "usmc" / "reports"
 
 
@@ -168,7 +169,7 @@ def test_pdf_text_holds_the_gains_verdicts_and_section_titles(segbot):
     _assert_gains_printed(text, r.synthesis.gains_json())
     for v in data.verdicts:
         assert v.question in text and v.answer in text
-    for title, _ in SECTIONS:
+    for title in SECTIONS:
         assert title in text
     for c in data.checks:
         assert c.name in text and scientific(c.value) in text
@@ -177,7 +178,7 @@ def test_pdf_text_holds_the_gains_verdicts_and_section_titles(segbot):
 def test_outline_has_one_entry_per_section_and_verdicts_link_to_them(segbot):
     reader = _reader(segbot[2]["report.pdf"])
     top = [e for e in reader.outline if not isinstance(e, list)]
-    assert [e.title.split(" ", 1)[1] if e.title[0].isdigit() else e.title for e in top] == [t for t, _ in SECTIONS]
+    assert [e.title.split(" ", 1)[1] if e.title[0].isdigit() else e.title for e in top] == list(SECTIONS)
     links = [a.get_object() for a in reader.pages[0].get("/Annots", []) if a.get_object().get("/Subtype") == "/Link"]
     assert len(links) >= len(segbot[1].verdicts)  # one link per verdict question (and the contents)
 

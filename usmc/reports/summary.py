@@ -8,15 +8,6 @@ from importlib.metadata import PackageNotFoundError, version
 from usmc.reports.formatting import complex_number, number, scientific
 from usmc.reports.markup import esc, link, note, paragraph, sym, syms, table, unit
 
-#: The report's sections: (title, label).
-SECTIONS = (
-    ("Model", "sec-model"),
-    ("Verification", "sec-verification"),
-    ("Linearisation and controllability", "sec-linearisation"),
-    ("Synthesis", "sec-synthesis"),
-    ("Simulation", "sec-simulation"),
-)
-
 #: Where the equation numbers of the report can be looked up.
 CITATION = (
     "Equation numbers (eq N) refer to the thesis Sliding Mode Control Trajectory Tracking Implementation on "
