@@ -46,3 +46,15 @@ def test_bad_limits_name_the_key(tmp_path, limits, where):
     path = _with_limits(tmp_path, limits)
     with pytest.raises(ModelError, match=where):
         load_model_toml(path.parent.parent / "models/cart-pole.toml")
+
+
+def test_a_dc_motor_is_limited_to_its_stall_torque():
+    """DC motors deliver K_t V_s / R_a at stall: Table 11 (K_t = 0.594 N m/A, R_a = 12.36 ohm) and
+    V_s = 12.08 V give 0.58054 N m; a peak beyond it (the motor braking against its own
+    back-EMF) is flagged, one below it is not."""
+    design = load_design(str(ROOT / "examples/designs/segbot-hw-sampled.toml"))
+    stall = 0.594 * 12.08 / 12.36
+    res = simulate(design, "usmc", t_end=0.5)
+    assert res.metrics["input_limits"] == pytest.approx({"tau_r": stall, "tau_l": stall}, rel=1e-12)
+    over = {u for u, v in res.metrics["peak_input"].items() if v > stall}
+    assert over and set(res.metrics["inputs_over_limit"]) == over

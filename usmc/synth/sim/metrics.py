@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from usmc.synth.design.actuator import Actuator
+from usmc.synth.design.spec import ActuatorType
 from usmc.synth.sim.result import SimulationResult
 
 
@@ -102,18 +104,14 @@ def inner_loop_error(res: SimulationResult, model, design) -> dict:
 
 
 def input_limits(model, design) -> dict:
-    """{input: limit}: a torque actuator's limit, DC motors' stall torque K_t V_s / R_a, or the model's limits."""
+    """{input: limit}: the model's ``[inputs] limits``, replaced by a torque actuator's limit or
+    by DC motors' stall torque K_t V_s / R_a (thesis eq 110-113, the plant's constants)."""
     limits = dict(getattr(model, "input_limits", None) or {})
-    act = getattr(design, "actuator", None)
-    if act is not None and str(getattr(act, "type", "dc-motor")) == "torque":
-        limits.update({name: float(act.limit[name]) for name in model.inputs})
-    if isinstance(act, dict) and act.get("type", "dc-motor") == "dc-motor":
-        par = dict(zip(model.parameters, model.p_vector()))
-        raw = {k: act.get(k, par.get(k)) for k in ("K_t", "V_s", "R_a")}
-        const = {k: float(v) for k, v in raw.items() if v is not None}
-        if len(const) == 3 and const["R_a"] > 0:
-            stall = const["K_t"] * const["V_s"] / const["R_a"]
-            limits.update({name: stall for name in model.inputs})
+    if getattr(design, "actuator", None) is None:
+        return limits
+    act = Actuator.of(design, model.p_vector())
+    stall = act.limit if act.kind is ActuatorType.TORQUE else [act.K_t * act.V_s / act.R_a] * len(model.inputs)
+    limits.update(zip(model.inputs, map(float, stall)))
     return limits
 
 
