@@ -1,5 +1,7 @@
 """Navigational outer loop (thesis eq 64-75) and planar paths, checked symbolically and numerically."""
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -139,3 +141,22 @@ def test_lemniscate_eq124_start():
     X, Y, v, w, _, _, heading = (float(x) for x in f(0.0))
     assert (X, Y, heading) == pytest.approx((1.8, 0.0, np.pi / 2))
     assert v == pytest.approx(1.8 * 0.2)
+
+
+def test_position_error_reads_x_and_y_by_name():
+    """|p - p_d| takes X and Y by name, whatever order the model eliminates them in; the verdict
+    text says when and why a run ended."""
+    from usmc.synth.sim.result import SimulationResult
+
+    t = np.linspace(0.0, 1.0, 5)
+    X, Y = np.cos(t), 2.0 * np.sin(t)
+    path = np.column_stack([X + 0.3, Y - 0.4])  # 0.5 m off everywhere
+    z = np.zeros((5, 0))
+    res = SimulationResult(
+        "d", "usmc", t, np.zeros((5, 4)), np.column_stack([Y, X]), z, z, z, np.zeros(5), np.zeros((5, 2)), path,
+        [], ["a", "b", "a_dot", "b_dot"], "diverged", 0.75, "|theta| > pi/2", eliminated=["Y", "X"],
+    )  # fmt: skip
+    assert np.allclose(res.position_error(), 0.5, rtol=0, atol=1e-15)
+    assert np.allclose(res.position_error(path[::-1]), np.hypot(X - path[::-1, 0], Y - path[::-1, 1]), atol=1e-15)
+    assert res.outcome == "diverged at t = 0.75 s (|theta| > pi/2)"
+    assert replace(res, verdict="ok", t_diverged=None, reason="").outcome == "ok"

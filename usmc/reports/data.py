@@ -170,10 +170,9 @@ def _planar_run(model, result) -> PlanarRun:
     if path.size == 0:
         path = planar.reference_path(model, t, result.desired, result.qe[0])
         label = "path of the reference (constraints integrated along q_d)"
-    ix, iy = model.eliminated.index("X"), model.eliminated.index("Y")
-    error = np.hypot(result.qe[:, ix] - path[:, 0], result.qe[:, iy] - path[:, 1])
-    heading = planar.heading(model, result.q) - planar.path_heading(t, path)
-    return PlanarRun(path, label, error, np.angle(np.exp(1j * heading)))
+    heading = planar.heading(model, result.q)
+    error = np.angle(np.exp(1j * (heading - planar.path_heading(t, path)))) if heading.size else heading
+    return PlanarRun(path, label, result.position_error(path), error)
 
 
 def _match_target(match) -> str:

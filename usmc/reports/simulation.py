@@ -36,6 +36,7 @@ def _error_panels(data, figs: Figures) -> str:
     if data.planar_runs:
         series = [(r.controller, r.t, data.planar_runs[r.controller].position_error) for r in runs]
         items.append((figs.add(figures.plot_compare, series, "|p - p_d| (m)", t_diverged=td), "planar position error"))
+    if any(p.heading_error.size for p in data.planar_runs.values()):
         series = [(r.controller, r.t, data.planar_runs[r.controller].heading_error) for r in runs]
         path = figs.add(figures.plot_compare, series, r"$\phi - \phi_{d}$ (rad)", t_diverged=td, zero_line=True)
         items.append((path, "heading error"))

@@ -135,6 +135,11 @@ class SimulationResult:
 
         return simulation_dataframe(self)
 
-    def position_error(self) -> np.ndarray:
-        """|(X, Y) - (X_d, Y_d)| over time (planar designs)."""
-        return np.hypot(*(self.qe[:, :2] - self.path).T) if self.path.size else np.zeros(0)
+    def position_error(self, path: np.ndarray | None = None) -> np.ndarray:
+        """|(X, Y) - (X_d, Y_d)| over time (planar designs), against ``path`` (N, 2) when given,
+        else the run's desired path (empty without one)."""
+        path = self.path if path is None else path
+        if path.size == 0:
+            return np.zeros(0)
+        xy = [self.eliminated.index(c) for c in ("X", "Y")] if {"X", "Y"} <= set(self.eliminated) else [0, 1]
+        return np.hypot(*(self.qe[:, xy] - path).T)
