@@ -172,3 +172,23 @@ def test_out_over_an_earlier_run_with_its_report_is_replaced(tmp_path):
     code, _, err = cli("synthesize", ARM_DESIGN, "--out", out)
     assert code == 0, err
     assert "report.pdf" not in {p.name for p in out.iterdir()}  # the folder is the new run's, whole
+
+
+@pytest.mark.parametrize("command", ["synthesize", "simulate", "report", "sweep"])
+def test_a_design_whose_mass_matrix_is_singular_at_rest(no_work, tmp_path, command):
+    """A kinetic energy without the pendulum's rate at theta = 0 (J theta_dot^2 sin^2 theta / 2):
+    M = diag(Mm, J sin^2 theta) is singular at rest, named before any work."""
+    (tmp_path / "models").mkdir()
+    (tmp_path / "designs").mkdir()
+    text = (EXAMPLES / "models" / "cart-pole.toml").read_text()
+    start = text.index("kinetic = ")
+    end = text.index("\n", start)
+    kinetic = 'kinetic = "0.5*Mm*x_dot^2 + 0.5*J*theta_dot^2*sin(theta)^2"'
+    (tmp_path / "models" / "cart-pole.toml").write_text(text[:start] + kinetic + text[end:])
+    shutil.copy(EXAMPLES / "designs" / "cart-pole-explicit.toml", tmp_path / "designs" / "d.toml")
+    out = tmp_path / ("out.pdf" if command == "report" else "out")
+    args = [command, tmp_path / "designs" / "d.toml"] + ([] if command == "simulate" else ["--out", out])
+    args += ["--grid", "theta=-0.1:0.1:3"] if command == "sweep" else []
+    code, _, err = cli(*args)
+    assert_refused(code, err, "the mass matrix is singular at x = 0, theta = 0")
+    assert not out.exists()

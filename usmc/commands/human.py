@@ -84,10 +84,14 @@ def with_parameters(design, text: Optional[str]):
 
     The controller follows the plant (it is built on the same model), except for the
     parameters that the design's [control.parameters] sets: those keep the design's values.
+    A plant or controller whose mass matrix is singular or indefinite is refused here, before
+    any work (:meth:`usmc.synth.design.design.Design.require_regular_mass_matrices`).
     """
     from usmc.commands.common import _assignments
 
-    return design.with_plant_parameters(_assignments(text, "--param"))
+    d = design.with_plant_parameters(_assignments(text, "--param"))
+    d.require_regular_mass_matrices()
+    return d
 
 
 # --------------------------------------------------------------------------- units

@@ -160,6 +160,12 @@ class Design:
         model = self.model.with_parameters(overrides)
         return replace(self, model=model, plant_parameters={**dict(self.plant_parameters or {}), **overrides})
 
+    def require_regular_mass_matrices(self) -> None:
+        """Raise :class:`~usmc.errors.ModelError` when the plant's or the controller's mass matrix
+        is singular or indefinite at rest or at seeded states (``Model.mass_matrix_problem``)."""
+        for model in (self.model, self.controller_model()):
+            model.require_regular_mass_matrix()
+
     def controller_model(self):
         """The model with the controller's beliefs as parameter defaults."""
         return self.model.with_parameters(self.control_parameters) if self.control_parameters else self.model

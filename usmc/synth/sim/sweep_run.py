@@ -69,6 +69,7 @@ def execute(
     from usmc.synth.design.loader import load_design
 
     design = load_design(spec.design).with_plant_parameters(dict(spec.parameters))
+    design.require_regular_mass_matrices()
     validate(spec, design)  # before the synthesis and any file
     if spec.gains is None:
         from dataclasses import replace
