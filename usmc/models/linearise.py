@@ -52,6 +52,11 @@ class Linearization:
     controllability_rank: int
     uncontrollable_modes: list
 
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        """The open-loop eigenvalues, eig(A) [1/s]."""
+        return np.linalg.eigvals(self.A)
+
     def to_dict(self) -> dict:
         """Plain JSON-ready data with the documented keys."""
         return {

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,10 @@ from usmc.models.units import gain_units, units_of
 from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
 from usmc.reports.formatting import number
 from usmc.reports.typstmath import symbol_typst
+
+if TYPE_CHECKING:  # the Run has imported them; the report's data need not
+    from usmc.models.accessibility import AuditResult
+    from usmc.models.linearise import Linearization
 
 __all__ = ["Equation", "MatrixData", "ReportData", "collect"]
 
@@ -46,12 +51,11 @@ class LinearData:
     """The Run's linearisation (:class:`usmc.models.linearise.Linearization`: A, B, the
     residual max |q_ddot| at the point, the staircase rank, the PBH modes) and accessibility
     audit (:class:`usmc.models.accessibility.AuditResult`) at the operating point (name ->
-    value, others 0), and the open-loop eigenvalues of A."""
+    value, others 0)."""
 
-    linearisation: object
-    audit: object
+    linearisation: Linearization
+    audit: AuditResult
     operating_point: dict
-    open_loop_eigenvalues: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -284,9 +288,7 @@ def collect(run, version: str = "") -> ReportData:
         constraints=readable.constraints,
         matrices=readable.matrices,
         checks=checks,
-        linear=LinearData(
-            run.linearisation, run.audit, dict(run.operating_point), np.linalg.eigvals(run.linearisation.A)
-        ),
+        linear=LinearData(run.linearisation, run.audit, dict(run.operating_point)),
         gains=gains,
         gains_origin="matched" if design.match is not None else "explicit",
         match_target=_match_target(design.match),

@@ -202,7 +202,7 @@ def linearisation_section(data) -> str:
                 matrix_rows(lin.B, labels),
                 caption="$B = partial f / partial u$",
             ),
-            prose(f"Open-loop eigenvalues of A: {eigenvalues_text(data.linear.open_loop_eigenvalues)} (1/s)."),
+            prose(f"Open-loop eigenvalues of A: {eigenvalues_text(data.linear.linearisation.eigenvalues)} (1/s)."),
             heading(2, "Controllability"),
             bullets(
                 [
@@ -331,7 +331,7 @@ def synthesis_section(data, figs: Figures) -> str:
 
 def _eigenvalues(data, figs: Figures) -> str:
     g = data.gains
-    sets = {"open loop": [[z.real, z.imag] for z in data.linear.open_loop_eigenvalues]}
+    sets = {"open loop": [[z.real, z.imag] for z in data.linear.linearisation.eigenvalues]}
     sets.update({k.replace("_", " "): v for k, v in g.get("closed_loop_eigenvalues", {}).items()})
     rows = [[esc(k), esc(eigenvalues_text(figures.as_complex(v)) or "-")] for k, v in sets.items()]
     out = [heading(2, "Closed-loop eigenvalues", "sec-eigenvalues")]
