@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,10 +21,6 @@ from usmc.models.units import gain_units, units_of
 from usmc.reports.dynamics import Equation, MatrixData, appendix_json, readable_dynamics
 from usmc.reports.formatting import number
 from usmc.reports.typstmath import symbol_typst
-
-if TYPE_CHECKING:  # the Run has imported them; the report's data need not
-    from usmc.models.accessibility import AuditResult
-    from usmc.models.linearise import Linearization
 
 __all__ = ["Equation", "MatrixData", "ReportData", "collect"]
 
@@ -53,8 +48,8 @@ class LinearData:
     audit (:class:`usmc.models.accessibility.AuditResult`) at the operating point (name ->
     value, others 0)."""
 
-    linearisation: Linearization
-    audit: AuditResult
+    linearisation: object
+    audit: object
     operating_point: dict
 
 
